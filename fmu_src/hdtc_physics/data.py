@@ -1,0 +1,314 @@
+"""Loading and validating the TOML data files (the project's own schema, see docs/data-files.md).
+
+Three kinds of file, each with `[meta] kind = ...` and `schema_version = 1`:
+
+* ``hdtc-powertrain``: every scalar parameter (the `PARAMETERS` table), and the paths of the two
+  curve files, relative to the powertrain file;
+* ``hdtc-full-load``: the engine's full-load torque curve, polynomial or table;
+* ``hdtc-converter``: the converter characteristic, in the paper's λ form or as SAE J643 test
+  data (speed ratio, torque ratio, capacity factor K = n_P/√M_P).
+
+Every problem raises one `DataError` naming the file, the key, the value and what is allowed:
+unknown or missing keys, wrong types, non-finite numbers, values out of range, tables whose
+abscissa does not increase. Nothing is clamped or defaulted.
+"""
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence, Tuple, Union
+
+from .converter import (
+    CAPACITY_FACTOR_UNITS,
+    ConverterCharacteristic,
+    pump_torque_coefficient_from_capacity_factor,
+)
+from .curves import Polynomial, Table
+from .engine import FullLoadCurve
+from .parameters import PARAMETERS, ParameterError, PowertrainParameters
+from .units import RAD_S_PER_REV_S, RAD_S_PER_RPM
+
+SCHEMA_VERSION = 1
+ENGINE_SPEED_UNITS = {"rad/s": 1.0, "rev/s": RAD_S_PER_REV_S, "rpm": RAD_S_PER_RPM}
+# λ conventions: M_p = λ ρ D⁵ n² with n in this unit; the factor converts to the rev/s reading.
+LAMBDA_SPEED_UNITS = {"rev/s": 1.0, "rad/s": RAD_S_PER_REV_S**2, "rpm": 3600.0}
+CHECK_POINTS = 1000  # grid for the curve checks (positivity, k·i ≤ 1)
+
+
+class DataError(ValueError):
+    """A data file that cannot be used; the message names file, key, value and what is allowed."""
+
+
+def _type_name(value) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+class _Section:
+    """Strict reader of one TOML table: every key must be read once, unknown keys are errors."""
+
+    def __init__(self, path: Path, name: str, table: dict):
+        self.path, self.name, self.table = path, name, table
+        self._read = set()
+
+    def where(self, key: str) -> str:
+        return f"{self.path}: [{self.name}] {key}"
+
+    def fail(self, key: str, message: str):
+        raise DataError(f"{self.where(key)} {message}")
+
+    def raw(self, key: str, what: str):
+        if key not in self.table:
+            raise DataError(f"{self.path}: [{self.name}] missing key {key!r} ({what})")
+        self._read.add(key)
+        return self.table[key]
+
+    def text(self, key: str, choices: Sequence[str] = ()) -> str:
+        value = self.raw(key, "a string" + (f", one of {', '.join(choices)}" if choices else ""))
+        if not isinstance(value, str):
+            self.fail(key, f"= {value!r}: must be a string, not {_type_name(value)}")
+        if choices and value not in choices:
+            self.fail(key, f"= {value!r}: must be one of {', '.join(repr(c) for c in choices)}")
+        return value
+
+    def number(self, key: str, what: str, *, lower: Optional[float] = None, lower_open: bool = False) -> float:
+        value = self.raw(key, what)
+        return self.check_number(key, value, what, lower=lower, lower_open=lower_open)
+
+    def check_number(self, key, value, what, *, lower=None, lower_open=False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(key, f"= {value!r}: must be {what}, not {_type_name(value)}")
+        if not math.isfinite(value):
+            self.fail(key, f"= {value}: must be finite ({what})")
+        if lower is not None and (value < lower or (lower_open and value == lower)):
+            self.fail(key, f"= {value:g}: must be {'>' if lower_open else '>='} {lower:g} ({what})")
+        return float(value)
+
+    def numbers(self, key: str, what: str) -> Tuple[float, ...]:
+        value = self.raw(key, what)
+        if not isinstance(value, list) or not value:
+            self.fail(key, f"= {value!r}: must be a non-empty array of numbers ({what})")
+        return tuple(self.check_number(f"{key}[{k}]", v, "a number") for k, v in enumerate(value))
+
+    def rows(self, key: str, columns: Sequence[str]) -> Tuple[Tuple[float, ...], ...]:
+        """A table of points, one row per point, with the given columns; first column increasing."""
+        what = f"an array of [{', '.join(columns)}] rows"
+        value = self.raw(key, what)
+        if not isinstance(value, list) or len(value) < 2:
+            self.fail(key, f"must be {what} with at least two rows")
+        rows = []
+        for k, row in enumerate(value):
+            if not isinstance(row, list) or len(row) != len(columns):
+                self.fail(f"{key}[{k}]", f"= {row!r}: must be [{', '.join(columns)}]")
+            rows.append(tuple(self.check_number(f"{key}[{k}]", v, "a number") for v in row))
+        for k in range(1, len(rows)):
+            if rows[k][0] <= rows[k - 1][0]:
+                self.fail(
+                    f"{key}[{k}]",
+                    f"= {list(rows[k])}: {columns[0]} {rows[k][0]:g} must be greater than the previous "
+                    f"row's {rows[k - 1][0]:g} (strictly increasing)",
+                )
+        return tuple(rows)
+
+    def section(self, key: str) -> "_Section":
+        value = self.raw(key, "a table")
+        if not isinstance(value, dict):
+            self.fail(key, f"must be a table, not {_type_name(value)}")
+        return _Section(self.path, f"{self.name}.{key}", value)
+
+    def finish(self):
+        unknown = sorted(set(self.table) - self._read)
+        if unknown:
+            raise DataError(
+                f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(self._read))}"
+            )
+
+
+def _read_toml(path: Union[str, Path], kind: str) -> Tuple[Path, dict]:
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such data file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise DataError(f"{path}: not valid TOML: {error}") from None
+    meta = document.get("meta")
+    if not isinstance(meta, dict):
+        raise DataError(f"{path}: missing [meta] table with kind = {kind!r} and schema_version = {SCHEMA_VERSION}")
+    section = _Section(path, "meta", meta)
+    found = section.text("kind")
+    if found != kind:
+        section.fail("kind", f"= {found!r}: this file must be of kind {kind!r}")
+    version = section.raw("schema_version", f"the integer {SCHEMA_VERSION}")
+    if version != SCHEMA_VERSION or isinstance(version, bool):
+        section.fail("schema_version", f"= {version!r}: must be {SCHEMA_VERSION}")
+    if "source" in meta:
+        section.text("source")
+    section.finish()
+    return path, document
+
+
+def _top_sections(path: Path, document: dict, names: Sequence[str]):
+    unknown = sorted(set(document) - set(names) - {"meta"})
+    if unknown:
+        raise DataError(f"{path}: unknown table [{unknown[0]}]; allowed tables: meta, {', '.join(names)}")
+    sections = {}
+    for name in names:
+        if name not in document or not isinstance(document[name], dict):
+            raise DataError(f"{path}: missing table [{name}]")
+        sections[name] = _Section(path, name, document[name])
+    return sections
+
+
+# -- engine full-load curve ---------------------------------------------------------------------
+def load_full_load_curve(path: Union[str, Path]) -> FullLoadCurve:
+    """Read an ``hdtc-full-load`` file; the curve is converted exactly to ω_e in rad/s."""
+    path, document = _read_toml(path, "hdtc-full-load")
+    section = _top_sections(path, document, ["full_load"])["full_load"]
+    form = section.text("form", ("polynomial", "table"))
+    unit = section.text("speed_unit", tuple(ENGINE_SPEED_UNITS))
+    section.text("torque_unit", ("N.m",))
+    scale = ENGINE_SPEED_UNITS[unit]
+    if form == "polynomial":
+        curve = Polynomial(section.numbers("coefficients", "torque polynomial coefficients c0, c1, ... [N.m]"))
+        curve = curve.scaled_argument(scale)
+    else:
+        rows = section.rows("points", (f"speed [{unit}]", "torque [N.m]"))
+        if rows[0][0] < 0.0:
+            section.fail("points[0]", f"= {list(rows[0])}: engine speed must be >= 0")
+        curve = Table([r[0] for r in rows], [r[1] for r in rows]).scaled_argument(scale)
+    section.finish()
+    full_load = FullLoadCurve(curve, source=str(path))
+    if max(full_load.torque(w) for w in range(0, 1000, 5)) <= 0.0:
+        raise DataError(f"{path}: [full_load] gives no positive torque between 0 and 1000 rad/s")
+    return full_load
+
+
+# -- converter characteristic -------------------------------------------------------------------
+@dataclass(frozen=True)
+class TestConditions:
+    """The converter a J643 data set was measured on: its active diameter [m] and fluid density."""
+
+    active_diameter: float
+    fluid_density: float
+
+
+def _converter_curve(section: _Section, value_name: str):
+    """A λ or k curve: polynomial with its valid range, or a table of [speed ratio, value]."""
+    form = section.text("form", ("polynomial", "table"))
+    if form == "polynomial":
+        curve = Polynomial(section.numbers("coefficients", f"{value_name} polynomial coefficients in i"))
+        lower, upper = section.numbers("valid_speed_ratio", "[lowest, highest] speed ratio of the fit")
+        valid = (lower, upper)
+    else:
+        rows = section.rows("points", ("speed ratio i", value_name))
+        curve = Table([r[0] for r in rows], [r[1] for r in rows])
+        valid = (rows[0][0], rows[-1][0])
+    section.finish()
+    return curve, valid
+
+
+def load_converter_characteristic(path: Union[str, Path]):
+    """Read an ``hdtc-converter`` file; returns (ConverterCharacteristic, TestConditions or None).
+
+    J643 data are converted exactly, point by point, to λ = (speed units per rev/s)²/(K² ρ D⁵)
+    with the diameter and density of the test; the model then scales the converter to its
+    own D and ρ by the similarity law M ∝ ρ D⁵.
+    """
+    path, document = _read_toml(path, "hdtc-converter")
+    section = _top_sections(path, document, ["converter"])["converter"]
+    form = section.text("form", ("lambda", "j643"))
+    conditions = None
+    if form == "lambda":
+        factor = LAMBDA_SPEED_UNITS[section.text("lambda_speed_unit", tuple(LAMBDA_SPEED_UNITS))]
+        lam, lam_range = _converter_curve(section.section("pump_torque_coefficient"), "lambda_p")
+        k, k_range = _converter_curve(section.section("torque_ratio"), "torque ratio k")
+        if factor != 1.0:
+            lam = _scaled_values(lam, factor)
+        valid = (max(lam_range[0], k_range[0]), min(lam_range[1], k_range[1]))
+    else:
+        unit = section.text("capacity_factor_unit", CAPACITY_FACTOR_UNITS)
+        diameter = section.number("test_diameter_m", "the active diameter of the tested converter [m]",
+                                  lower=0.0, lower_open=True)
+        density = section.number("test_fluid_density_kg_per_m3", "the fluid density of the test [kg/m3]",
+                                 lower=0.0, lower_open=True)
+        rows = section.rows("points", ("speed ratio", "torque ratio", f"capacity factor [{unit}]"))
+        for k, row in enumerate(rows):
+            if row[2] <= 0.0:
+                section.fail(f"points[{k}]", f"= {list(row)}: capacity factor must be > 0 {unit}")
+        ratios = [r[0] for r in rows]
+        lam = Table(ratios, [pump_torque_coefficient_from_capacity_factor(r[2], unit, density, diameter)
+                             for r in rows])
+        k = Table(ratios, [r[1] for r in rows])
+        valid = (ratios[0], ratios[-1])
+        conditions = TestConditions(diameter, density)
+    section.finish()
+    characteristic = ConverterCharacteristic(lam, k, valid_speed_ratio=valid[1], source=str(path))
+    _check_characteristic(path, characteristic, valid[0])
+    return characteristic, conditions
+
+
+def _scaled_values(curve, factor: float):
+    if isinstance(curve, Polynomial):
+        return Polynomial([c * factor for c in curve.coefficients])
+    return Table(curve.x, [y * factor for y in curve.y])
+
+
+def _check_characteristic(path: Path, characteristic: ConverterCharacteristic, lowest: float):
+    upper = characteristic.valid_speed_ratio
+    if lowest > 0.0:
+        raise DataError(f"{path}: [converter] the data start at speed ratio {lowest:g}; they must cover 0 (stall)")
+    if not 0.0 < upper <= 1.0:
+        raise DataError(f"{path}: [converter] the data end at speed ratio {upper:g}; must be in (0, 1]")
+    lam, k = characteristic.pump_torque_coefficient, characteristic.torque_ratio
+    for n in range(CHECK_POINTS + 1):
+        i = upper * n / CHECK_POINTS
+        if lam.value(i) <= 0.0:
+            raise DataError(f"{path}: [converter] lambda_p({i:.4g}) = {lam.value(i):.4g}: must be > 0 up to i = {upper:g}")
+        if k.value(i) <= 0.0:
+            raise DataError(f"{path}: [converter] k({i:.4g}) = {k.value(i):.4g}: must be > 0 up to i = {upper:g}")
+        if k.value(i) * i > 1.0:
+            raise DataError(
+                f"{path}: [converter] efficiency k*i = {k.value(i) * i:.4g} at i = {i:.4g}: must be <= 1 "
+                "(a converter cannot deliver more power than it takes)"
+            )
+
+
+# -- the powertrain parameter file ---------------------------------------------------------------
+@dataclass(frozen=True)
+class PowertrainData:
+    """A complete data set: scalar parameters and the two curves (SI)."""
+
+    path: Path
+    parameters: PowertrainParameters
+    full_load: FullLoadCurve
+    characteristic: ConverterCharacteristic
+    test_conditions: Optional[TestConditions]
+
+
+def load_powertrain(path: Union[str, Path]) -> PowertrainData:
+    """Read an ``hdtc-powertrain`` file and the curve files it names."""
+    path, document = _read_toml(path, "hdtc-powertrain")
+    section_names = list(dict.fromkeys(spec.section for spec in PARAMETERS))
+    sections = _top_sections(path, document, section_names)
+    values = {}
+    for spec in PARAMETERS:
+        section = sections[spec.section]
+        raw = section.raw(spec.key, f"{spec.description}, {spec.allowed()}")
+        try:
+            if spec.unit == "path":
+                value = str(path.parent / spec.check(raw, section.where(spec.key)))
+            elif spec.is_text:
+                value = spec.check(raw, section.where(spec.key))
+            else:
+                value = spec.check(raw, section.where(spec.key), scale=spec.file_scale)
+        except ParameterError as error:
+            raise DataError(str(error)) from None
+        values[spec.name] = value
+    for section in sections.values():
+        section.finish()
+    parameters = PowertrainParameters(**values)
+    characteristic, conditions = load_converter_characteristic(parameters.converter_file)
+    return PowertrainData(path, parameters, load_full_load_curve(parameters.full_load_curve_file),
+                          characteristic, conditions)

@@ -1,0 +1,118 @@
+"""Small pure-Python numerical kernels shared by the FMUs and the fixed-step reference.
+
+The FMUs must run with nothing but the standard library, so the root finder and the
+Runge–Kutta step are written here on plain floats (cf. scipy's `rk_step`: a small pure kernel).
+"""
+import math
+from typing import Callable, Optional, Tuple
+
+
+class NoRootError(ValueError):
+    """A bracketing search found no sign change."""
+
+
+def brent_root(
+    function: Callable[[float], float],
+    lower: float,
+    upper: float,
+    *,
+    absolute_tolerance: float = 1e-12,
+    relative_tolerance: float = 4.0 * 2.220446049250313e-16,
+    max_iterations: int = 200,
+) -> float:
+    """Root of `function` in [lower, upper] by Brent's method; the ends must bracket a root."""
+    a, b = float(lower), float(upper)
+    fa, fb = function(a), function(b)
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    if fa * fb > 0.0:
+        raise NoRootError(f"no sign change on [{a}, {b}]: f = {fa}, {fb}")
+    c, fc = a, fa
+    d = e = b - a
+    for _ in range(max_iterations):
+        if fb * fc > 0.0:
+            c, fc = a, fa
+            d = e = b - a
+        if abs(fc) < abs(fb):
+            a, b, c = b, c, b
+            fa, fb, fc = fb, fc, fb
+        tolerance = 2.0 * relative_tolerance * abs(b) + 0.5 * absolute_tolerance
+        half_width = 0.5 * (c - b)
+        if abs(half_width) <= tolerance or fb == 0.0:
+            return b
+        if abs(e) >= tolerance and abs(fa) > abs(fb):
+            s = fb / fa
+            if a == c:
+                p, q = 2.0 * half_width * s, 1.0 - s
+            else:
+                q, r = fa / fc, fb / fc
+                p = s * (2.0 * half_width * q * (q - r) - (b - a) * (r - 1.0))
+                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
+            if p > 0.0:
+                q = -q
+            p = abs(p)
+            if 2.0 * p < min(3.0 * half_width * q - abs(tolerance * q), abs(e * q)):
+                e, d = d, p / q
+            else:
+                d = e = half_width
+        else:
+            d = e = half_width
+        a, fa = b, fb
+        b += d if abs(d) > tolerance else math.copysign(tolerance, half_width)
+        fb = function(b)
+    raise NoRootError(f"Brent's method did not converge on [{lower}, {upper}]")
+
+
+def first_root_above(
+    function: Callable[[float], float],
+    start: float,
+    stop: float,
+    *,
+    intervals: int = 400,
+    absolute_tolerance: float = 1e-12,
+) -> Optional[float]:
+    """The first root of `function` on [start, stop], found by a scan then Brent; None if none.
+
+    Used where the physically reached equilibrium is the first one met when the state grows
+    from `start` (a stable crossing from positive to negative net torque or force).
+    """
+    previous_x, previous_f = start, function(start)
+    if previous_f == 0.0:
+        return start
+    step = (stop - start) / intervals
+    for k in range(1, intervals + 1):
+        x = start + k * step
+        f = function(x)
+        if previous_f * f <= 0.0:
+            return brent_root(function, previous_x, x, absolute_tolerance=absolute_tolerance)
+        previous_x, previous_f = x, f
+    return None
+
+
+def rk4_step(
+    rate: Callable[[float, float], float], time: float, state: float, step: float
+) -> Tuple[float, float]:
+    """One classical Runge–Kutta step of dy/dt = rate(t, y) for a scalar y.
+
+    Returns (y at the end of the step, the RK4-weighted mean of y over the step); the mean
+    integrates a quantity whose rate is y itself (distance from speed) to the same order.
+    """
+    half = 0.5 * step
+    y1 = state
+    k1 = rate(time, y1)
+    y2 = state + half * k1
+    k2 = rate(time + half, y2)
+    y3 = state + half * k2
+    k3 = rate(time + half, y3)
+    y4 = state + step * k3
+    k4 = rate(time + step, y4)
+    end = state + step * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+    mean = (y1 + 2.0 * y2 + 2.0 * y3 + y4) / 6.0
+    return end, mean
+
+
+def substep_count(step: float, max_substep: float) -> int:
+    """Number of equal sub-steps so that none is longer than `max_substep`."""
+    return max(1, math.ceil(step / max_substep - 1e-9))

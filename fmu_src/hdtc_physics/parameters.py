@@ -1,0 +1,195 @@
+"""The scalar parameters of the model: one table for names, units, data-file keys and ranges.
+
+This table is the single definition used by the data-file loader (`data.py`), by the FMUs (their
+parameter variables, min/max and start values) and by scenario overrides. A value outside its
+range is an error that names where it came from, the value and the allowed range; nothing is
+clamped.
+"""
+import math
+from dataclasses import dataclass, fields
+from typing import Optional, Tuple
+
+from .units import RAD_S_PER_RPM
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its allowed range (the message says where, what, and what is allowed)."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One tunable scalar.
+
+    `name` is the SI name in code and the FMU variable name; `section`/`key` locate it in a
+    powertrain data file, whose value times `file_scale` is the SI value (rpm → rad/s).
+    Numbers must lie in the interval given by `lower`/`upper` (open where `*_open`).
+    """
+
+    name: str
+    side: str  # "engine" or "vehicle": which FMU owns it
+    section: str
+    key: str
+    unit: str
+    description: str
+    lower: Optional[float] = None
+    upper: Optional[float] = None
+    lower_open: bool = False
+    upper_open: bool = False
+    choices: Tuple[str, ...] = ()
+    file_scale: float = 1.0
+    display_unit: Optional[str] = None
+
+    @property
+    def is_text(self) -> bool:
+        return bool(self.choices) or self.unit == "path"
+
+    def allowed(self) -> str:
+        """The allowed range in words, for error messages."""
+        if self.choices:
+            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+        if self.unit == "path":
+            return "a path to a TOML data file"
+        unit = "" if self.unit == "1" else f" {self.unit}"
+        if self.lower is not None and self.upper is not None:
+            left = "(" if self.lower_open else "["
+            right = ")" if self.upper_open else "]"
+            return f"in {left}{self.lower:g}, {self.upper:g}{right}{unit}"
+        if self.lower is not None:
+            return f"{'>' if self.lower_open else '>='} {self.lower:g}{unit}"
+        if self.upper is not None:
+            return f"{'<' if self.upper_open else '<='} {self.upper:g}{unit}"
+        return "finite"
+
+    def check(self, value, where: str, scale: float = 1.0):
+        """Return the SI value (`value`·`scale`) if allowed, else raise ParameterError naming `where`.
+
+        `scale` converts a value given in other units (rpm in a data file) to SI; the message
+        shows the value as given."""
+        if self.is_text:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise ParameterError(f"{where} = {value!r}: must be {self.allowed()}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{where} = {value!r}: must be a number {self.allowed()}")
+        given = float(value)
+        if not math.isfinite(given):
+            raise ParameterError(f"{where} = {given}: must be finite, {self.allowed()}")
+        value = given * scale
+        low, high = self.lower, self.upper
+        if (low is not None and (value < low or (self.lower_open and value == low))) or (
+            high is not None and (value > high or (self.upper_open and value == high))
+        ):
+            raise ParameterError(f"{where} = {given:g}: must be {self.allowed()}")
+        return value
+
+
+def _spec(name, side, section, key, unit, description, **kw):
+    return ParameterSpec(name, side, section, key, unit, description, **kw)
+
+
+EFFICIENCY = dict(lower=0.0, upper=1.0, lower_open=True)
+POSITIVE = dict(lower=0.0, lower_open=True)
+NON_NEGATIVE = dict(lower=0.0)
+
+PARAMETERS: Tuple[ParameterSpec, ...] = (
+    # vehicle body and road
+    _spec("mass", "vehicle", "vehicle", "mass_kg", "kg", "Vehicle mass m", **POSITIVE),
+    _spec("wheel_radius", "vehicle", "vehicle", "dynamic_wheel_radius_m", "m", "Dynamic wheel radius r_d", **POSITIVE),
+    _spec("rolling_resistance_coefficient", "vehicle", "vehicle", "rolling_resistance_coefficient", "1",
+          "Rolling resistance coefficient f", lower=0.0, upper=1.0),
+    _spec("aero_drag_factor", "vehicle", "vehicle", "aero_drag_factor_N_s2_per_m2", "N.s2/m2",
+          "Aerodynamic drag factor K*A (R_v = K*A*v*|v|)", **NON_NEGATIVE),
+    _spec("gravity", "vehicle", "vehicle", "gravity_m_per_s2", "m/s2", "Gravitational acceleration g", **POSITIVE),
+    _spec("rotating_mass", "vehicle", "vehicle", "rotating_mass", "1",
+          'Rotating-mass coefficient variant: "physical" (MODEL.md 2.4) or "paper" (eq. 44 as printed)',
+          choices=("physical", "paper")),
+    # driveline
+    _spec("planetary_ratio", "vehicle", "driveline", "planetary_ratio", "1",
+          "Planetary gearset ratio i_m = turbine speed / propeller-shaft speed", **POSITIVE),
+    _spec("planetary_efficiency", "vehicle", "driveline", "planetary_efficiency", "1",
+          "Planetary gearset efficiency eta_m", **EFFICIENCY),
+    _spec("final_drive_ratio", "vehicle", "driveline", "final_drive_ratio", "1",
+          "Final drive ratio i_o = propeller-shaft speed / wheel speed", **POSITIVE),
+    _spec("final_drive_efficiency", "vehicle", "driveline", "final_drive_efficiency", "1",
+          "Final drive efficiency eta_o", **EFFICIENCY),
+    _spec("turbine_inertia", "vehicle", "driveline", "turbine_inertia_kg_m2", "kg.m2",
+          "Turbine wheel and shaft inertia J_t", **NON_NEGATIVE),
+    _spec("transmission_inertia", "vehicle", "driveline", "transmission_inertia_kg_m2", "kg.m2",
+          "Inertia J_transm of the shaft after the planetary gearset", **NON_NEGATIVE),
+    _spec("wheels_inertia", "vehicle", "driveline", "wheels_inertia_kg_m2", "kg.m2",
+          "Inertia of all wheels together, sum J_w", **NON_NEGATIVE),
+    # engine and reducer
+    _spec("full_load_curve_file", "engine", "engine", "full_load_curve", "path",
+          "Engine full-load torque curve (TOML; relative paths are taken in the FMU resources)"),
+    _spec("friction_torque", "engine", "engine", "friction_torque_N_m", "N.m",
+          "Engine friction torque M_fr of the fuel model M_e = phi*(M_full + M_fr) - M_fr (0: proportional)",
+          **NON_NEGATIVE),
+    _spec("flywheel_inertia", "engine", "engine", "flywheel_inertia_kg_m2", "kg.m2",
+          "Engine flywheel inertia J_z", **NON_NEGATIVE),
+    _spec("reducer_ratio", "engine", "reducer", "ratio", "1",
+          "Reducer ratio i_r = engine speed / pump speed", **POSITIVE),
+    _spec("reducer_efficiency", "engine", "reducer", "efficiency", "1", "Reducer efficiency eta_r", **EFFICIENCY),
+    # converter
+    _spec("converter_file", "engine", "converter", "characteristic", "path",
+          "Converter characteristic, lambda form or SAE J643 form (TOML; relative paths are taken in the FMU resources)"),
+    _spec("active_diameter", "engine", "converter", "active_diameter_m", "m", "Converter active diameter D",
+          **POSITIVE),
+    _spec("fluid_density", "engine", "converter", "fluid_density_kg_per_m3", "kg/m3",
+          "Converter fluid density rho", **POSITIVE),
+    _spec("coupling_start_speed_ratio", "engine", "converter", "coupling_start_speed_ratio", "1",
+          "Speed ratio i_c where the regularised coupling region starts", lower=0.0, upper=1.0,
+          lower_open=True, upper_open=True),
+    _spec("pump_inertia", "engine", "converter", "pump_inertia_kg_m2", "kg.m2", "Pump wheel inertia J_p",
+          **POSITIVE),
+    # initial state
+    _spec("initial_mode", "engine", "initial_state", "mode", "1",
+          'Initial state: "stall" (pump settled with the turbine held at its initial speed) or "idle"',
+          choices=("stall", "idle")),
+    _spec("idle_speed", "engine", "initial_state", "idle_speed_rpm", "rad/s",
+          "Engine speed at t = 0 in idle mode", file_scale=RAD_S_PER_RPM, display_unit="rpm", **POSITIVE),
+)
+
+PARAMETERS_BY_NAME = {spec.name: spec for spec in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class PowertrainParameters:
+    """All scalar parameters, SI (field names and meanings: `PARAMETERS`)."""
+
+    mass: float
+    wheel_radius: float
+    rolling_resistance_coefficient: float
+    aero_drag_factor: float
+    gravity: float
+    rotating_mass: str
+    planetary_ratio: float
+    planetary_efficiency: float
+    final_drive_ratio: float
+    final_drive_efficiency: float
+    turbine_inertia: float
+    transmission_inertia: float
+    wheels_inertia: float
+    full_load_curve_file: str
+    friction_torque: float
+    flywheel_inertia: float
+    reducer_ratio: float
+    reducer_efficiency: float
+    converter_file: str
+    active_diameter: float
+    fluid_density: float
+    coupling_start_speed_ratio: float
+    pump_inertia: float
+    initial_mode: str
+    idle_speed: float
+
+    def replaced(self, overrides: dict, where: str) -> "PowertrainParameters":
+        """A copy with `overrides` (name → SI value) checked and applied."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name, value in overrides.items():
+            spec = PARAMETERS_BY_NAME.get(name)
+            if spec is None:
+                raise ParameterError(
+                    f"{where}: unknown parameter {name!r}; known: {', '.join(sorted(PARAMETERS_BY_NAME))}"
+                )
+            values[name] = spec.check(value, f"{where} {name}")
+        return PowertrainParameters(**values)

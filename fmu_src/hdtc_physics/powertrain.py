@@ -1,0 +1,193 @@
+"""The two sides of the model and their right-hand sides (MODEL.md 2.4, paper eqs. 16, 53, 57).
+
+* `EngineSide` (ICE + reducer + converter), state pump speed ω_p:
+  J1 dω_p/dt = M_r − M_p (eq. 16).
+* `VehicleSide` (turbine shaft + driveline + wheels + body), state vehicle speed v:
+  m δ_m dv/dt = F_o − R_v − R_u − R_f, with rolling resistance as a reaction at standstill.
+* `Powertrain`: both coupled rigidly through ω_T = v i_o i_m / r_d, the monolithic model.
+"""
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Tuple
+
+from .converter import Converter
+from .driveline import Driveline
+from .engine import Engine, Reducer
+from .road import aero_drag, grade_resistance, rolling_resistance_limit
+
+
+class EngineOutputs(NamedTuple):
+    """Everything the engine side can report at one instant (SI)."""
+
+    pump_speed: float
+    engine_speed: float
+    engine_torque: float
+    reducer_torque: float        # M_r, at the pump shaft
+    pump_torque: float
+    turbine_torque: float
+    speed_ratio: float           # i = ω_T/ω_p (0 while the pump is at rest)
+    torque_ratio: float          # k
+    converter_efficiency: float  # η = k i for i ≤ 1, 1/i in overrun (power flows turbine → pump)
+    pump_acceleration: float
+    turbine_torque_by_turbine_speed: float  # ∂M_T/∂ω_T [N·m·s/rad]
+    turbine_torque_by_pump_speed: float     # ∂M_T/∂ω_p [N·m·s/rad]
+
+
+@dataclass(frozen=True)
+class EngineSide:
+    """ICE + reducer + HDTC, reduced to the pump shaft with inertia J1 [kg·m²] (eq. 20)."""
+
+    engine: Engine
+    reducer: Reducer
+    converter: Converter
+    inertia: float
+
+    def pump_acceleration_and_turbine_torque(
+        self, pump_speed: float, turbine_speed: float, fuel_supply: float
+    ) -> Tuple[float, float]:
+        """(dω_p/dt [rad/s²], M_T [N·m]) — the hot-path form of eq. (16) and eq. (12)."""
+        engine_speed = self.reducer.ratio * pump_speed
+        engine_torque = self.engine.torque(engine_speed, fuel_supply)
+        reducer_torque = self.reducer.pump_side_torque(engine_torque, engine_speed)
+        pump_torque, turbine_torque = self.converter.torques(pump_speed, turbine_speed)
+        return (reducer_torque - pump_torque) / self.inertia, turbine_torque
+
+    def pump_acceleration(self, pump_speed: float, turbine_speed: float, fuel_supply: float) -> float:
+        return self.pump_acceleration_and_turbine_torque(pump_speed, turbine_speed, fuel_supply)[0]
+
+    def outputs(self, pump_speed: float, turbine_speed: float, fuel_supply: float) -> EngineOutputs:
+        converter = self.converter
+        engine_speed = self.reducer.ratio * pump_speed
+        engine_torque = self.engine.torque(engine_speed, fuel_supply)
+        reducer_torque = self.reducer.pump_side_torque(engine_torque, engine_speed)
+        point = converter.operating_point(pump_speed, turbine_speed)
+        speed_ratio = turbine_speed / pump_speed if pump_speed != 0.0 else 0.0
+        torque_ratio = converter.torque_ratio(speed_ratio)
+        if speed_ratio > 1.0:
+            efficiency = 1.0 / speed_ratio
+        else:
+            efficiency = torque_ratio * speed_ratio
+        return EngineOutputs(
+            pump_speed=pump_speed,
+            engine_speed=engine_speed,
+            engine_torque=engine_torque,
+            reducer_torque=reducer_torque,
+            pump_torque=point.pump_torque,
+            turbine_torque=point.turbine_torque,
+            speed_ratio=speed_ratio,
+            torque_ratio=torque_ratio,
+            converter_efficiency=efficiency,
+            pump_acceleration=(reducer_torque - point.pump_torque) / self.inertia,
+            turbine_torque_by_turbine_speed=point.turbine_torque_by_turbine_speed,
+            turbine_torque_by_pump_speed=point.turbine_torque_by_pump_speed,
+        )
+
+
+class VehicleOutputs(NamedTuple):
+    speed: float
+    turbine_speed: float
+    tractive_force: float
+    aero_drag: float
+    rolling_resistance: float
+    grade_resistance: float
+    acceleration: float
+    dynamic_factor: float
+
+
+@dataclass(frozen=True)
+class VehicleSide:
+    """Vehicle body of mass m [kg] on its driveline, with road loads and δ_m."""
+
+    mass: float
+    gravity: float
+    rolling_resistance_coefficient: float
+    aero_drag_factor: float
+    driveline: Driveline
+    rotating_mass_coefficient: float
+
+    def acceleration(self, speed: float, turbine_torque: float, grade_angle: float) -> float:
+        """dv/dt [m/s²]; at v = 0 the rolling resistance holds the car up to f m g cos u."""
+        driveline = self.driveline
+        force = driveline.tractive_force(turbine_torque, driveline.turbine_speed(speed))
+        force -= aero_drag(self.aero_drag_factor, speed) + grade_resistance(self.mass, self.gravity, grade_angle)
+        limit = rolling_resistance_limit(self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle)
+        if speed > 0.0 or (speed == 0.0 and force > limit):
+            force -= limit
+        elif speed < 0.0 or force < -limit:
+            force += limit
+        else:
+            return 0.0
+        return force / (self.mass * self.rotating_mass_coefficient)
+
+    def breakaway_margin(self, turbine_torque: float, grade_angle: float) -> float:
+        """|F_o − R_u| − f m g cos u [N] at v = 0: positive when the car cannot stay at rest."""
+        force = self.driveline.tractive_force(turbine_torque, 0.0) - grade_resistance(
+            self.mass, self.gravity, grade_angle
+        )
+        limit = rolling_resistance_limit(self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle)
+        return abs(force) - limit
+
+    def holds_at_rest(self, turbine_torque: float, grade_angle: float) -> bool:
+        """True if, at v = 0, rolling resistance can balance the drive and grade forces."""
+        return self.breakaway_margin(turbine_torque, grade_angle) <= 0.0
+
+    def dynamic_factor(self, speed: float, turbine_torque: float) -> float:
+        """D = (F_o − R_v)/(m g) [1] (eq. 57)."""
+        driveline = self.driveline
+        force = driveline.tractive_force(turbine_torque, driveline.turbine_speed(speed))
+        return (force - aero_drag(self.aero_drag_factor, speed)) / (self.mass * self.gravity)
+
+    def outputs(self, speed: float, turbine_torque: float, grade_angle: float) -> VehicleOutputs:
+        driveline = self.driveline
+        turbine_speed = driveline.turbine_speed(speed)
+        force = driveline.tractive_force(turbine_torque, turbine_speed)
+        drag = aero_drag(self.aero_drag_factor, speed)
+        acceleration = self.acceleration(speed, turbine_torque, grade_angle)
+        grade = grade_resistance(self.mass, self.gravity, grade_angle)
+        # the rolling resistance actually acting, from the balance (a reaction at standstill)
+        rolling = force - drag - grade - self.mass * self.rotating_mass_coefficient * acceleration
+        return VehicleOutputs(
+            speed=speed,
+            turbine_speed=turbine_speed,
+            tractive_force=force,
+            aero_drag=drag,
+            rolling_resistance=rolling,
+            grade_resistance=grade,
+            acceleration=acceleration,
+            dynamic_factor=(force - drag) / (self.mass * self.gravity),
+        )
+
+    def steady_speed(self, turbine_torque: float, grade_angle: float) -> float:
+        """Forward speed [m/s] at which a constant turbine torque balances the road loads
+        (F_o = R_v + R_f + R_u); 0 if the torque cannot move the car forward."""
+        force = self.driveline.tractive_force(turbine_torque, 1.0)
+        resisting = rolling_resistance_limit(
+            self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle
+        ) + grade_resistance(self.mass, self.gravity, grade_angle)
+        excess = force - resisting
+        return math.sqrt(excess / self.aero_drag_factor) if excess > 0.0 else 0.0
+
+
+@dataclass(frozen=True)
+class Powertrain:
+    """The monolithic two-state model (ω_p, v): engine side and vehicle side coupled rigidly."""
+
+    engine_side: EngineSide
+    vehicle_side: VehicleSide
+
+    def derivatives(
+        self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float
+    ) -> Tuple[float, float]:
+        """(dω_p/dt [rad/s²], dv/dt [m/s²])."""
+        turbine_speed = self.vehicle_side.driveline.turbine_speed(vehicle_speed)
+        pump_acceleration, turbine_torque = self.engine_side.pump_acceleration_and_turbine_torque(
+            pump_speed, turbine_speed, fuel_supply
+        )
+        return pump_acceleration, self.vehicle_side.acceleration(vehicle_speed, turbine_torque, grade_angle)
+
+    def outputs(self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float):
+        """(EngineOutputs, VehicleOutputs) at one state."""
+        turbine_speed = self.vehicle_side.driveline.turbine_speed(vehicle_speed)
+        engine = self.engine_side.outputs(pump_speed, turbine_speed, fuel_supply)
+        vehicle = self.vehicle_side.outputs(vehicle_speed, engine.turbine_torque, grade_angle)
+        return engine, vehicle

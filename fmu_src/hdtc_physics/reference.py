@@ -1,0 +1,185 @@
+"""Monolithic reference: the two-state model integrated by scipy's `solve_ivp` at tight tolerance.
+
+The same `Powertrain.derivatives` the FMUs split between them, integrated in one piece with an
+implicit or automatic-stiffness method (LSODA by default, Radau as the cross-check), dense output,
+input events as segment boundaries, standstill as a state machine (the vehicle stops when v
+crosses zero and rolling resistance can hold it, and breaks away when it no longer can), and the
+steady-state stop of `RunSettings`. Distance is integrated as a third state.
+"""
+import time as wallclock
+from dataclasses import dataclass
+from typing import Dict, List
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .assembly import initial_pump_speed
+from .metrics import compute_metrics
+from .powertrain import Powertrain
+from .run import RunSettings
+
+SERIES_COLUMNS = (
+    ("time", "s"), ("fuel_supply", "1"), ("road_grade", "rad"),
+    ("vehicle_speed", "m/s"), ("acceleration", "m/s2"), ("dynamic_factor", "1"),
+    ("tractive_force", "N"), ("aero_drag", "N"), ("distance", "m"),
+    ("turbine_speed", "rad/s"), ("turbine_torque", "N.m"), ("pump_speed", "rad/s"),
+    ("engine_speed", "rad/s"), ("engine_torque", "N.m"), ("pump_torque", "N.m"),
+    ("speed_ratio", "1"), ("torque_ratio", "1"), ("converter_efficiency", "1"),
+    ("pump_acceleration", "rad/s2"),
+)
+SERIES_UNITS = dict(SERIES_COLUMNS)
+
+
+@dataclass
+class ReferenceResult:
+    series: Dict[str, np.ndarray]
+    metrics: dict
+    steady_state_reached: bool
+    end_time: float
+    wall_time: float
+    solver: str
+    function_evaluations: int
+
+
+def _sample_row(model: Powertrain, t: float, state, fuel: float, grade: float) -> tuple:
+    engine, vehicle = model.outputs(float(state[0]), float(state[1]), fuel, grade)
+    return (
+        t, fuel, grade, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
+        vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
+        engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
+        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
+        engine.pump_acceleration,
+    )
+
+
+def solve_reference(
+    model: Powertrain,
+    settings: RunSettings,
+    *,
+    initial_mode: str,
+    idle_speed: float,
+    method: str = "LSODA",
+    rtol: float = 1e-10,
+    atol: float = 1e-9,
+) -> ReferenceResult:
+    """Integrate one run; returns its series (columns of `SERIES_COLUMNS`) and metrics."""
+    started = wallclock.perf_counter()
+    vehicle = model.vehicle_side
+    fuel, grade = settings.inputs_at(0.0)
+    turbine_speed0 = vehicle.driveline.turbine_speed(settings.initial_speed)
+    pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, fuel, turbine_speed0)
+    state = np.array([pump_speed0, settings.initial_speed, 0.0])
+    boundaries = [0.0, *settings.segment_times(), settings.max_time]
+    interval = settings.output_interval
+    rows: List[tuple] = []
+    evaluations = 0
+    steady = False
+    t = 0.0
+    next_output = 0  # index k of the next output time k·interval
+
+    def emit_until(solution, end: float, inclusive: bool):
+        nonlocal next_output
+        while True:
+            t_out = next_output * interval
+            if t_out > end + 1e-12 or (not inclusive and t_out >= end - 1e-12):
+                return
+            rows.append(_sample_row(model, t_out, solution(t_out), fuel, grade))
+            next_output += 1
+
+    segment = 0
+    broke_away = False
+    while t < settings.max_time and not steady:
+        while boundaries[segment + 1] <= t:
+            segment += 1
+        end = boundaries[segment + 1]
+        fuel, grade = settings.inputs_at(t)
+        motion = _drive_direction(model, state, grade) if broke_away else _motion(model, state, fuel, grade)
+        broke_away = False
+
+        def rhs(_t, y, fuel=fuel, grade=grade, motion=motion):
+            if motion == 0:
+                return [model.engine_side.pump_acceleration(y[0], 0.0, fuel), 0.0, 0.0]
+            pump_acceleration, acceleration = model.derivatives(y[0], y[1], fuel, grade)
+            return [pump_acceleration, acceleration, y[1]]
+
+        events = [_motion_event(model, fuel, grade, motion)]
+        steady_event = None
+        if settings.stop_on_steady_state and end > settings.earliest_stop:
+            steady_event = _steady_event(model, settings, fuel, grade)
+            events.append(steady_event)
+        # the steady test only counts from the earliest stop time on: integrate up to it first
+        stop_from = max(t, settings.earliest_stop) if steady_event else end
+        if steady_event and t < stop_from < end:
+            end_first = stop_from
+            events = events[:1]
+        else:
+            end_first = end
+        solution = solve_ivp(rhs, (t, end_first), state, method=method, rtol=rtol, atol=atol,
+                             dense_output=True, events=events)
+        evaluations += solution.nfev
+        t_end = float(solution.t[-1])
+        emit_until(solution.sol, t_end, inclusive=False)
+        state = solution.y[:, -1].copy()
+        if solution.status == 1:  # an event ended the segment
+            if solution.t_events[0].size:  # stop or breakaway
+                state[1] = 0.0
+                broke_away = motion == 0
+            else:
+                steady = True
+        elif steady_event and end_first < end:
+            pump_acceleration, acceleration = model.derivatives(state[0], state[1], fuel, grade)
+            steady = settings.is_steady(t_end, acceleration, pump_acceleration)
+        t = t_end
+    rows.append(_sample_row(model, t, state, fuel, grade))
+    series = {name: np.array([row[k] for row in rows]) for k, (name, _) in enumerate(SERIES_COLUMNS)}
+    metrics = compute_metrics(
+        series,
+        rolling_resistance_coefficient=vehicle.rolling_resistance_coefficient,
+        rotating_mass_coefficient=vehicle.rotating_mass_coefficient,
+        gravity=vehicle.gravity,
+    )
+    return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations)
+
+
+def _motion(model: Powertrain, state, fuel: float, grade: float) -> int:
+    """+1/−1 moving forward/backward, 0 held at rest by rolling resistance."""
+    if state[1] > 0.0:
+        return 1
+    if state[1] < 0.0:
+        return -1
+    acceleration = model.derivatives(state[0], 0.0, fuel, grade)[1]
+    return 0 if acceleration == 0.0 else (1 if acceleration > 0.0 else -1)
+
+
+def _drive_direction(model: Powertrain, state, grade: float) -> int:
+    """Sign of the net drive F_o − R_u at rest: the way a car that breaks away starts to move."""
+    turbine_torque = model.engine_side.converter.torques(state[0], 0.0)[1]
+    vehicle = model.vehicle_side
+    drive = vehicle.driveline.tractive_force(turbine_torque, 0.0) - vehicle.mass * vehicle.gravity * np.sin(grade)
+    return 1 if drive > 0.0 else -1
+
+
+def _motion_event(model: Powertrain, fuel: float, grade: float, motion: int):
+    """Terminal event: v crosses zero while moving, or the car at rest breaks away."""
+    if motion == 0:
+        def breakaway(_t, y):
+            turbine_torque = model.engine_side.converter.torques(y[0], 0.0)[1]
+            return model.vehicle_side.breakaway_margin(turbine_torque, grade)
+
+        breakaway.terminal, breakaway.direction = True, 1.0
+        return breakaway
+
+    def stops(_t, y):
+        return y[1]
+
+    stops.terminal, stops.direction = True, -float(motion)
+    return stops
+
+
+def _steady_event(model: Powertrain, settings: RunSettings, fuel: float, grade: float):
+    def steadiness(_t, y):
+        pump_acceleration, acceleration = model.derivatives(y[0], y[1], fuel, grade)
+        return settings.steadiness(acceleration, pump_acceleration)
+
+    steadiness.terminal, steadiness.direction = True, -1.0
+    return steadiness

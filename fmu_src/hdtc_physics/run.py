@@ -1,0 +1,83 @@
+"""What a run is, independently of how it is solved: inputs over time and when to stop.
+
+Both the monolithic reference and the co-simulation harness execute a `RunSettings`, and both
+stop with the same `is_steady` test, so their results describe the same run.
+"""
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Tuple
+
+
+@dataclass(frozen=True)
+class Event:
+    """A change of the driver's or the road's input at `time` [s] (None: unchanged)."""
+
+    time: float
+    fuel_supply: Optional[float] = None
+    grade_angle: Optional[float] = None  # rad
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Inputs and stop criterion of one run (SI).
+
+    The run ends at `max_time`, or earlier at the first time t ≥ `min_time` at which the vehicle
+    and the pump are steady: |dv/dt| < `steady_acceleration` and |dω_p/dt| <
+    `steady_pump_acceleration`. Without an explicit `min_time` it is 1 s after the last event.
+    """
+
+    fuel_supply: float
+    grade_angle: float = 0.0
+    events: Tuple[Event, ...] = ()
+    initial_speed: float = 0.0
+    max_time: float = 900.0
+    steady_acceleration: float = 1e-4
+    steady_pump_acceleration: float = 1e-2
+    min_time: Optional[float] = None
+    stop_on_steady_state: bool = True
+    output_interval: float = 0.01
+    sorted_events: Tuple[Event, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "sorted_events", tuple(sorted(self.events, key=lambda e: e.time)))
+
+    @property
+    def earliest_stop(self) -> float:
+        if self.min_time is not None:
+            return self.min_time
+        return (self.sorted_events[-1].time if self.sorted_events else 0.0) + 1.0
+
+    def inputs_at(self, time: float) -> Tuple[float, float]:
+        """(fuel supply, grade angle) in force at `time`; an event acts from its time on."""
+        fuel, grade = self.fuel_supply, self.grade_angle
+        for event in self.sorted_events:
+            if event.time > time:
+                break
+            if event.fuel_supply is not None:
+                fuel = event.fuel_supply
+            if event.grade_angle is not None:
+                grade = event.grade_angle
+        return fuel, grade
+
+    def is_steady(self, time: float, acceleration: float, pump_acceleration: float) -> bool:
+        return (
+            self.stop_on_steady_state
+            and time >= self.earliest_stop
+            and abs(acceleration) < self.steady_acceleration
+            and abs(pump_acceleration) < self.steady_pump_acceleration
+        )
+
+    def steadiness(self, acceleration: float, pump_acceleration: float) -> float:
+        """Continuous form of the steady test: negative exactly when both rates are below tolerance."""
+        return max(abs(acceleration) / self.steady_acceleration,
+                   abs(pump_acceleration) / self.steady_pump_acceleration) - 1.0
+
+    def segment_times(self) -> Tuple[float, ...]:
+        """Times at which the inputs change, within (0, max_time)."""
+        return tuple(sorted({e.time for e in self.sorted_events if 0.0 < e.time < self.max_time}))
+
+
+def output_times(start: float, end: float, interval: float):
+    """Output grid start + k·interval within [start, end] (time from an integer count)."""
+    count = int(math.floor((end - start) / interval + 1e-9))
+    return [start + k * interval for k in range(count + 1)]
