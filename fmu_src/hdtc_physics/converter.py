@@ -3,7 +3,8 @@
 M_p = λ_p(i) ρ D⁵ n_p² with n_p in rev/s (MODEL.md section 1), M_T = k(i) M_p, i = ω_T/ω_p.
 Outside the fitted range the characteristic is regularised (MODEL.md 2.3):
 
-* i < 0 (turbine backwards, pump forwards): the values at i = 0;
+* i < 0 (turbine backwards, pump forwards): the values at i = 0 (slopes at i = 0 are the
+  forward ones, as a car driving off from stall sees them);
 * i_c < i ≤ 1 with s = (i − i_c)/(1 − i_c):
   λ = λ_c (1 − s²) + λ'_c (1 − i_c) s (1 − s)²  — zero at i = 1 (no torque at zero slip). The
   second term carries the fitted slope λ'_c across i_c so λ is C1 there too; it vanishes for a
@@ -105,7 +106,7 @@ class Converter:
 
     def _lambda_and_slope(self, i: float):
         i_c = self.coupling_start_speed_ratio
-        if i <= 0.0:
+        if i < 0.0:
             return self.characteristic.pump_torque_coefficient.value(0.0), 0.0
         if i <= i_c:
             curve = self.characteristic.pump_torque_coefficient
@@ -120,7 +121,7 @@ class Converter:
 
     def _k_and_slope(self, i: float):
         i_c = self.coupling_start_speed_ratio
-        if i <= 0.0:
+        if i < 0.0:
             return self.characteristic.torque_ratio.value(0.0), 0.0
         if i <= i_c:
             curve = self.characteristic.torque_ratio

@@ -12,6 +12,7 @@ Every problem raises one `DataError` naming the file, the key, the value and wha
 unknown or missing keys, wrong types, non-finite numbers, values out of range, tables whose
 abscissa does not increase. Nothing is clamped or defaulted.
 """
+import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from typing import Optional, Sequence, Tuple, Union
 from .converter import (
     CAPACITY_FACTOR_UNITS,
     ConverterCharacteristic,
+    capacity_factor_from_pump_torque_coefficient,
     pump_torque_coefficient_from_capacity_factor,
 )
 from .curves import Polynomial, Table
@@ -312,3 +314,42 @@ def load_powertrain(path: Union[str, Path]) -> PowertrainData:
     characteristic, conditions = load_converter_characteristic(parameters.converter_file)
     return PowertrainData(path, parameters, load_full_load_curve(parameters.full_load_curve_file),
                           characteristic, conditions)
+
+
+# -- writing J643 test data ----------------------------------------------------------------------
+def format_j643_file(
+    characteristic: ConverterCharacteristic,
+    speed_ratios: Sequence[float],
+    *,
+    unit: str,
+    test_diameter: float,
+    test_fluid_density: float,
+    source: str,
+) -> str:
+    """An ``hdtc-converter`` file in J643 form (speed ratio, torque ratio, K) sampled from a
+    characteristic at `speed_ratios` (which must lie within its data range)."""
+    rows = []
+    for i in speed_ratios:
+        lam = characteristic.pump_torque_coefficient.value(i)
+        k = characteristic.torque_ratio.value(i)
+        capacity_factor = capacity_factor_from_pump_torque_coefficient(lam, unit, test_fluid_density, test_diameter)
+        rows.append(f"  [{i!r}, {k!r}, {capacity_factor!r}],")
+    return "\n".join([
+        "# Converter characteristic as SAE J643-style test data: speed ratio i = n_T/n_P,",
+        "# torque ratio TR = M_T/M_P, capacity factor K = n_P/sqrt(M_P).",
+        "[meta]",
+        'kind = "hdtc-converter"',
+        f"schema_version = {SCHEMA_VERSION}",
+        f"source = {json.dumps(source)}",
+        "",
+        "[converter]",
+        'form = "j643"',
+        f'capacity_factor_unit = "{unit}"',
+        f"test_diameter_m = {test_diameter!r}",
+        f"test_fluid_density_kg_per_m3 = {test_fluid_density!r}",
+        "# [speed ratio, torque ratio, capacity factor]",
+        "points = [",
+        *rows,
+        "]",
+        "",
+    ])
