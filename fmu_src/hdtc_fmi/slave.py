@@ -1,0 +1,209 @@
+"""FMI 2.0 co-simulation glue shared by the Engine and Vehicle FMUs (no physics here).
+
+Call order, as FMI 2.0 defines it: instantiate → set parameters and inputs → setup experiment →
+enter/exit initialization mode → repeatedly (set inputs → do_step → get outputs) → terminate.
+Outputs are computed from the state and the current inputs when first read after a change, so
+an output with direct feedthrough (turbine torque on turbine speed) follows a new input at once.
+
+Errors, with what pythonfmu 0.7.0 makes of them:
+
+* a bad parameter or data file raises in exit_initialization_mode after logging the reason with
+  status Error (variable, value, allowed range); pythonfmu returns fmi2Fatal for any exception;
+* a step that cannot be taken (non-finite or out-of-range input, a communication point that does
+  not continue the last step) is logged and `do_step` returns False: fmi2Discard. The instance
+  stays usable: set valid inputs, or restore a saved state, and step again.
+"""
+import math
+from pathlib import Path
+from typing import Dict, Optional
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from hdtc_physics.data import DataError, load_powertrain
+from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
+
+from .variables import FmuVariable
+
+AUTHOR = "hdtc-fmu"
+DEFAULT_DATA = Path("data") / "powertrain.toml"  # inside the FMU's resources folder
+
+
+class StepRejected(ValueError):
+    """Raised inside a step to end it with fmi2Discard; the message is logged."""
+
+
+class HdtcSlave(Fmi2Slave):
+    """Base of both FMUs: registers `VARIABLES`, holds parameters, inputs and state.
+
+    Subclasses provide `build_model()`, `initial_state()`, `advance(step)`,
+    `compute_outputs()` and `STATE_NAMES` (the attributes that make up their state).
+    """
+
+    VARIABLES: tuple = ()
+    STATE_NAMES: tuple = ()
+    author = AUTHOR
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.resources_folder = Path(self.resources) if self.resources else Path(__file__).parents[1]
+        defaults = self._default_values()
+        self._input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
+        self._parameter_names = tuple(v.name for v in self.VARIABLES if v.causality == "parameter")
+        self._variables = {v.name: v for v in self.VARIABLES}
+        for variable in self.VARIABLES:
+            if variable.causality != "output":
+                setattr(self, variable.name, defaults[variable.name])
+        self.model = None
+        self.time = 0.0
+        self.initialized = False
+        self._outputs: Optional[Dict[str, float]] = None
+        for variable in self.VARIABLES:
+            self.register_variable(self._fmi_variable(variable))
+
+    # -- registration ---------------------------------------------------------------------------
+    def _fmi_variable(self, variable: FmuVariable):
+        kind = Real if variable.type == "Real" else String
+        name = variable.name
+        if variable.causality == "output":
+            return kind(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                        description=variable.description, getter=lambda: self._output_values()[name])
+        causality = Fmi2Causality.parameter if variable.causality == "parameter" else Fmi2Causality.input
+        variability = Fmi2Variability.fixed if variable.causality == "parameter" else (
+            Fmi2Variability.continuous if variable.type == "Real" else Fmi2Variability.discrete)
+        return kind(name, causality=causality, variability=variability, description=variable.description,
+                    getter=lambda: getattr(self, name), setter=lambda value: self._set(name, value))
+
+    def _default_values(self) -> dict:
+        """Start values: the variable table's, else the bundled default data set's."""
+        data_file = self.resources_folder / DEFAULT_DATA
+        parameters = load_powertrain(data_file).parameters
+        values = {}
+        for variable in self.VARIABLES:
+            if variable.start is not None:
+                values[variable.name] = variable.start
+            elif variable.name in PARAMETERS_BY_NAME:
+                value = getattr(parameters, variable.name)
+                if PARAMETERS_BY_NAME[variable.name].unit == "path":
+                    value = str(Path(value).relative_to(self.resources_folder))
+                values[variable.name] = value
+        return values
+
+    def _set(self, name: str, value):
+        setattr(self, name, value)
+        self._outputs = None
+        if name in self._parameter_names:
+            if self.initialized:
+                self.log(f"{name}: a fixed parameter cannot change after initialization", Fmi2Status.error)
+                raise ParameterError(f"{name} is fixed after initialization")
+            self.model = None
+
+    # -- FMI life cycle -------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        self._ensure_ready()
+        self.initialized = True
+
+    def _ensure_ready(self):
+        """Build the model from the parameters if needed; before the first step, (re)compute the
+        initial state from the current inputs (a stall start depends on fuel and turbine speed)."""
+        try:
+            if self.model is None:
+                values = {name: self._checked_parameter(name) for name in self._parameter_names}
+                self.model = self.build_model(values)
+            if not self.initialized:
+                for name in self._input_names:
+                    self.check_input(name, getattr(self, name))
+                for name, value in zip(self.STATE_NAMES, self.initial_state()):
+                    setattr(self, name, value)
+        except (ParameterError, DataError, ValueError, StepRejected) as error:
+            self.model = None
+            self.log(f"{self.instance_name}: {error}", Fmi2Status.error)
+            raise
+
+    def _checked_parameter(self, name: str):
+        value = getattr(self, name)
+        spec = PARAMETERS_BY_NAME.get(name)
+        if spec is None:  # an FMU-only parameter: the variable table bounds it
+            variable = self._variables[name]
+            if not (isinstance(value, (int, float)) and math.isfinite(value)) or (
+                variable.min is not None and value < variable.min
+            ):
+                raise ParameterError(f"{name} = {value!r}: must be a finite number >= {variable.min:g} {variable.unit}")
+            return float(value)
+        value = spec.check(value, name)
+        if spec.unit == "path":
+            value = self.resolve_path(value)
+        return value
+
+    def resolve_path(self, value: str) -> str:
+        """A data file path: absolute, file:// URI, or relative to the FMU's resources folder."""
+        if value.startswith("file://"):
+            value = value[len("file://"):]
+        path = Path(value)
+        return str(path if path.is_absolute() else self.resources_folder / path)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if not self.initialized:
+                raise StepRejected("do_step before initialization")
+            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+                raise StepRejected(
+                    f"communication point {current_time:.16g} s does not continue the last step, "
+                    f"which ended at {self.time:.16g} s (restore a saved state to go back)"
+                )
+            if not (step_size > 0.0 and math.isfinite(step_size)):
+                raise StepRejected(f"communication step {step_size!r} s: must be > 0")
+            for name in self._input_names:
+                self.check_input(name, getattr(self, name))
+            self.advance(step_size)
+        except StepRejected as reason:
+            self.log(f"{self.instance_name} at t = {current_time:.16g} s: {reason}", Fmi2Status.error)
+            return False
+        self.time = current_time + step_size
+        self._outputs = None
+        return True
+
+    def check_input(self, name: str, value: float):
+        variable = self._variables[name]
+        bounds = ""
+        if variable.min is not None:
+            bounds = f", in [{variable.min:g}, {variable.max:g}] {variable.unit}"
+        if not math.isfinite(value) or (variable.min is not None and not variable.min <= value <= variable.max):
+            raise StepRejected(f"input {name} = {value!r}: must be finite{bounds}")
+
+    def _output_values(self) -> Dict[str, float]:
+        if self._outputs is None:
+            self._ensure_ready()
+            self._outputs = self.compute_outputs()
+        return self._outputs
+
+    # -- FMU state ------------------------------------------------------------------------------
+    def _get_fmu_state(self) -> dict:
+        names = self._parameter_names + self._input_names + self.STATE_NAMES
+        return {"values": {name: getattr(self, name) for name in names},
+                "time": self.time, "initialized": self.initialized}
+
+    def _set_fmu_state(self, state: dict):
+        values = state["values"]
+        if any(values[name] != getattr(self, name) for name in self._parameter_names):
+            self.model = None
+        for name, value in values.items():
+            setattr(self, name, value)
+        self.time = state["time"]
+        self.initialized = state["initialized"]
+        self._outputs = None
+        if self.initialized:
+            self._ensure_ready()  # rebuilds the model if the parameters differed; keeps the state
+
+    # -- to be provided by the FMUs -------------------------------------------------------------
+    def build_model(self, parameters: dict):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def initial_state(self) -> tuple:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def advance(self, step: float) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def compute_outputs(self) -> Dict[str, float]:  # pragma: no cover - abstract
+        raise NotImplementedError

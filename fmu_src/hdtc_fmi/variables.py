@@ -1,0 +1,149 @@
+"""The variable table of each FMU: one definition for registration, XML, docs and harness checks.
+
+Pure data (no pythonfmu import), so the harness and the doc generator can read it too.
+Parameters come from the physics parameter table (`hdtc_physics.parameters.PARAMETERS`); their
+start values are the bundled default data set's, read when an FMU is built or instantiated.
+"""
+import math
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+from hdtc_physics.parameters import PARAMETERS
+
+
+@dataclass(frozen=True)
+class FmuVariable:
+    """One FMI scalar variable.
+
+    `depends_on` lists, for an output, the inputs it depends on directly (feedthrough); an output
+    with none depends on the FMU's state and parameters only. `start` of a parameter is None when
+    it comes from the default data set.
+    """
+
+    name: str
+    causality: str  # "parameter", "input" or "output"
+    unit: str  # FMI unit name, "1" dimensionless; "" for strings
+    description: str
+    type: str = "Real"
+    start: object = None
+    depends_on: Tuple[str, ...] = ()
+    min: Optional[float] = None
+    max: Optional[float] = None
+    display_unit: Optional[str] = None
+
+
+def _parameters(side: str, starts: dict = None) -> Tuple[FmuVariable, ...]:
+    """The physics parameters of one side; `starts` overrides the data set's start values."""
+    starts = starts or {}
+    variables = []
+    for spec in PARAMETERS:
+        if spec.side != side:
+            continue
+        text = spec.is_text
+        description = spec.description
+        if spec.choices:
+            description += f" (one of: {', '.join(spec.choices)})"
+        variables.append(FmuVariable(
+            name=spec.name, causality="parameter", unit="" if text else spec.unit,
+            description=description, type="String" if text else "Real", start=starts.get(spec.name),
+            min=None if text else spec.lower, max=None if text else spec.upper,
+            display_unit=spec.display_unit,
+        ))
+    return tuple(variables)
+
+
+def _max_substep(start: float) -> FmuVariable:
+    return FmuVariable("max_substep", "parameter", "s",
+                       "Longest internal RK4 sub-step; each communication step is split into equal sub-steps",
+                       start=start, min=1e-6)
+
+
+RPM = "rpm"
+KMH = "km/h"
+
+# Alone, the Engine FMU starts at idle so that its default run is a stall test (the harness
+# sets the scenario's initial mode, "stall" in the paper data set).
+ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine", starts={"initial_mode": "idle"}) + (
+    _max_substep(0.005),
+    FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
+    FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
+                start=0.0, display_unit=RPM),
+    FmuVariable("turbine_acceleration", "input", "rad/s2",
+                "Rate of change of turbine speed over the step (0: turbine speed held constant)", start=0.0),
+    FmuVariable("turbine_torque", "output", "N.m", "Turbine torque M_T = k M_p (eq. 12)",
+                depends_on=("turbine_speed",)),
+    FmuVariable("turbine_torque_speed_derivative", "output", "N.m.s/rad",
+                "Interface Jacobian dM_T/d(omega_T) at constant pump speed", depends_on=("turbine_speed",)),
+    FmuVariable("turbine_torque_rate", "output", "N.m/s",
+                "Rate of change of M_T from the pump's own acceleration, dM_T/d(omega_p) * d(omega_p)/dt",
+                depends_on=("fuel_supply", "turbine_speed")),
+    FmuVariable("pump_speed", "output", "rad/s", "Pump speed omega_p (state)", display_unit=RPM),
+    FmuVariable("engine_speed", "output", "rad/s", "Engine speed omega_e = i_r omega_p", display_unit=RPM),
+    FmuVariable("engine_torque", "output", "N.m", "Engine torque M_e at the current fuel supply",
+                depends_on=("fuel_supply",)),
+    FmuVariable("reducer_torque", "output", "N.m", "Engine torque delivered to the pump shaft, M_r (eq. 15)",
+                depends_on=("fuel_supply",)),
+    FmuVariable("pump_torque", "output", "N.m", "Pump load torque M_p (eq. 4)", depends_on=("turbine_speed",)),
+    FmuVariable("speed_ratio", "output", "1", "Converter speed ratio i = omega_T/omega_p (0 with the pump at rest)",
+                depends_on=("turbine_speed",)),
+    FmuVariable("torque_ratio", "output", "1", "Converter torque ratio k (1 in overrun)",
+                depends_on=("turbine_speed",)),
+    FmuVariable("converter_efficiency", "output", "1",
+                "Converter efficiency: k*i, or 1/i in overrun (power from turbine to pump)",
+                depends_on=("turbine_speed",)),
+    FmuVariable("pump_acceleration", "output", "rad/s2", "d(omega_p)/dt = (M_r - M_p)/J1 (eq. 16)",
+                depends_on=("fuel_supply", "turbine_speed")),
+)
+
+VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
+    FmuVariable("initial_speed", "parameter", "m/s", "Vehicle speed at t = 0", start=0.0, display_unit=KMH),
+    _max_substep(0.01),
+    FmuVariable("turbine_torque", "input", "N.m", "Turbine torque M_T at the start of the step", start=70.0),
+    FmuVariable("road_grade", "input", "rad", "Road grade angle u (uphill positive; 100 tan u in %)",
+                start=0.0, min=-math.pi / 2, max=math.pi / 2, display_unit="deg"),
+    FmuVariable("turbine_torque_speed_derivative", "input", "N.m.s/rad",
+                "Interface Jacobian dM_T/d(omega_T) from the engine (0: torque held)", start=0.0),
+    FmuVariable("turbine_torque_rate", "input", "N.m/s",
+                "Rate of change of M_T over the step from the engine side (0: torque held)", start=0.0),
+    FmuVariable("turbine_speed", "output", "rad/s", "Turbine speed omega_T = v i_o i_m / r_d (eq. 39)",
+                display_unit=RPM),
+    FmuVariable("vehicle_speed", "output", "m/s", "Vehicle speed v (state)", display_unit=KMH),
+    FmuVariable("acceleration", "output", "m/s2", "Vehicle acceleration dv/dt",
+                depends_on=("turbine_torque", "road_grade")),
+    FmuVariable("tractive_force", "output", "N", "Tractive force at the wheels F_o (eq. 13)",
+                depends_on=("turbine_torque",)),
+    FmuVariable("aero_drag", "output", "N", "Aerodynamic drag R_v = K*A v|v|"),
+    FmuVariable("rolling_resistance", "output", "N", "Rolling resistance acting (a reaction at standstill)",
+                depends_on=("turbine_torque", "road_grade")),
+    FmuVariable("grade_resistance", "output", "N", "Grade resistance R_u = m g sin u", depends_on=("road_grade",)),
+    FmuVariable("dynamic_factor", "output", "1", "Dynamic factor D = (F_o - R_v)/(m g) (eq. 57)",
+                depends_on=("turbine_torque",)),
+    FmuVariable("distance", "output", "m", "Distance travelled (state)"),
+)
+
+FMU_VARIABLES = {"Engine": ENGINE_VARIABLES, "Vehicle": VEHICLE_VARIABLES}
+
+# Dimensions of the units used above: exponents of kg, m, s, rad; and display units (factor).
+UNITS = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "kg": {"kg": 1},
+    "rad": {"rad": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m/s": {"kg": 1, "m": 2, "s": -3},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.s2/m2": {"kg": 1, "m": -1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "kg/m3": {"kg": 1, "m": -3},
+}
+DISPLAY_UNITS = {
+    "rad/s": {RPM: 30.0 / math.pi},
+    "m/s": {KMH: 3.6},
+    "rad": {"deg": 180.0 / math.pi},
+}

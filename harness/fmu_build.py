@@ -1,0 +1,247 @@
+"""Build the Engine and Vehicle FMUs with pythonfmu, complete their modelDescription, validate.
+
+Steps for each FMU:
+
+1. stage the sources: the physics package and the FMI glue are copied under names that carry a
+   digest of their content (``_hdtc_physics_<digest>``), and their imports rewritten, so a host
+   process that imported its own ``hdtc_physics`` can never replace the bundled code; both FMUs
+   built from the same sources share the same names (identical code); the default data files go
+   to ``resources/data``;
+2. build with pythonfmu (state get/set and serialisation enabled);
+3. rewrite ``modelDescription.xml`` from the variable table: units and display units, min/max,
+   descriptions, ``ModelStructure`` (outputs with their direct dependencies, initial unknowns), a
+   GUID derived from the bundled content, no build date;
+4. rewrite the archive with sorted entries and fixed timestamps: the same sources give the same
+   bytes;
+5. validate with ``fmpy validate`` and ``fmutool -check``: every problem is listed and the build
+   fails if there is any.
+"""
+import argparse
+import hashlib
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Dict, Iterable, List
+from xml.dom import minidom
+from xml.etree import ElementTree
+
+from hdtc_fmi.variables import DISPLAY_UNITS, FMU_VARIABLES, UNITS
+
+ROOT = Path(__file__).resolve().parents[1]
+FMU_SOURCES = ROOT / "fmu_src"
+DEFAULT_DATA = ROOT / "data" / "paper"
+BUILD_DIR = ROOT / "build" / "fmus"
+PACKAGES = ("hdtc_physics", "hdtc_fmi")
+DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_table.toml",
+              "converter_lambda.toml", "converter_j643.toml")
+FIXED_TIMESTAMP = (1980, 1, 1, 0, 0, 0)
+GUID_NAMESPACE = uuid.UUID("6f1c2a52-3b55-4f0e-9a4c-8d3e2b7a91c0")
+PROJECT_VERSION = "0.1.0"
+
+
+class BuildError(RuntimeError):
+    """The build or the validation of an FMU failed; the message lists every problem."""
+
+
+def _source_files(folder: Path) -> List[Path]:
+    return sorted(p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                  and p.suffix in (".py", ".toml"))
+
+
+def source_digest() -> str:
+    """Digest of everything bundled besides the FMU script: both packages and the data files."""
+    digest = hashlib.sha256()
+    for package in PACKAGES:
+        for path in _source_files(FMU_SOURCES / package):
+            digest.update(str(path.relative_to(FMU_SOURCES)).encode() + b"\0" + path.read_bytes() + b"\0")
+    for name in DATA_FILES:
+        digest.update(name.encode() + b"\0" + (DEFAULT_DATA / name).read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def bundled_name(package: str, digest: str) -> str:
+    return f"_{package}_{digest[:12]}"
+
+
+def _rewrite_imports(text: str, digest: str) -> str:
+    for package in PACKAGES:
+        text = re.sub(rf"^(\s*)(from|import)\s+{package}\b", rf"\1\2 {bundled_name(package, digest)}",
+                      text, flags=re.MULTILINE)
+    return text
+
+
+def stage(model: str, digest: str, folder: Path) -> List[Path]:
+    """Copy the FMU script, the renamed packages and the data into `folder`; returns project files."""
+    script = folder / f"{model}.py"
+    script.write_text(_rewrite_imports((FMU_SOURCES / f"{model}.py").read_text(), digest))
+    project_files = []
+    for package in PACKAGES:
+        target = folder / bundled_name(package, digest)
+        for path in _source_files(FMU_SOURCES / package):
+            destination = target / path.relative_to(FMU_SOURCES / package)
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            destination.write_text(_rewrite_imports(path.read_text(), digest))
+        project_files.append(target)
+    data = folder / "data"
+    data.mkdir()
+    for name in DATA_FILES:
+        shutil.copy2(DEFAULT_DATA / name, data / name)
+    project_files.append(data)
+    return project_files
+
+
+# -- modelDescription.xml -------------------------------------------------------------------------
+def _format_number(value: float) -> str:
+    return repr(float(value))
+
+
+def complete_model_description(xml_bytes: bytes, model: str, guid: str) -> bytes:
+    """Units, bounds, descriptions and model structure from the variable table; fixed GUID."""
+    root = ElementTree.fromstring(xml_bytes)
+    variables = {v.name: v for v in FMU_VARIABLES[model]}
+    root.set("guid", "{" + guid + "}")
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("generationTool", f"PythonFMU 0.7.0, completed by hdtc-fmu {PROJECT_VERSION} build_fmu.py")
+    root.set("version", PROJECT_VERSION)
+
+    used_units = sorted({v.unit for v in variables.values() if v.type == "Real"})
+    unit_definitions = ElementTree.Element("UnitDefinitions")
+    for name in used_units:
+        unit = ElementTree.SubElement(unit_definitions, "Unit", name=name)
+        ElementTree.SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+        for display, factor in DISPLAY_UNITS.get(name, {}).items():
+            ElementTree.SubElement(unit, "DisplayUnit", name=display, factor=_format_number(factor))
+    children = list(root)
+    position = next(k for k, child in enumerate(children) if child.tag == "CoSimulation") + 1
+    root.insert(position, unit_definitions)
+
+    index_of: Dict[str, int] = {}
+    for index, element in enumerate(root.find("ModelVariables"), start=1):
+        name = element.get("name")
+        spec = variables[name]
+        index_of[name] = index
+        element.set("description", spec.description)
+        typed = element.find(spec.type)
+        if spec.type == "Real":
+            typed.set("unit", spec.unit)
+            if spec.display_unit:
+                typed.set("displayUnit", spec.display_unit)
+            if spec.min is not None:
+                typed.set("min", _format_number(spec.min))
+            if spec.max is not None:
+                typed.set("max", _format_number(spec.max))
+    missing = set(variables) - set(index_of)
+    if missing:
+        raise BuildError(f"{model}: variables not registered by the FMU: {sorted(missing)}")
+
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = ElementTree.SubElement(structure, "Outputs")
+    initial = ElementTree.SubElement(structure, "InitialUnknowns")
+    for spec in FMU_VARIABLES[model]:
+        if spec.causality != "output":
+            continue
+        dependencies = " ".join(str(index_of[name]) for name in spec.depends_on)
+        ElementTree.SubElement(outputs, "Unknown", index=str(index_of[spec.name]), dependencies=dependencies)
+        # at initialization outputs depend on inputs and parameters alike: no dependencies listed
+        ElementTree.SubElement(initial, "Unknown", index=str(index_of[spec.name]))
+    for element in root.iter():  # drop pythonfmu's indentation before pretty-printing again
+        if element.text is not None and not element.text.strip():
+            element.text = None
+        element.tail = None
+    return minidom.parseString(ElementTree.tostring(root, encoding="utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def _normalised_archive(source: Path, destination: Path, model: str, guid: str) -> None:
+    with zipfile.ZipFile(source) as archive:
+        entries = {info.filename: archive.read(info) for info in archive.infolist() if not info.is_dir()}
+    entries["modelDescription.xml"] = complete_model_description(entries["modelDescription.xml"], model, guid)
+    temporary = destination.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=FIXED_TIMESTAMP)
+            info.external_attr = (0o755 if name.endswith((".so", ".dll")) else 0o644) << 16
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, entries[name])
+    temporary.replace(destination)
+
+
+# -- validation -------------------------------------------------------------------------------------
+def validation_problems(fmu: Path) -> List[str]:
+    """Problems reported by fmpy's validator and by fmutool -check (FMI XSD and semantic rules)."""
+    from fmpy.validation import validate_fmu
+
+    problems = [f"fmpy validate: {p}" for p in validate_fmu(str(fmu))]
+    fmutool = Path(sys.executable).with_name("fmutool")
+    completed = subprocess.run([str(fmutool), "-input", str(fmu), "-check"], capture_output=True, text=True)
+    for line in (completed.stdout + completed.stderr).splitlines():
+        if line.startswith(("ERROR", "CRITICAL", "WARNING")):
+            problems.append(f"fmutool -check: {line.split('|', 1)[-1].strip()}")
+    if completed.returncode != 0:
+        problems.append(f"fmutool -check exited with status {completed.returncode}")
+    return problems
+
+
+# -- the build --------------------------------------------------------------------------------------
+def build_fmu(model: str, destination: Path, digest: str) -> Path:
+    from pythonfmu import FmuBuilder
+
+    destination.mkdir(parents=True, exist_ok=True)
+    guid = str(uuid.uuid5(GUID_NAMESPACE, f"{model}:{digest}"))
+    with tempfile.TemporaryDirectory(prefix=f"hdtc_{model}_") as folder:
+        folder = Path(folder)
+        staging = folder / "staging"
+        staging.mkdir()
+        project_files = stage(model, digest, staging)
+        sys.dont_write_bytecode, previous = True, sys.dont_write_bytecode
+        try:
+            built = FmuBuilder.build_FMU(staging / f"{model}.py", dest=folder / "out",
+                                         project_files=project_files,
+                                         canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        finally:
+            sys.dont_write_bytecode = previous
+            for name in [m for m in sys.modules if m == model or m.startswith(tuple(
+                    bundled_name(p, digest) for p in PACKAGES))]:
+                del sys.modules[name]  # the staged copies are deleted with the temporary folder
+            if str(staging) in sys.path:
+                sys.path.remove(str(staging))
+        target = destination / f"{model}.fmu"
+        _normalised_archive(Path(built), target, model, guid)
+    return target
+
+
+def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = ("Engine", "Vehicle"),
+              validate: bool = True, out=print) -> List[Path]:
+    digest = source_digest()
+    built = []
+    problems = []
+    for model in models:
+        path = build_fmu(model, destination, digest)
+        out(f"built {path} ({path.stat().st_size / 1024:.0f} KiB, sources {digest[:12]})")
+        if validate:
+            found = validation_problems(path)
+            problems += [f"{path.name}: {p}" for p in found]
+            out(f"validated {path.name}: fmpy validate and fmutool -check, {len(found)} problem(s)")
+        built.append(path)
+    if problems:
+        raise BuildError("\n".join(problems))
+    return built
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="build_fmu.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder (default: build/fmus)")
+    parser.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
+    arguments = parser.parse_args(argv)
+    try:
+        build_all(arguments.out, validate=not arguments.no_validate)
+    except BuildError as error:
+        print(f"build_fmu: FMU validation failed:\n{error}", file=sys.stderr)
+        return 1
+    return 0
