@@ -13,7 +13,9 @@ Errors, with what pythonfmu 0.7.0 makes of them:
   not continue the last step) is logged and `do_step` returns False: fmi2Discard. The instance
   stays usable: set valid inputs, or restore a saved state, and step again.
 """
+import ctypes
 import math
+import sys
 from pathlib import Path
 from typing import Dict, Optional
 
@@ -33,6 +35,19 @@ class StepRejected(ValueError):
     """Raised inside a step to end it with fmi2Discard; the message is logged."""
 
 
+def _hold_module_namespace(module_name: str) -> None:
+    """Add one reference to a module's namespace dict.
+
+    pythonfmu 0.7.0's binary releases the FMU script module's namespace (a borrowed reference
+    from PyModule_GetDict) once each time it instantiates the FMU; without a compensating
+    reference the second instance in a process finds the module emptied and fails or crashes
+    (PythonFMU issue #228). One reference at import and one per instance keep the balance.
+    """
+    module = sys.modules.get(module_name)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
+
+
 class HdtcSlave(Fmi2Slave):
     """Base of both FMUs: registers `VARIABLES`, holds parameters, inputs and state.
 
@@ -44,7 +59,12 @@ class HdtcSlave(Fmi2Slave):
     STATE_NAMES: tuple = ()
     author = AUTHOR
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        _hold_module_namespace(cls.__module__)
+
     def __init__(self, **kwargs):
+        _hold_module_namespace(type(self).__module__)
         super().__init__(**kwargs)
         self.resources_folder = Path(self.resources) if self.resources else Path(__file__).parents[1]
         defaults = self._default_values()
@@ -165,11 +185,10 @@ class HdtcSlave(Fmi2Slave):
 
     def check_input(self, name: str, value: float):
         variable = self._variables[name]
-        bounds = ""
-        if variable.min is not None:
-            bounds = f", in [{variable.min:g}, {variable.max:g}] {variable.unit}"
-        if not math.isfinite(value) or (variable.min is not None and not variable.min <= value <= variable.max):
-            raise StepRejected(f"input {name} = {value!r}: must be finite{bounds}")
+        low, high = variable.min, variable.max
+        if not math.isfinite(value) or (low is not None and value < low) or (high is not None and value > high):
+            bounds = "".join([f", >= {low:g}" if low is not None else "", f", <= {high:g}" if high is not None else ""])
+            raise StepRejected(f"input {name} = {value!r}: must be finite{bounds} {variable.unit}")
 
     def _output_values(self) -> Dict[str, float]:
         if self._outputs is None:

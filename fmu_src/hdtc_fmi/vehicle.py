@@ -28,18 +28,18 @@ class VehicleSlave(HdtcSlave):
         self.state_speed, self.state_distance = advance_vehicle(
             self.model, self.state_speed, self.state_distance, self.turbine_torque,
             self.turbine_torque_speed_derivative, self.turbine_torque_rate, self.road_grade,
-            step, self.max_substep,
+            self.brake_force, step, self.max_substep,
         )
 
     def compute_outputs(self) -> dict:
-        out = self.model.outputs(self.state_speed, self.turbine_torque, self.road_grade)
+        out = self.model.outputs(self.state_speed, self.turbine_torque, self.road_grade, self.brake_force)
         return {
             "turbine_speed": out.turbine_speed,
             "vehicle_speed": out.speed,
             "acceleration": out.acceleration,
             "tractive_force": out.tractive_force,
             "aero_drag": out.aero_drag,
-            "rolling_resistance": out.rolling_resistance,
+            "resistance_force": out.resistance_force,
             "grade_resistance": out.grade_resistance,
             "dynamic_factor": out.dynamic_factor,
             "distance": self.state_distance,

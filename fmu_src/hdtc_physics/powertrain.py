@@ -88,7 +88,7 @@ class VehicleOutputs(NamedTuple):
     turbine_speed: float
     tractive_force: float
     aero_drag: float
-    rolling_resistance: float
+    resistance_force: float  # rolling resistance + brake force acting (a reaction at standstill)
     grade_resistance: float
     acceleration: float
     dynamic_factor: float
@@ -105,12 +105,20 @@ class VehicleSide:
     driveline: Driveline
     rotating_mass_coefficient: float
 
-    def acceleration(self, speed: float, turbine_torque: float, grade_angle: float) -> float:
-        """dv/dt [m/s²]; at v = 0 the rolling resistance holds the car up to f m g cos u."""
+    def _resistance_limit(self, grade_angle: float, brake_force: float) -> float:
+        return brake_force + rolling_resistance_limit(
+            self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle)
+
+    def acceleration(self, speed: float, turbine_torque: float, grade_angle: float,
+                     brake_force: float = 0.0) -> float:
+        """dv/dt [m/s²].
+
+        Rolling resistance f m g cos u and the brake force [N] oppose motion; at v = 0 they are
+        a reaction that holds the car up to their sum (MODEL.md 2.4; a brake is friction too)."""
         driveline = self.driveline
         force = driveline.tractive_force(turbine_torque, driveline.turbine_speed(speed))
         force -= aero_drag(self.aero_drag_factor, speed) + grade_resistance(self.mass, self.gravity, grade_angle)
-        limit = rolling_resistance_limit(self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle)
+        limit = self._resistance_limit(grade_angle, brake_force)
         if speed > 0.0 or (speed == 0.0 and force > limit):
             force -= limit
         elif speed < 0.0 or force < -limit:
@@ -119,17 +127,16 @@ class VehicleSide:
             return 0.0
         return force / (self.mass * self.rotating_mass_coefficient)
 
-    def breakaway_margin(self, turbine_torque: float, grade_angle: float) -> float:
-        """|F_o − R_u| − f m g cos u [N] at v = 0: positive when the car cannot stay at rest."""
+    def breakaway_margin(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0) -> float:
+        """|F_o − R_u| − (f m g cos u + F_brake) [N] at v = 0: positive when the car cannot stay at rest."""
         force = self.driveline.tractive_force(turbine_torque, 0.0) - grade_resistance(
             self.mass, self.gravity, grade_angle
         )
-        limit = rolling_resistance_limit(self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle)
-        return abs(force) - limit
+        return abs(force) - self._resistance_limit(grade_angle, brake_force)
 
-    def holds_at_rest(self, turbine_torque: float, grade_angle: float) -> bool:
-        """True if, at v = 0, rolling resistance can balance the drive and grade forces."""
-        return self.breakaway_margin(turbine_torque, grade_angle) <= 0.0
+    def holds_at_rest(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0) -> bool:
+        """True if, at v = 0, rolling resistance and brake can balance the drive and grade forces."""
+        return self.breakaway_margin(turbine_torque, grade_angle, brake_force) <= 0.0
 
     def dynamic_factor(self, speed: float, turbine_torque: float) -> float:
         """D = (F_o − R_v)/(m g) [1] (eq. 57)."""
@@ -137,21 +144,22 @@ class VehicleSide:
         force = driveline.tractive_force(turbine_torque, driveline.turbine_speed(speed))
         return (force - aero_drag(self.aero_drag_factor, speed)) / (self.mass * self.gravity)
 
-    def outputs(self, speed: float, turbine_torque: float, grade_angle: float) -> VehicleOutputs:
+    def outputs(self, speed: float, turbine_torque: float, grade_angle: float,
+                brake_force: float = 0.0) -> VehicleOutputs:
         driveline = self.driveline
         turbine_speed = driveline.turbine_speed(speed)
         force = driveline.tractive_force(turbine_torque, turbine_speed)
         drag = aero_drag(self.aero_drag_factor, speed)
-        acceleration = self.acceleration(speed, turbine_torque, grade_angle)
+        acceleration = self.acceleration(speed, turbine_torque, grade_angle, brake_force)
         grade = grade_resistance(self.mass, self.gravity, grade_angle)
-        # the rolling resistance actually acting, from the balance (a reaction at standstill)
-        rolling = force - drag - grade - self.mass * self.rotating_mass_coefficient * acceleration
+        # the resistance actually acting, from the balance (a reaction at standstill)
+        resistance = force - drag - grade - self.mass * self.rotating_mass_coefficient * acceleration
         return VehicleOutputs(
             speed=speed,
             turbine_speed=turbine_speed,
             tractive_force=force,
             aero_drag=drag,
-            rolling_resistance=rolling,
+            resistance_force=resistance,
             grade_resistance=grade,
             acceleration=acceleration,
             dynamic_factor=(force - drag) / (self.mass * self.gravity),
@@ -176,18 +184,21 @@ class Powertrain:
     vehicle_side: VehicleSide
 
     def derivatives(
-        self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float
+        self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float,
+        brake_force: float = 0.0,
     ) -> Tuple[float, float]:
         """(dω_p/dt [rad/s²], dv/dt [m/s²])."""
         turbine_speed = self.vehicle_side.driveline.turbine_speed(vehicle_speed)
         pump_acceleration, turbine_torque = self.engine_side.pump_acceleration_and_turbine_torque(
             pump_speed, turbine_speed, fuel_supply
         )
-        return pump_acceleration, self.vehicle_side.acceleration(vehicle_speed, turbine_torque, grade_angle)
+        return pump_acceleration, self.vehicle_side.acceleration(
+            vehicle_speed, turbine_torque, grade_angle, brake_force)
 
-    def outputs(self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float):
+    def outputs(self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float,
+                brake_force: float = 0.0):
         """(EngineOutputs, VehicleOutputs) at one state."""
         turbine_speed = self.vehicle_side.driveline.turbine_speed(vehicle_speed)
         engine = self.engine_side.outputs(pump_speed, turbine_speed, fuel_supply)
-        vehicle = self.vehicle_side.outputs(vehicle_speed, engine.turbine_torque, grade_angle)
+        vehicle = self.vehicle_side.outputs(vehicle_speed, engine.turbine_torque, grade_angle, brake_force)
         return engine, vehicle

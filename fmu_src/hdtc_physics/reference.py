@@ -19,7 +19,7 @@ from .powertrain import Powertrain
 from .run import RunSettings
 
 SERIES_COLUMNS = (
-    ("time", "s"), ("fuel_supply", "1"), ("road_grade", "rad"),
+    ("time", "s"), ("fuel_supply", "1"), ("road_grade", "rad"), ("brake_force", "N"),
     ("vehicle_speed", "m/s"), ("acceleration", "m/s2"), ("dynamic_factor", "1"),
     ("tractive_force", "N"), ("aero_drag", "N"), ("distance", "m"),
     ("turbine_speed", "rad/s"), ("turbine_torque", "N.m"), ("pump_speed", "rad/s"),
@@ -41,10 +41,10 @@ class ReferenceResult:
     function_evaluations: int
 
 
-def _sample_row(model: Powertrain, t: float, state, fuel: float, grade: float) -> tuple:
-    engine, vehicle = model.outputs(float(state[0]), float(state[1]), fuel, grade)
+def _sample_row(model: Powertrain, t: float, state, inputs: tuple) -> tuple:
+    engine, vehicle = model.outputs(float(state[0]), float(state[1]), *inputs)
     return (
-        t, fuel, grade, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
+        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
         vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
         engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
         engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
@@ -65,9 +65,9 @@ def solve_reference(
     """Integrate one run; returns its series (columns of `SERIES_COLUMNS`) and metrics."""
     started = wallclock.perf_counter()
     vehicle = model.vehicle_side
-    fuel, grade = settings.inputs_at(0.0)
+    inputs = settings.inputs_at(0.0)
     turbine_speed0 = vehicle.driveline.turbine_speed(settings.initial_speed)
-    pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, fuel, turbine_speed0)
+    pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, inputs[0], turbine_speed0)
     state = np.array([pump_speed0, settings.initial_speed, 0.0])
     boundaries = [0.0, *settings.segment_times(), settings.max_time]
     interval = settings.output_interval
@@ -83,7 +83,7 @@ def solve_reference(
             t_out = next_output * interval
             if t_out > end + 1e-12 or (not inclusive and t_out >= end - 1e-12):
                 return
-            rows.append(_sample_row(model, t_out, solution(t_out), fuel, grade))
+            rows.append(_sample_row(model, t_out, solution(t_out), inputs))
             next_output += 1
 
     segment = 0
@@ -92,20 +92,20 @@ def solve_reference(
         while boundaries[segment + 1] <= t:
             segment += 1
         end = boundaries[segment + 1]
-        fuel, grade = settings.inputs_at(t)
-        motion = _drive_direction(model, state, grade) if broke_away else _motion(model, state, fuel, grade)
+        inputs = settings.inputs_at(t)
+        motion = _drive_direction(model, state, inputs) if broke_away else _motion(model, state, inputs)
         broke_away = False
 
-        def rhs(_t, y, fuel=fuel, grade=grade, motion=motion):
+        def rhs(_t, y, inputs=inputs, motion=motion):
             if motion == 0:
-                return [model.engine_side.pump_acceleration(y[0], 0.0, fuel), 0.0, 0.0]
-            pump_acceleration, acceleration = model.derivatives(y[0], y[1], fuel, grade)
+                return [model.engine_side.pump_acceleration(y[0], 0.0, inputs[0]), 0.0, 0.0]
+            pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
             return [pump_acceleration, acceleration, y[1]]
 
-        events = [_motion_event(model, fuel, grade, motion)]
+        events = [_motion_event(model, inputs, motion)]
         steady_event = None
         if settings.stop_on_steady_state and end > settings.earliest_stop:
-            steady_event = _steady_event(model, settings, fuel, grade)
+            steady_event = _steady_event(model, settings, inputs)
             events.append(steady_event)
         # the steady test only counts from the earliest stop time on: integrate up to it first
         stop_from = max(t, settings.earliest_stop) if steady_event else end
@@ -127,10 +127,10 @@ def solve_reference(
             else:
                 steady = True
         elif steady_event and end_first < end:
-            pump_acceleration, acceleration = model.derivatives(state[0], state[1], fuel, grade)
+            pump_acceleration, acceleration = model.derivatives(state[0], state[1], *inputs)
             steady = settings.is_steady(t_end, acceleration, pump_acceleration)
         t = t_end
-    rows.append(_sample_row(model, t, state, fuel, grade))
+    rows.append(_sample_row(model, t, state, inputs))
     series = {name: np.array([row[k] for row in rows]) for k, (name, _) in enumerate(SERIES_COLUMNS)}
     metrics = compute_metrics(
         series,
@@ -141,30 +141,30 @@ def solve_reference(
     return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations)
 
 
-def _motion(model: Powertrain, state, fuel: float, grade: float) -> int:
+def _motion(model: Powertrain, state, inputs: tuple) -> int:
     """+1/−1 moving forward/backward, 0 held at rest by rolling resistance."""
     if state[1] > 0.0:
         return 1
     if state[1] < 0.0:
         return -1
-    acceleration = model.derivatives(state[0], 0.0, fuel, grade)[1]
+    acceleration = model.derivatives(state[0], 0.0, *inputs)[1]
     return 0 if acceleration == 0.0 else (1 if acceleration > 0.0 else -1)
 
 
-def _drive_direction(model: Powertrain, state, grade: float) -> int:
+def _drive_direction(model: Powertrain, state, inputs: tuple) -> int:
     """Sign of the net drive F_o − R_u at rest: the way a car that breaks away starts to move."""
     turbine_torque = model.engine_side.converter.torques(state[0], 0.0)[1]
     vehicle = model.vehicle_side
-    drive = vehicle.driveline.tractive_force(turbine_torque, 0.0) - vehicle.mass * vehicle.gravity * np.sin(grade)
+    drive = vehicle.driveline.tractive_force(turbine_torque, 0.0) - vehicle.mass * vehicle.gravity * np.sin(inputs[1])
     return 1 if drive > 0.0 else -1
 
 
-def _motion_event(model: Powertrain, fuel: float, grade: float, motion: int):
+def _motion_event(model: Powertrain, inputs: tuple, motion: int):
     """Terminal event: v crosses zero while moving, or the car at rest breaks away."""
     if motion == 0:
         def breakaway(_t, y):
             turbine_torque = model.engine_side.converter.torques(y[0], 0.0)[1]
-            return model.vehicle_side.breakaway_margin(turbine_torque, grade)
+            return model.vehicle_side.breakaway_margin(turbine_torque, inputs[1], inputs[2])
 
         breakaway.terminal, breakaway.direction = True, 1.0
         return breakaway
@@ -176,9 +176,9 @@ def _motion_event(model: Powertrain, fuel: float, grade: float, motion: int):
     return stops
 
 
-def _steady_event(model: Powertrain, settings: RunSettings, fuel: float, grade: float):
+def _steady_event(model: Powertrain, settings: RunSettings, inputs: tuple):
     def steadiness(_t, y):
-        pump_acceleration, acceleration = model.derivatives(y[0], y[1], fuel, grade)
+        pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
         return settings.steadiness(acceleration, pump_acceleration)
 
     steadiness.terminal, steadiness.direction = True, -1.0

@@ -15,6 +15,7 @@ class Event:
     time: float
     fuel_supply: Optional[float] = None
     grade_angle: Optional[float] = None  # rad
+    brake_force: Optional[float] = None  # N
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,7 @@ class RunSettings:
 
     fuel_supply: float
     grade_angle: float = 0.0
+    brake_force: float = 0.0
     events: Tuple[Event, ...] = ()
     initial_speed: float = 0.0
     max_time: float = 900.0
@@ -47,9 +49,9 @@ class RunSettings:
             return self.min_time
         return (self.sorted_events[-1].time if self.sorted_events else 0.0) + 1.0
 
-    def inputs_at(self, time: float) -> Tuple[float, float]:
-        """(fuel supply, grade angle) in force at `time`; an event acts from its time on."""
-        fuel, grade = self.fuel_supply, self.grade_angle
+    def inputs_at(self, time: float) -> Tuple[float, float, float]:
+        """(fuel supply, grade angle, brake force) in force at `time`; an event acts from its time on."""
+        fuel, grade, brake = self.fuel_supply, self.grade_angle, self.brake_force
         for event in self.sorted_events:
             if event.time > time:
                 break
@@ -57,7 +59,9 @@ class RunSettings:
                 fuel = event.fuel_supply
             if event.grade_angle is not None:
                 grade = event.grade_angle
-        return fuel, grade
+            if event.brake_force is not None:
+                brake = event.brake_force
+        return fuel, grade, brake
 
     def is_steady(self, time: float, acceleration: float, pump_acceleration: float) -> bool:
         return (

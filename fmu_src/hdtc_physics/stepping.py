@@ -43,6 +43,7 @@ def advance_vehicle(
     torque_by_turbine_speed: float,
     torque_rate: float,
     grade_angle: float,
+    brake_force: float,
     step: float,
     max_substep: float,
 ) -> Tuple[float, float]:
@@ -63,14 +64,14 @@ def advance_vehicle(
         )
 
     def rate(elapsed: float, v: float) -> float:
-        return acceleration_of(v, torque_at(elapsed, v), grade_angle)
+        return acceleration_of(v, torque_at(elapsed, v), grade_angle, brake_force)
 
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
         new_speed, mean_speed = rk4_step(rate, k * h, speed, h)
         if speed != 0.0 and new_speed * speed < 0.0 and side.holds_at_rest(
-            torque_at((k + 1) * h, 0.0), grade_angle
+            torque_at((k + 1) * h, 0.0), grade_angle, brake_force
         ):
             new_speed = 0.0
         distance += mean_speed * h
@@ -84,19 +85,21 @@ def advance_powertrain(
     vehicle_speed: float,
     fuel_supply: float,
     grade_angle: float,
+    brake_force: float,
     step: float,
 ) -> Tuple[float, float]:
     """One classical RK4 step of the monolithic two-state model (the fixed-step baseline)."""
     derivatives = model.derivatives
     half = 0.5 * step
-    a1, b1 = derivatives(pump_speed, vehicle_speed, fuel_supply, grade_angle)
-    a2, b2 = derivatives(pump_speed + half * a1, vehicle_speed + half * b1, fuel_supply, grade_angle)
-    a3, b3 = derivatives(pump_speed + half * a2, vehicle_speed + half * b2, fuel_supply, grade_angle)
-    a4, b4 = derivatives(pump_speed + step * a3, vehicle_speed + step * b3, fuel_supply, grade_angle)
+    inputs = (fuel_supply, grade_angle, brake_force)
+    a1, b1 = derivatives(pump_speed, vehicle_speed, *inputs)
+    a2, b2 = derivatives(pump_speed + half * a1, vehicle_speed + half * b1, *inputs)
+    a3, b3 = derivatives(pump_speed + half * a2, vehicle_speed + half * b2, *inputs)
+    a4, b4 = derivatives(pump_speed + step * a3, vehicle_speed + step * b3, *inputs)
     new_pump_speed = pump_speed + step * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
     new_vehicle_speed = vehicle_speed + step * (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0
     if vehicle_speed != 0.0 and new_vehicle_speed * vehicle_speed < 0.0:
         turbine_torque = model.engine_side.converter.torques(new_pump_speed, 0.0)[1]
-        if model.vehicle_side.holds_at_rest(turbine_torque, grade_angle):
+        if model.vehicle_side.holds_at_rest(turbine_torque, grade_angle, brake_force):
             new_vehicle_speed = 0.0
     return new_pump_speed, new_vehicle_speed

@@ -70,7 +70,7 @@ def test_dynamic_factor_identity_while_moving(model_im15):
         out = vehicle.outputs(speed, torque, u)
         identity = F * math.cos(u) + math.sin(u) + vehicle.rotating_mass_coefficient * out.acceleration / G
         assert out.dynamic_factor == pytest.approx(identity, rel=1e-13)
-        assert out.rolling_resistance == pytest.approx(F * M * G * math.cos(u), rel=1e-10)
+        assert out.resistance_force == pytest.approx(F * M * G * math.cos(u), rel=1e-10)
 
 
 def test_steady_speed_under_constant_torque(model_im1):

@@ -144,7 +144,7 @@ def test_fixed_step_rk4_baseline_agrees_with_reference(full_fuel_run):
     target_time = result.metrics["time_at_dynamic_factor_max"]
     steps = int(round(target_time / step))
     for _ in range(steps):
-        pump_speed, speed = advance_powertrain(model, pump_speed, speed, 1.0, 0.0, step)
+        pump_speed, speed = advance_powertrain(model, pump_speed, speed, 1.0, 0.0, 0.0, step)
     expected = np.interp(steps * step, result.series["time"], result.series["vehicle_speed"])
     assert relative_error(speed, expected) < 1e-6
     assert math.isfinite(pump_speed)

@@ -1,0 +1,203 @@
+"""Driving one FMU instance through fmpy's FMI 2.0 bindings, with the master's fast paths.
+
+`FmuInstance` wraps `fmpy.fmi2.FMU2Slave`: it keeps the FMU's log messages (so an error names
+what the FMU said), checks every status, and offers `RealPort`s, value-reference groups with
+preallocated ctypes buffers, so a get or set in the master loop costs one C call.
+"""
+import atexit
+import ctypes
+import shutil
+from collections import deque
+from pathlib import Path
+from typing import Dict, Iterable, List, Sequence
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2FMUstate,
+    fmi2Real,
+    fmi2True,
+    fmi2ValueReference,
+)
+from fmpy.fmi1 import calloc, free
+
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+# One extraction per FMU file and process. The binaries stay loaded for the life of the process:
+# unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
+_EXTRACTED: Dict[tuple, str] = {}
+
+
+def extracted_folder(path: Path) -> str:
+    """The folder where `path` is unpacked, shared by all its instances in this process."""
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _EXTRACTED:
+        _EXTRACTED[key] = extract(str(path))
+        if len(_EXTRACTED) == 1:
+            atexit.register(_remove_extracted)
+    return _EXTRACTED[key]
+
+
+def _remove_extracted():
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+class SimulationError(RuntimeError):
+    """An FMU call failed during a run; names the FMU, the time and what the FMU logged."""
+
+    def __init__(self, fmu: str, time: float, call: str, status: int, messages: Sequence[str]):
+        self.fmu, self.time, self.call, self.status = fmu, time, call, status
+        self.messages = list(messages)
+        logged = "; ".join(self.messages[-3:]) or "no message logged"
+        super().__init__(f"{fmu}: {call} at t = {time:.6g} s returned {STATUS_NAMES[status]}: {logged}")
+
+
+class RealPort:
+    """A fixed group of Real variables with preallocated value buffers."""
+
+    def __init__(self, instance: "FmuInstance", names: Sequence[str]):
+        self.names = tuple(names)
+        self.instance = instance
+        count = len(self.names)
+        self.references = (fmi2ValueReference * count)(*(instance.value_reference(n) for n in self.names))
+        self.values = (fmi2Real * count)()
+        self.count = count
+        self._get = instance.slave._functions["fmi2GetReal"]
+        self._set = instance.slave._functions["fmi2SetReal"]
+
+    def read(self):
+        """The current values (the buffer itself: copy what you keep)."""
+        status = self._get(self.instance.component, self.references, self.count, self.values)
+        if status > 1:
+            self.instance.fail("fmi2GetReal", status)
+        return self.values
+
+    def write(self, values: Iterable[float]):
+        buffer = self.values
+        for k, value in enumerate(values):
+            buffer[k] = value
+        status = self._set(self.instance.component, self.references, self.count, buffer)
+        if status > 1:
+            self.instance.fail("fmi2SetReal", status)
+
+
+class FmuInstance:
+    """One instance of an FMU file, set up for co-simulation."""
+
+    def __init__(self, path: Path, instance_name: str, keep_messages: int = 200):
+        self.path = Path(path)
+        self.name = instance_name
+        self.description = read_model_description(str(self.path), validate=False)
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.folder = extracted_folder(self.path)
+        self.messages: deque = deque(maxlen=keep_messages)
+        self.warnings: List[str] = []
+        self.time = 0.0
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        except (ImportError, OSError):  # pragma: no cover - the proxy only formats printf arguments
+            pass
+        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
+                               modelIdentifier=self.description.coSimulation.modelIdentifier,
+                               instanceName=instance_name)
+        self.component = None
+        self._do_step = self.slave._functions["fmi2DoStep"]
+
+    def _log(self, _environment, _instance, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        self.messages.append(text)
+        if status == 1:
+            self.warnings.append(text)
+
+    # -- variables -------------------------------------------------------------------------------
+    def value_reference(self, name: str) -> int:
+        if name not in self.variables:
+            raise KeyError(f"{self.path.name} has no variable {name!r}")
+        return self.variables[name].valueReference
+
+    def port(self, names: Sequence[str]) -> RealPort:
+        return RealPort(self, names)
+
+    def set_values(self, values: Dict[str, object]):
+        """Set parameters or inputs by name (Real or String, by the variable's type)."""
+        for name, value in values.items():
+            variable = self.variables[name]
+            call = "fmi2SetString" if variable.type == "String" else "fmi2SetReal"
+            try:
+                if variable.type == "String":
+                    self.slave.setString([variable.valueReference], [str(value)])
+                else:
+                    self.slave.setReal([variable.valueReference], [float(value)])
+            except Exception as error:
+                self.fail(call, getattr(error, "status", 3), detail=f"{name} = {value!r}")
+
+    def get_real(self, name: str) -> float:
+        return self.port([name]).read()[0]
+
+    # -- life cycle ------------------------------------------------------------------------------
+    def fail(self, call: str, status: int, detail: str = ""):
+        messages = list(self.messages)
+        if detail:
+            messages.append(detail)
+        raise SimulationError(self.name, self.time, call, status, messages)
+
+    def _checked(self, call: str, function, *args):
+        try:
+            function(*args)
+        except Exception as error:
+            self.fail(call, getattr(error, "status", 4))
+
+    def instantiate(self, parameters: Dict[str, object], start_time: float = 0.0):
+        """Instantiate, set `parameters` and enter initialization mode."""
+        self._checked("fmi2Instantiate", self.slave.instantiate, False, self._callbacks, False)
+        self.component = self.slave.component
+        self.set_values(parameters)
+        self._checked("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time)
+        self._checked("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
+        self.time = start_time
+
+    def exit_initialization(self):
+        self._checked("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+
+    def do_step(self, time: float, step: float):
+        status = self._do_step(self.component, time, step, fmi2True)
+        if status > 1:
+            self.time = time
+            self.fail("fmi2DoStep", status)
+
+    def get_state(self):
+        state = fmi2FMUstate()
+        status = self.slave._functions["fmi2GetFMUstate"](self.component, ctypes.byref(state))
+        if status > 1:
+            self.fail("fmi2GetFMUstate", status)
+        return state
+
+    def set_state(self, state):
+        status = self.slave._functions["fmi2SetFMUstate"](self.component, state)
+        if status > 1:
+            self.fail("fmi2SetFMUstate", status)
+
+    def free_state(self, state):
+        self.slave._functions["fmi2FreeFMUstate"](self.component, ctypes.byref(state))
+
+    def close(self):
+        """Terminate and free the instance (the library stays loaded, see `extracted_folder`)."""
+        if self.component is not None:
+            try:
+                self.slave.terminate()
+            except Exception:  # an instance that failed cannot always terminate
+                pass
+            self.slave.fmi2FreeInstance(self.component)
+            self.component = None

@@ -1,0 +1,321 @@
+"""Scenario files: what to run, how to couple, when to stop, and what to expect (docs/scenarios.md).
+
+A scenario is validated completely when it is loaded, before time 0: unknown keys, wrong types,
+values out of range, event times off the communication grid, missing files. Every problem is a
+`ScenarioError` naming the file, the key and what is allowed. Checks that need the FMUs
+(variables, causality, units) are in `harness.fmus.check_connections`.
+"""
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Dict, Optional, Tuple
+
+from hdtc_physics.data import DataError, PowertrainData, load_powertrain
+from hdtc_physics.metrics import METRIC_KEYS
+from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
+from hdtc_physics.run import Event, RunSettings
+from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_FMU_FOLDER = ROOT / "build" / "fmus"
+SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
+DEFAULT_SCHEME = "interface-jacobian"
+DEFAULT_COMMUNICATION_STEP = 0.02
+DEFAULT_RELATIVE_TOLERANCE = 1e-3
+# Scenario parameters that are not physics parameters: FMU variable names and their owner.
+INITIAL_KEYS = {"mode": "initial_mode", "idle_speed_rpm": "idle_speed", "speed": "initial_speed"}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names file, key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Coupling:
+    scheme: str = DEFAULT_SCHEME
+    communication_step: float = DEFAULT_COMMUNICATION_STEP
+    max_iterations: int = 4
+    tolerance: float = 1e-9  # iterative: relative change of the turbine torque that ends the iteration
+    engine_max_substep: float = 0.005
+    vehicle_max_substep: float = 0.01
+
+
+@dataclass(frozen=True)
+class Expected:
+    source: str
+    metrics: Dict[str, float]
+    tolerances: Dict[str, float]  # relative, per metric
+
+
+@dataclass(frozen=True)
+class Scenario:
+    path: Path
+    name: str
+    description: str
+    data: PowertrainData
+    engine_fmu: Path
+    vehicle_fmu: Path
+    parameters: Dict[str, object]  # physics parameter overrides, SI, by FMU variable name
+    initial_speed: float
+    run: RunSettings
+    coupling: Coupling
+    record_every: int
+    expected: Optional[Expected]
+    paper: Dict[str, float] = field(default_factory=dict)
+
+    @property
+    def model_parameters(self):
+        """The data set's parameters with this scenario's overrides."""
+        return self.data.parameters.replaced(self.parameters, f"{self.path}: [parameters]")
+
+    @property
+    def steps_limit(self) -> int:
+        return int(round(self.run.max_time / self.coupling.communication_step))
+
+
+class _Table:
+    """Strict reader of one scenario table (every key read once; unknown keys are errors)."""
+
+    def __init__(self, path: Path, name: str, table):
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{path}: [{name}] must be a table")
+        self.path, self.name, self.table, self.read = path, name, table, set()
+
+    def fail(self, key: str, message: str):
+        raise ScenarioError(f"{self.path}: [{self.name}] {key} {message}")
+
+    def get(self, key: str, default=None, required: bool = False):
+        if key not in self.table:
+            if required:
+                raise ScenarioError(f"{self.path}: [{self.name}] missing key {key!r}")
+            return default
+        self.read.add(key)
+        return self.table[key]
+
+    def text(self, key: str, default=None, choices=(), required=False) -> Optional[str]:
+        value = self.get(key, default, required)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            self.fail(key, f"= {value!r}: must be a string")
+        if choices and value not in choices:
+            self.fail(key, f"= {value!r}: must be one of {', '.join(repr(c) for c in choices)}")
+        return value
+
+    def number(self, key: str, default=None, *, lower=None, lower_open=False, upper=None, required=False,
+               unit="") -> Optional[float]:
+        value = self.get(key, default, required)
+        if value is None:
+            return None
+        return self.check_number(key, value, lower=lower, lower_open=lower_open, upper=upper, unit=unit)
+
+    def check_number(self, key, value, *, lower=None, lower_open=False, upper=None, unit="") -> float:
+        suffix = f" {unit}" if unit else ""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(key, f"= {value!r}: must be a number")
+        if not math.isfinite(value):
+            self.fail(key, f"= {value}: must be finite")
+        if lower is not None and (value < lower or (lower_open and value == lower)):
+            self.fail(key, f"= {value:g}: must be {'>' if lower_open else '>='} {lower:g}{suffix}")
+        if upper is not None and value > upper:
+            self.fail(key, f"= {value:g}: must be <= {upper:g}{suffix}")
+        return float(value)
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self.get(key, default)
+        if not isinstance(value, bool):
+            self.fail(key, f"= {value!r}: must be true or false")
+        return value
+
+    def finish(self):
+        unknown = sorted(set(self.table) - self.read)
+        if unknown:
+            raise ScenarioError(f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; "
+                                f"allowed: {', '.join(sorted(self.read)) or 'none given'}")
+
+
+TABLES = ("scenario", "parameters", "initial", "inputs", "events", "coupling", "stop", "record", "expected", "paper")
+
+
+def load_scenario(path) -> Scenario:
+    path = Path(path).resolve()
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"{path}: not valid TOML: {error}") from None
+    unknown = sorted(set(document) - set(TABLES))
+    if unknown:
+        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}")
+
+    head = _Table(path, "scenario", document.get("scenario", {}))
+    name = head.text("name", required=True)
+    description = head.text("description", "")
+    data_file = _existing_file(path, head, "data", required=True)
+    engine_fmu = _existing_file(path, head, "engine_fmu", default=DEFAULT_FMU_FOLDER / "Engine.fmu")
+    vehicle_fmu = _existing_file(path, head, "vehicle_fmu", default=DEFAULT_FMU_FOLDER / "Vehicle.fmu")
+    head.finish()
+    try:
+        data = load_powertrain(data_file)
+    except DataError as error:
+        raise ScenarioError(f"{path}: [scenario] data: {error}") from None
+
+    parameters = _parameters(path, document.get("parameters", {}))
+    initial = _Table(path, "initial", document.get("initial", {}))
+    mode = initial.text("mode", None, choices=PARAMETERS_BY_NAME["initial_mode"].choices)
+    if mode is not None:
+        parameters["initial_mode"] = mode
+    idle = initial.number("idle_speed_rpm", None, lower=0.0, lower_open=True, unit="rpm")
+    if idle is not None:
+        parameters["idle_speed"] = idle * RAD_S_PER_RPM
+    initial_speed = initial.number("speed", 0.0, unit="m/s")
+    initial.finish()
+    try:
+        data.parameters.replaced(parameters, f"{path}: [parameters]")
+    except ParameterError as error:
+        raise ScenarioError(str(error)) from None
+
+    coupling = _coupling(path, document.get("coupling", {}))
+    step = coupling.communication_step
+    inputs = _Table(path, "inputs", document.get("inputs", {}))
+    fuel = inputs.number("fuel_supply", required=True, lower=0.0, upper=1.0)
+    grade = inputs.number("road_grade_percent", 0.0, unit="%")
+    brake = inputs.number("brake_force", 0.0, lower=0.0, unit="N")
+    inputs.finish()
+    events = _events(path, document.get("events", []), step)
+
+    stop = _Table(path, "stop", document.get("stop", {}))
+    max_time = stop.number("max_time", 900.0, lower=0.0, lower_open=True, unit="s")
+    settings = RunSettings(
+        fuel_supply=fuel, grade_angle=grade_percent_to_angle(grade), brake_force=brake, events=events,
+        initial_speed=initial_speed, max_time=max_time,
+        stop_on_steady_state=stop.boolean("steady_state", True),
+        steady_acceleration=stop.number("steady_acceleration", 1e-4, lower=0.0, lower_open=True, unit="m/s2"),
+        steady_pump_acceleration=stop.number("steady_pump_acceleration", 1e-2, lower=0.0, lower_open=True,
+                                             unit="rad/s2"),
+        min_time=stop.number("min_time", None, lower=0.0, unit="s"),
+    )
+    stop.finish()
+    _on_grid(path, "stop", "max_time", max_time, step)
+
+    record = _Table(path, "record", document.get("record", {}))
+    interval = record.number("interval", step, lower=0.0, lower_open=True, unit="s")
+    record.finish()
+    _on_grid(path, "record", "interval", interval, step)
+
+    expected = _expected(path, document.get("expected")) if "expected" in document else None
+    paper = _paper(path, document.get("paper", {}))
+    return Scenario(path, name, description, data, engine_fmu, vehicle_fmu, parameters, initial_speed,
+                    replace(settings, output_interval=interval), coupling, int(round(interval / step)),
+                    expected, paper)
+
+
+def _existing_file(path: Path, table: _Table, key: str, default: Path = None, required=False) -> Path:
+    value = table.text(key, None, required=required)
+    target = default if value is None else (path.parent / value).resolve()
+    if not target.is_file():
+        hint = " (build them with `hdtc build`)" if key.endswith("_fmu") else ""
+        raise ScenarioError(f"{path}: [scenario] {key}: no such file {target}{hint}")
+    return target
+
+
+def _parameters(path: Path, table) -> dict:
+    reader = _Table(path, "parameters", table)
+    values = {}
+    for key in list(table):
+        spec = PARAMETERS_BY_NAME.get(key)
+        if spec is None or spec.section == "initial_state":
+            allowed = ", ".join(sorted(n for n, s in PARAMETERS_BY_NAME.items() if s.section != "initial_state"))
+            reader.fail(key, f"is not a model parameter; allowed: {allowed} (initial state: table [initial])")
+        value = reader.get(key)
+        try:
+            values[key] = spec.check(value, f"{path}: [parameters] {key}")
+        except ParameterError as error:
+            raise ScenarioError(str(error)) from None
+    return values
+
+
+def _coupling(path: Path, table) -> Coupling:
+    reader = _Table(path, "coupling", table)
+    scheme = reader.text("scheme", DEFAULT_SCHEME, choices=SCHEMES)
+    step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=0.0, lower_open=True, unit="s")
+    iterations = reader.get("max_iterations", 4)
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        reader.fail("max_iterations", f"= {iterations!r}: must be an integer >= 1")
+    coupling = Coupling(
+        scheme=scheme, communication_step=step, max_iterations=iterations,
+        tolerance=reader.number("tolerance", 1e-9, lower=0.0, lower_open=True),
+        engine_max_substep=reader.number("engine_max_substep", 0.005, lower=0.0, lower_open=True, unit="s"),
+        vehicle_max_substep=reader.number("vehicle_max_substep", 0.01, lower=0.0, lower_open=True, unit="s"),
+    )
+    reader.finish()
+    return coupling
+
+
+def _on_grid(path: Path, table: str, key: str, value: float, step: float):
+    count = value / step
+    if abs(count - round(count)) > 1e-9 * max(1.0, count):
+        raise ScenarioError(
+            f"{path}: [{table}] {key} = {value:g} s is not on the communication grid of step {step:g} s "
+            f"(must be a multiple, e.g. {round(count) * step:g} s)"
+        )
+
+
+def _events(path: Path, events, step: float) -> Tuple[Event, ...]:
+    if not isinstance(events, list):
+        raise ScenarioError(f"{path}: [[events]] must be an array of tables")
+    result = []
+    for k, table in enumerate(events):
+        reader = _Table(path, f"events[{k}]", table)
+        time = reader.number("time", required=True, lower=0.0, lower_open=True, unit="s")
+        _on_grid(path, f"events[{k}]", "time", time, step)
+        grade = reader.number("road_grade_percent", None, unit="%")
+        event = Event(
+            time=time,
+            fuel_supply=reader.number("fuel_supply", None, lower=0.0, upper=1.0),
+            grade_angle=None if grade is None else grade_percent_to_angle(grade),
+            brake_force=reader.number("brake_force", None, lower=0.0, unit="N"),
+        )
+        reader.finish()
+        if event.fuel_supply is None and event.grade_angle is None and event.brake_force is None:
+            reader.fail("time", f"= {time:g}: the event changes nothing (give fuel_supply, road_grade_percent "
+                                "or brake_force)")
+        result.append(event)
+    return tuple(result)
+
+
+def _expected(path: Path, table) -> Expected:
+    reader = _Table(path, "expected", table)
+    source = reader.text("source", required=True)
+    default = reader.number("relative_tolerance", DEFAULT_RELATIVE_TOLERANCE, lower=0.0, lower_open=True)
+    metrics_table = _Table(path, "expected.metrics", reader.get("metrics", required=True))
+    metrics = {}
+    for key in list(metrics_table.table):
+        if key not in METRIC_KEYS:
+            metrics_table.fail(key, f"is not a metric; allowed: {', '.join(METRIC_KEYS)}")
+        metrics[key] = metrics_table.number(key)
+    tolerance_table = _Table(path, "expected.tolerances", reader.get("tolerances", {}))
+    tolerances = {key: default for key in metrics}
+    for key in list(tolerance_table.table):
+        if key not in metrics:
+            tolerance_table.fail(key, f"has no expected value in [expected.metrics]")
+        tolerances[key] = tolerance_table.number(key, lower=0.0, lower_open=True)
+    reader.finish()
+    return Expected(source, metrics, tolerances)
+
+
+PAPER_KEYS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration",
+              "max_grade_percent_paper")
+
+
+def _paper(path: Path, table) -> Dict[str, float]:
+    reader = _Table(path, "paper", table)
+    values = {}
+    for key in list(table):
+        if key not in PAPER_KEYS:
+            reader.fail(key, f"is not a Table 5 column; allowed: {', '.join(PAPER_KEYS)}")
+        values[key] = reader.number(key)
+    return values
