@@ -21,10 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_FMU_FOLDER = ROOT / "build" / "fmus"
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
 DEFAULT_SCHEME = "interface-jacobian"
-DEFAULT_COMMUNICATION_STEP = 0.02
+DEFAULT_COMMUNICATION_STEP = 0.05  # s; the coupling study (docs/coupling.md) behind this choice
 DEFAULT_RELATIVE_TOLERANCE = 1e-3
-# Scenario parameters that are not physics parameters: FMU variable names and their owner.
-INITIAL_KEYS = {"mode": "initial_mode", "idle_speed_rpm": "idle_speed", "speed": "initial_speed"}
 
 
 class ScenarioError(ValueError):
@@ -37,8 +35,8 @@ class Coupling:
     communication_step: float = DEFAULT_COMMUNICATION_STEP
     max_iterations: int = 4
     tolerance: float = 1e-9  # iterative: relative change of the turbine torque that ends the iteration
-    engine_max_substep: float = 0.005
-    vehicle_max_substep: float = 0.01
+    engine_max_substep: float = 0.025
+    vehicle_max_substep: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -242,14 +240,16 @@ def _coupling(path: Path, table) -> Coupling:
     reader = _Table(path, "coupling", table)
     scheme = reader.text("scheme", DEFAULT_SCHEME, choices=SCHEMES)
     step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=0.0, lower_open=True, unit="s")
-    iterations = reader.get("max_iterations", 4)
+    iterations = reader.get("max_iterations", Coupling.max_iterations)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         reader.fail("max_iterations", f"= {iterations!r}: must be an integer >= 1")
     coupling = Coupling(
         scheme=scheme, communication_step=step, max_iterations=iterations,
-        tolerance=reader.number("tolerance", 1e-9, lower=0.0, lower_open=True),
-        engine_max_substep=reader.number("engine_max_substep", 0.005, lower=0.0, lower_open=True, unit="s"),
-        vehicle_max_substep=reader.number("vehicle_max_substep", 0.01, lower=0.0, lower_open=True, unit="s"),
+        tolerance=reader.number("tolerance", Coupling.tolerance, lower=0.0, lower_open=True),
+        engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=0.0,
+                                         lower_open=True, unit="s"),
+        vehicle_max_substep=reader.number("vehicle_max_substep", Coupling.vehicle_max_substep, lower=0.0,
+                                          lower_open=True, unit="s"),
     )
     reader.finish()
     return coupling

@@ -64,7 +64,7 @@ KMH = "km/h"
 # Alone, the Engine FMU starts at idle so that its default run is a stall test (the harness
 # sets the scenario's initial mode, "stall" in the paper data set).
 ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine", starts={"initial_mode": "idle"}) + (
-    _max_substep(0.005),
+    _max_substep(0.01),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
                 start=0.0, display_unit=RPM),
@@ -97,7 +97,7 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine", starts={"initi
 
 VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
     FmuVariable("initial_speed", "parameter", "m/s", "Vehicle speed at t = 0", start=0.0, display_unit=KMH),
-    _max_substep(0.01),
+    _max_substep(0.05),
     FmuVariable("turbine_torque", "input", "N.m", "Turbine torque M_T at the start of the step", start=70.0),
     FmuVariable("road_grade", "input", "rad", "Road grade angle u (uphill positive; 100 tan u in %)",
                 start=0.0, min=-math.pi / 2, max=math.pi / 2, display_unit="deg"),

@@ -3,8 +3,8 @@
 Metric keys (SI) are those of `metrics.json`:
 
 * ``dynamic_factor_max`` D_max and ``speed_at_dynamic_factor_max`` V_Dmax: the maximum of
-  D(t) = (F_o − R_v)/(m g) (eq. 57), refined between samples by the parabola through the
-  largest sample and its neighbours; V_Dmax is v interpolated at the same instant;
+  D(t) = (F_o − R_v)/(m g) (eq. 57), refined between samples by the polynomial through the
+  largest sample and its four neighbours; V_Dmax is v interpolated at the same instant;
 * ``max_speed``: the largest speed of the run (the steady speed v_max of an acceleration run);
 * ``max_acceleration`` j_max: the largest dv/dt, refined the same way;
 * ``max_acceleration_paper``: the paper's derived form (D_max − f) g / δ_m;
@@ -27,44 +27,45 @@ METRIC_KEYS = (
 )
 
 
-def _quadratic_through(t: np.ndarray, y: np.ndarray, at: float) -> float:
-    """Lagrange interpolation through three points, evaluated at `at`."""
-    t0, t1, t2 = t
-    y0, y1, y2 = y
-    return (
-        y0 * (at - t1) * (at - t2) / ((t0 - t1) * (t0 - t2))
-        + y1 * (at - t0) * (at - t2) / ((t1 - t0) * (t1 - t2))
-        + y2 * (at - t0) * (at - t1) / ((t2 - t0) * (t2 - t1))
-    )
+PEAK_POINTS = 5  # samples around the largest one that define the interpolating polynomial
+
+
+def _window(index: int, length: int) -> slice:
+    half = PEAK_POINTS // 2
+    low = min(max(index - half, 0), max(length - PEAK_POINTS, 0))
+    return slice(low, min(low + PEAK_POINTS, length))
 
 
 def refine_peak(time: np.ndarray, values: np.ndarray) -> Tuple[float, float, int]:
-    """(time, value) of the maximum of sampled `values`, refined by a parabola; and the sample index.
+    """(time, value) of the maximum of sampled `values`, refined between samples; and the index.
 
-    The parabola passes through the largest sample and its two neighbours; at the ends of the
-    series the largest sample itself is returned.
+    The polynomial through the largest sample and its neighbours (five points, so the error
+    falls as the sampling interval to the fifth power) is maximised between the two
+    neighbouring samples. At the ends of the series the largest sample itself is returned.
     """
     index = int(np.argmax(values))
     if index == 0 or index == len(values) - 1:
         return float(time[index]), float(values[index]), index
-    t = time[index - 1:index + 2].astype(float)
-    y = values[index - 1:index + 2].astype(float)
-    # vertex of the parabola through the three points
-    d1 = (y[1] - y[0]) / (t[1] - t[0])
-    d2 = (y[2] - y[1]) / (t[2] - t[1])
-    curvature = (d2 - d1) / (t[2] - t[0])
-    if curvature >= 0.0:
-        return float(t[1]), float(y[1]), index
-    vertex = 0.5 * (t[0] + t[1]) - d1 / (2.0 * curvature)
-    vertex = min(max(vertex, t[0]), t[2])
-    return float(vertex), float(_quadratic_through(t, y, vertex)), index
+    window = _window(index, len(values))
+    origin, scale = float(time[index]), float(time[index + 1] - time[index - 1])
+    x = (time[window] - origin) / scale
+    polynomial = np.polynomial.Polynomial.fit(x, values[window], len(x) - 1, domain=[-1, 1], window=[-1, 1])
+    low, high = (time[index - 1] - origin) / scale, (time[index + 1] - origin) / scale
+    candidates = [0.0] + [r.real for r in polynomial.deriv().roots()
+                          if abs(r.imag) < 1e-12 and low <= r.real <= high]
+    best = max(candidates, key=polynomial)
+    return float(origin + best * scale), float(polynomial(best)), index
 
 
 def value_at(time: np.ndarray, values: np.ndarray, at: float, index: int) -> float:
-    """`values` interpolated quadratically at time `at` near sample `index`."""
+    """`values` interpolated at time `at` by the polynomial through the samples around `index`."""
     if index == 0 or index == len(values) - 1:
         return float(values[index])
-    return float(_quadratic_through(time[index - 1:index + 2], values[index - 1:index + 2], at))
+    window = _window(index, len(values))
+    origin, scale = float(time[index]), float(time[index + 1] - time[index - 1])
+    x = (time[window] - origin) / scale
+    polynomial = np.polynomial.Polynomial.fit(x, values[window], len(x) - 1, domain=[-1, 1], window=[-1, 1])
+    return float(polynomial((at - origin) / scale))
 
 
 def exact_grade_percent(dynamic_factor: float, rolling_resistance_coefficient: float) -> float:

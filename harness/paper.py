@@ -1,0 +1,112 @@
+"""The paper's Table 5 cases: co-simulated, by the monolithic reference, and as printed."""
+from pathlib import Path
+from typing import List
+
+from .report import format_value, markdown_table, text_table
+from .results import RunRecord
+from .runs import cosimulate, solve
+from .scenario import ROOT, Scenario, load_scenario
+
+PAPER_FOLDER = ROOT / "scenarios" / "paper"
+# Table 5's row order, then the case the paper leaves out.
+PAPER_CASES = ("fuel100_im1", "fuel50_im1", "fuel100_im1.5", "fuel75_im1.5", "fuel50_im1.5", "fuel75_im1")
+TABLE5_COLUMNS = (
+    ("dynamic_factor_max", "D_max [1]"),
+    ("speed_at_dynamic_factor_max", "V_Dmax [m/s]"),
+    ("max_speed", "v_max [m/s]"),
+    ("max_acceleration", "j_max [m/s2]"),
+    ("max_grade_percent_paper", "u_max [%]"),
+)
+
+
+def paper_scenarios() -> List[Scenario]:
+    return [load_scenario(PAPER_FOLDER / f"{case}.toml") for case in PAPER_CASES]
+
+
+def run_paper_cases(progress: bool = False, out=None):
+    """[(scenario, cosimulation record, reference record)] for the six cases."""
+    results = []
+    for scenario in paper_scenarios():
+        if out:
+            out(f"  {scenario.name}: co-simulating and solving the reference ...")
+        results.append((scenario, cosimulate(scenario, progress=progress), solve(scenario)))
+    return results
+
+
+def _deviation(value, reference) -> str:
+    if value is None or reference in (None, 0):
+        return "-"
+    return f"{100.0 * (value - reference) / abs(reference):+.3f}%"
+
+
+def comparison_rows(results) -> List[list]:
+    rows = []
+    for scenario, cosim, reference in results:
+        for key, label in TABLE5_COLUMNS:
+            paper = scenario.paper.get(key)
+            rows.append([
+                scenario.name if key == TABLE5_COLUMNS[0][0] else "", label,
+                format_value(paper, 4), format_value(reference.metrics.get(key), 6),
+                format_value(cosim.metrics.get(key), 6),
+                _deviation(cosim.metrics.get(key), reference.metrics.get(key)),
+                _deviation(reference.metrics.get(key), paper),
+            ])
+    return rows
+
+
+HEADER = ["case", "metric", "paper", "reference", "co-sim", "co-sim vs ref", "ref vs paper"]
+
+
+def largest_cosim_deviation(results):
+    """(relative deviation, metric, case) of the co-simulation from the reference, worst first."""
+    worst = (0.0, "", "")
+    for scenario, cosim, reference in results:
+        for key, _ in TABLE5_COLUMNS:
+            ref = reference.metrics.get(key)
+            if ref:
+                deviation = abs(cosim.metrics[key] - ref) / abs(ref)
+                worst = max(worst, (deviation, key, scenario.name))
+    return worst
+
+
+def comparison_text(results) -> str:
+    scenario = results[0][0]
+    coupling = scenario.coupling
+    deviation, key, case = largest_cosim_deviation(results)
+    lines = [
+        "Paper Table 5 | monolithic reference (scipy LSODA, rtol 1e-10) | co-simulated Engine + Vehicle FMUs "
+        f"({coupling.scheme}, communication step {coupling.communication_step:g} s)",
+        "",
+        text_table(HEADER, comparison_rows(results)),
+        "",
+        f"largest co-simulation deviation from the reference: {deviation:.2e} ({key}, {case}); target 1e-3",
+        "deviations from the paper: see docs/paper-comparison.md",
+    ]
+    return "\n".join(lines)
+
+
+def comparison_markdown(results) -> str:
+    return markdown_table(HEADER, comparison_rows(results))
+
+
+def comparison_json(results) -> list:
+    entries = []
+    for scenario, cosim, reference in results:
+        summary = cosim.summary()
+        entries.append({
+            "scenario": scenario.name,
+            "fuel_supply": summary["fuel_supply"],
+            "planetary_ratio": summary["planetary_ratio"],
+            "cosim": cosim.summary(),
+            "reference": reference.summary(),
+            "paper": dict(scenario.paper),
+        })
+    return entries
+
+
+def records(results) -> List[RunRecord]:
+    return [record for _, cosim, reference in results for record in (cosim, reference)]
+
+
+def output_folder(base: Path, record: RunRecord) -> Path:
+    return base / record.scenario.name / record.solver
