@@ -1,6 +1,4 @@
 """Running a scenario either way: co-simulated through the FMUs, or by the monolithic reference."""
-import dataclasses
-
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.reference import solve_reference
 
@@ -18,8 +16,8 @@ def cosimulate(scenario: Scenario, progress: bool = False) -> RunRecord:
 
 def reference_model(scenario: Scenario):
     """The monolithic model of a scenario (its data set with its parameter overrides)."""
-    parameters = scenario.model_parameters
-    return make_powertrain(dataclasses.replace(scenario.data, parameters=parameters)), parameters
+    data = scenario.model_data
+    return make_powertrain(data), data.parameters
 
 
 def solve(scenario: Scenario, **options) -> RunRecord:

@@ -11,7 +11,14 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
-from hdtc_physics.data import DataError, PowertrainData, load_powertrain
+from hdtc_physics.data import (
+    DataError,
+    PowertrainData,
+    load_converter_characteristic,
+    load_full_load_curve,
+    load_powertrain,
+)
+from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import METRIC_KEYS
 from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.run import Event, RunSettings
@@ -66,6 +73,18 @@ class Scenario:
     def model_parameters(self):
         """The data set's parameters with this scenario's overrides."""
         return self.data.parameters.replaced(self.parameters, f"{self.path}: [parameters]")
+
+    @property
+    def model_data(self) -> PowertrainData:
+        """The data set with this scenario's overrides, curve files included."""
+        parameters = self.model_parameters
+        data = replace(self.data, parameters=parameters)
+        if parameters.full_load_curve_file != self.data.parameters.full_load_curve_file:
+            data = replace(data, full_load=load_full_load_curve(parameters.full_load_curve_file))
+        if parameters.converter_file != self.data.parameters.converter_file:
+            characteristic, conditions = load_converter_characteristic(parameters.converter_file)
+            data = replace(data, characteristic=characteristic, test_conditions=conditions)
+        return data
 
     @property
     def steps_limit(self) -> int:
@@ -206,9 +225,14 @@ def load_scenario(path) -> Scenario:
 
     expected = _expected(path, document.get("expected")) if "expected" in document else None
     paper = _paper(path, document.get("paper", {}))
-    return Scenario(path, name, description, data, engine_fmu, vehicle_fmu, parameters, initial_speed,
-                    replace(settings, output_interval=interval), coupling, int(round(interval / step)),
-                    expected, paper)
+    scenario = Scenario(path, name, description, data, engine_fmu, vehicle_fmu, parameters, initial_speed,
+                        replace(settings, output_interval=interval), coupling, int(round(interval / step)),
+                        expected, paper)
+    try:  # the combination must make a model: curve files load, i_c within the converter data, ...
+        make_powertrain(scenario.model_data)
+    except (DataError, ParameterError) as error:
+        raise ScenarioError(f"{path}: {error}") from None
+    return scenario
 
 
 def _existing_file(path: Path, table: _Table, key: str, default: Path = None, required=False) -> Path:
@@ -233,6 +257,11 @@ def _parameters(path: Path, table) -> dict:
             values[key] = spec.check(value, f"{path}: [parameters] {key}")
         except ParameterError as error:
             raise ScenarioError(str(error)) from None
+        if spec.unit == "path":  # data files are named relative to the scenario file
+            target = (path.parent / value).resolve()
+            if not target.is_file():
+                reader.fail(key, f"= {value!r}: no such file {target}")
+            values[key] = str(target)
     return values
 
 

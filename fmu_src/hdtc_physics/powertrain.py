@@ -114,25 +114,45 @@ class VehicleSide:
         """dv/dt [m/s²].
 
         Rolling resistance f m g cos u and the brake force [N] oppose motion; at v = 0 they are
-        a reaction that holds the car up to their sum (MODEL.md 2.4; a brake is friction too)."""
+        a reaction that holds the car up to their sum (MODEL.md 2.4; a brake is friction too).
+        At rest the drive is judged for each direction with its own direction of power flow
+        (see `standstill_drives`)."""
+        if speed == 0.0:
+            forward, backward, limit = self.standstill_drives(turbine_torque, grade_angle, brake_force)
+            if forward > limit:
+                return (forward - limit) / (self.mass * self.rotating_mass_coefficient)
+            if backward < -limit:
+                return (backward + limit) / (self.mass * self.rotating_mass_coefficient)
+            return 0.0
         driveline = self.driveline
         force = driveline.tractive_force(turbine_torque, driveline.turbine_speed(speed))
         force -= aero_drag(self.aero_drag_factor, speed) + grade_resistance(self.mass, self.gravity, grade_angle)
         limit = self._resistance_limit(grade_angle, brake_force)
-        if speed > 0.0 or (speed == 0.0 and force > limit):
-            force -= limit
-        elif speed < 0.0 or force < -limit:
-            force += limit
-        else:
-            return 0.0
+        force += -limit if speed > 0.0 else limit
         return force / (self.mass * self.rotating_mass_coefficient)
 
+    def standstill_drives(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0):
+        """(forward drive, backward drive, holding limit) [N] at v = 0.
+
+        The net force F_o − R_u the car would feel just after starting forwards and just after
+        starting backwards: the driveline efficiency multiplies or divides by the direction of
+        power flow, so the two differ (a converter resisting a roll-back passes 1/η² more wheel
+        force). The car stays at rest when forward ≤ limit and backward ≥ −limit."""
+        driveline = self.driveline
+        grade = grade_resistance(self.mass, self.gravity, grade_angle)
+        forward = driveline.tractive_force(turbine_torque, 1.0) - grade
+        backward = driveline.tractive_force(turbine_torque, -1.0) - grade
+        return forward, backward, self._resistance_limit(grade_angle, brake_force)
+
     def breakaway_margin(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0) -> float:
-        """|F_o − R_u| − (f m g cos u + F_brake) [N] at v = 0: positive when the car cannot stay at rest."""
-        force = self.driveline.tractive_force(turbine_torque, 0.0) - grade_resistance(
-            self.mass, self.gravity, grade_angle
-        )
-        return abs(force) - self._resistance_limit(grade_angle, brake_force)
+        """[N] at v = 0: positive when the car cannot stay at rest (the larger excess of the two directions)."""
+        forward, backward, limit = self.standstill_drives(turbine_torque, grade_angle, brake_force)
+        return max(forward - limit, -backward - limit)
+
+    def breakaway_direction(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0) -> int:
+        """The direction (+1/−1) in which a car at rest has the larger excess of drive over the limit."""
+        forward, backward, limit = self.standstill_drives(turbine_torque, grade_angle, brake_force)
+        return 1 if forward - limit >= -backward - limit else -1
 
     def holds_at_rest(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0) -> bool:
         """True if, at v = 0, rolling resistance and brake can balance the drive and grade forces."""

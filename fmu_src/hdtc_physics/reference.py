@@ -28,6 +28,7 @@ SERIES_COLUMNS = (
     ("pump_acceleration", "rad/s2"),
 )
 SERIES_UNITS = dict(SERIES_COLUMNS)
+STOP_SPEED = 1e-12  # m/s: how far v must pass through zero for the stop event (then v is set to 0)
 
 
 @dataclass
@@ -93,7 +94,7 @@ def solve_reference(
             segment += 1
         end = boundaries[segment + 1]
         inputs = settings.inputs_at(t)
-        motion = _drive_direction(model, state, inputs) if broke_away else _motion(model, state, inputs)
+        motion = _motion(model, state, inputs, broke_away)
         broke_away = False
 
         def rhs(_t, y, inputs=inputs, motion=motion):
@@ -141,26 +142,22 @@ def solve_reference(
     return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations)
 
 
-def _motion(model: Powertrain, state, inputs: tuple) -> int:
-    """+1/−1 moving forward/backward, 0 held at rest by rolling resistance."""
-    if state[1] > 0.0:
-        return 1
-    if state[1] < 0.0:
-        return -1
-    acceleration = model.derivatives(state[0], 0.0, *inputs)[1]
-    return 0 if acceleration == 0.0 else (1 if acceleration > 0.0 else -1)
+def _motion(model: Powertrain, state, inputs: tuple, broke_away: bool) -> int:
+    """+1/−1 moving forward/backward, 0 held at rest by rolling resistance and brake.
 
-
-def _drive_direction(model: Powertrain, state, inputs: tuple) -> int:
-    """Sign of the net drive F_o − R_u at rest: the way a car that breaks away starts to move."""
+    Just after a breakaway event the margin is zero to solver precision: the car moves off in
+    the direction with the larger excess drive."""
+    if state[1] != 0.0:
+        return 1 if state[1] > 0.0 else -1
     turbine_torque = model.engine_side.converter.torques(state[0], 0.0)[1]
     vehicle = model.vehicle_side
-    drive = vehicle.driveline.tractive_force(turbine_torque, 0.0) - vehicle.mass * vehicle.gravity * np.sin(inputs[1])
-    return 1 if drive > 0.0 else -1
+    if broke_away or not vehicle.holds_at_rest(turbine_torque, inputs[1], inputs[2]):
+        return vehicle.breakaway_direction(turbine_torque, inputs[1], inputs[2])
+    return 0
 
 
 def _motion_event(model: Powertrain, inputs: tuple, motion: int):
-    """Terminal event: v crosses zero while moving, or the car at rest breaks away."""
+    """Terminal event: v passes through zero while moving, or the car at rest breaks away."""
     if motion == 0:
         def breakaway(_t, y):
             turbine_torque = model.engine_side.converter.torques(y[0], 0.0)[1]
@@ -170,9 +167,11 @@ def _motion_event(model: Powertrain, inputs: tuple, motion: int):
         return breakaway
 
     def stops(_t, y):
-        return y[1]
+        # zero when v has come back through 0 by STOP_SPEED: starting exactly at v = 0 (after a
+        # breakaway or a stop) must not count as a crossing
+        return motion * y[1] + STOP_SPEED
 
-    stops.terminal, stops.direction = True, -float(motion)
+    stops.terminal, stops.direction = True, -1.0
     return stops
 
 
