@@ -12,7 +12,7 @@ Metric keys (SI) are those of `metrics.json`:
 * ``max_grade_percent_exact``: 100 tan u with sin u + f cos u = D_max.
 """
 import math
-from typing import Mapping, Tuple
+from typing import Mapping, Sequence, Tuple
 
 import numpy as np
 
@@ -28,28 +28,62 @@ METRIC_KEYS = (
 
 
 PEAK_POINTS = 5  # samples around the largest one that define the interpolating polynomial
+INPUT_COLUMNS = ("fuel_supply", "road_grade", "brake_force")
 
 
-def _window(index: int, length: int) -> slice:
-    half = PEAK_POINTS // 2
-    low = min(max(index - half, 0), max(length - PEAK_POINTS, 0))
-    return slice(low, min(low + PEAK_POINTS, length))
+def input_breaks(series: Mapping[str, np.ndarray]) -> Tuple[int, ...]:
+    """Sample indices k at which an input changed since sample k−1 (the series is not smooth there)."""
+    changed = np.zeros(len(series["time"]), dtype=bool)
+    for name in INPUT_COLUMNS:
+        if name in series and len(series[name]) > 1:
+            changed[1:] |= np.diff(np.asarray(series[name], dtype=float)) != 0.0
+    return tuple(int(k) for k in np.nonzero(changed)[0])
 
 
-def refine_peak(time: np.ndarray, values: np.ndarray) -> Tuple[float, float, int]:
+class _Piece:
+    """The smooth stretch of samples [start, end) between input changes that holds a sample."""
+
+    def __init__(self, time: np.ndarray, index: int, breaks: Sequence[int]):
+        self.start = max([0] + [b for b in breaks if b <= index])
+        self.end = min([len(time)] + [b for b in breaks if b > index])
+        self.time, self.index = time, index
+
+    def polynomial(self, values: np.ndarray):
+        """The polynomial through up to PEAK_POINTS samples of the piece around the index, in a
+        scaled time x = (t − t_index)/scale; returns (polynomial, origin, scale)."""
+        count = min(PEAK_POINTS, self.end - self.start)
+        low = min(max(self.index - PEAK_POINTS // 2, self.start), self.end - count)
+        window = slice(low, low + count)
+        time = self.time
+        origin = float(time[self.index])
+        scale = float(time[window][-1] - time[window][0])
+        x = (time[window] - origin) / scale
+        fit = np.polynomial.Polynomial.fit(x, values[window], count - 1, domain=[-1, 1], window=[-1, 1])
+        return fit, origin, scale
+
+
+def refine_peak(time: np.ndarray, values: np.ndarray, breaks: Sequence[int] = ()) -> Tuple[float, float, int]:
     """(time, value) of the maximum of sampled `values`, refined between samples; and the index.
 
-    The polynomial through the largest sample and its neighbours (five points, so the error
-    falls as the sampling interval to the fifth power) is maximised between the two
-    neighbouring samples. At the ends of the series the largest sample itself is returned.
+    Within a smooth stretch (no input change), the polynomial through the largest sample and
+    its neighbours (five points: the error falls as the sampling interval to the fifth power)
+    is maximised between the neighbouring samples. A maximum at the end of a stretch that an
+    input change cuts off is the stretch's limit at the change (its polynomial extrapolated to
+    the event time). At the ends of the series the largest sample itself is returned.
     """
     index = int(np.argmax(values))
-    if index == 0 or index == len(values) - 1:
+    piece = _Piece(time, index, breaks)
+    if piece.end - piece.start < 3 or index == piece.start:
         return float(time[index]), float(values[index]), index
-    window = _window(index, len(values))
-    origin, scale = float(time[index]), float(time[index + 1] - time[index - 1])
-    x = (time[window] - origin) / scale
-    polynomial = np.polynomial.Polynomial.fit(x, values[window], len(x) - 1, domain=[-1, 1], window=[-1, 1])
+    polynomial, origin, scale = piece.polynomial(values)
+    if index == piece.end - 1:
+        if piece.end == len(time):
+            return float(time[index]), float(values[index]), index
+        at = (time[piece.end] - origin) / scale  # the event time: the left limit of the stretch
+        limit = float(polynomial(at))
+        if limit > values[index]:
+            return float(time[piece.end]), limit, index
+        return float(time[index]), float(values[index]), index
     low, high = (time[index - 1] - origin) / scale, (time[index + 1] - origin) / scale
     candidates = [0.0] + [r.real for r in polynomial.deriv().roots()
                           if abs(r.imag) < 1e-12 and low <= r.real <= high]
@@ -57,14 +91,12 @@ def refine_peak(time: np.ndarray, values: np.ndarray) -> Tuple[float, float, int
     return float(origin + best * scale), float(polynomial(best)), index
 
 
-def value_at(time: np.ndarray, values: np.ndarray, at: float, index: int) -> float:
+def value_at(time: np.ndarray, values: np.ndarray, at: float, index: int, breaks: Sequence[int] = ()) -> float:
     """`values` interpolated at time `at` by the polynomial through the samples around `index`."""
-    if index == 0 or index == len(values) - 1:
+    piece = _Piece(time, index, breaks)
+    if piece.end - piece.start < 3:
         return float(values[index])
-    window = _window(index, len(values))
-    origin, scale = float(time[index]), float(time[index + 1] - time[index - 1])
-    x = (time[window] - origin) / scale
-    polynomial = np.polynomial.Polynomial.fit(x, values[window], len(x) - 1, domain=[-1, 1], window=[-1, 1])
+    polynomial, origin, scale = piece.polynomial(values)
     return float(polynomial((at - origin) / scale))
 
 
@@ -86,7 +118,8 @@ def compute_metrics(
     rotating_mass_coefficient: float,
     gravity: float,
 ) -> dict:
-    """Metrics of a run from columns ``time``, ``vehicle_speed``, ``acceleration``, ``dynamic_factor``."""
+    """Metrics of a run from columns ``time``, ``vehicle_speed``, ``acceleration``, ``dynamic_factor``
+    (and the input columns, whose changes mark where the series is not smooth)."""
     time = np.asarray(series["time"], dtype=float)
     speed = np.asarray(series["vehicle_speed"], dtype=float)
     acceleration = np.asarray(series["acceleration"], dtype=float)
@@ -94,12 +127,13 @@ def compute_metrics(
     if len(time) < 3:
         raise ValueError(f"a run needs at least three samples for its metrics, got {len(time)}")
     f = rolling_resistance_coefficient
-    t_peak, d_max, index = refine_peak(time, dynamic_factor)
-    _, v_max, _ = refine_peak(time, speed)
-    _, j_max, _ = refine_peak(time, acceleration)
+    breaks = input_breaks(series)
+    t_peak, d_max, index = refine_peak(time, dynamic_factor, breaks)
+    _, v_max, _ = refine_peak(time, speed, breaks)
+    _, j_max, _ = refine_peak(time, acceleration, breaks)
     return {
         "dynamic_factor_max": d_max,
-        "speed_at_dynamic_factor_max": value_at(time, speed, t_peak, index),
+        "speed_at_dynamic_factor_max": value_at(time, speed, t_peak, index, breaks),
         "max_speed": v_max,
         "max_acceleration": j_max,
         "max_acceleration_paper": (d_max - f) * gravity / rotating_mass_coefficient,
