@@ -42,6 +42,8 @@ DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_tabl
 FIXED_TIMESTAMP = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c2a52-3b55-4f0e-9a4c-8d3e2b7a91c0")
 PROJECT_VERSION = "0.1.0"
+MODELS = ("Engine", "Vehicle")
+STAMP_NAME = ".build-inputs"  # digest of the inputs of the last successful build
 
 
 class BuildError(RuntimeError):
@@ -62,6 +64,21 @@ def source_digest() -> str:
     for name in DATA_FILES:
         digest.update(name.encode() + b"\0" + (DEFAULT_DATA / name).read_bytes() + b"\0")
     return digest.hexdigest()
+
+
+def build_inputs_digest() -> str:
+    """Digest of everything a build depends on (bundled sources, FMU scripts, this builder)."""
+    digest = hashlib.sha256(source_digest().encode())
+    for path in [FMU_SOURCES / "Engine.py", FMU_SOURCES / "Vehicle.py", Path(__file__)]:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def is_up_to_date(destination: Path = BUILD_DIR) -> bool:
+    """True if `destination` holds both FMUs built from the current sources."""
+    stamp = destination / STAMP_NAME
+    return (stamp.is_file() and stamp.read_text() == build_inputs_digest()
+            and all((destination / f"{m}.fmu").is_file() for m in MODELS))
 
 
 def bundled_name(package: str, digest: str) -> str:
@@ -216,7 +233,7 @@ def build_fmu(model: str, destination: Path, digest: str) -> Path:
     return target
 
 
-def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = ("Engine", "Vehicle"),
+def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = MODELS,
               validate: bool = True, out=print) -> List[Path]:
     digest = source_digest()
     built = []
@@ -231,6 +248,8 @@ def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = ("Engine", 
         built.append(path)
     if problems:
         raise BuildError("\n".join(problems))
+    if validate and tuple(models) == MODELS:
+        (destination / STAMP_NAME).write_text(build_inputs_digest())
     return built
 
 

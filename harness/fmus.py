@@ -26,6 +26,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi1 import calloc, free
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+DISCARD_STATUS = 2
 # One extraction per FMU file and process. The binaries stay loaded for the life of the process:
 # unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
 _EXTRACTED: Dict[tuple, str] = {}
@@ -161,7 +162,8 @@ class FmuInstance:
 
     def instantiate(self, parameters: Dict[str, object], start_time: float = 0.0):
         """Instantiate, set `parameters` and enter initialization mode."""
-        self._checked("fmi2Instantiate", self.slave.instantiate, False, self._callbacks, False)
+        # logging on: without it pythonfmu does not pass the FMU's messages (errors included) to the logger
+        self._checked("fmi2Instantiate", self.slave.instantiate, False, self._callbacks, True)
         self.component = self.slave.component
         self.set_values(parameters)
         self._checked("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time)

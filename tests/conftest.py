@@ -3,7 +3,7 @@ import pytest
 
 from hdtc_physics.data import load_powertrain
 
-from support import PAPER_DATA, build_paper_model
+from support import PAPER_DATA, build_paper_model, built_fmus
 
 
 @pytest.fixture(scope="session")
@@ -19,3 +19,9 @@ def model_im1():
 @pytest.fixture(scope="session")
 def model_im15():
     return build_paper_model(1.5)[0]
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    """(Engine.fmu, Vehicle.fmu) in build/fmus, up to date with the sources."""
+    return built_fmus()

@@ -19,3 +19,13 @@ def build_paper_model(planetary_ratio: float = 1.0, **overrides):
 
 def relative_error(got: float, expected: float) -> float:
     return abs(got - expected) / abs(expected)
+
+
+def built_fmus():
+    """build/fmus/Engine.fmu and Vehicle.fmu, rebuilt first if missing or not built from the
+    current sources (so no test runs against stale FMUs; `make test` builds them anyway)."""
+    from harness.fmu_build import BUILD_DIR, build_all, is_up_to_date
+
+    if not is_up_to_date(BUILD_DIR):
+        build_all(BUILD_DIR, out=lambda message: None)
+    return BUILD_DIR / "Engine.fmu", BUILD_DIR / "Vehicle.fmu"

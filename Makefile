@@ -1,0 +1,34 @@
+# Two commands on a fresh machine (Python 3.11 and make):
+#   make run    - set up .venv, build the FMUs, run the paper's cases through the co-simulated FMUs
+#   make test   - the same set-up, then the whole test suite
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+FMUS := build/fmus/Engine.fmu build/fmus/Vehicle.fmu
+FMU_INPUTS := $(shell find fmu_src data/paper -name '*.py' -o -name '*.toml') harness/fmu_build.py
+
+.PHONY: run test fmus setup clean
+
+run: $(FMUS)
+	$(BIN)/hdtc paper
+
+test: $(FMUS)
+	$(BIN)/python -m pytest
+
+setup: $(STAMP)
+
+fmus: $(FMUS)
+
+$(STAMP): pyproject.toml requirements.lock
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python 3.11 or newer is needed, found " + sys.version.split()[0])'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[test]'
+	touch $(STAMP)
+
+$(FMUS) &: $(STAMP) $(FMU_INPUTS)
+	$(BIN)/python build_fmu.py
+
+clean:
+	rm -rf build out .pytest_cache

@@ -1,0 +1,177 @@
+"""Several instances in one process, FMU state round trips, and the FMUs' error handling."""
+import math
+
+import pytest
+from fmpy.fmi2 import fmi2FMUstate
+
+from harness.fmus import DISCARD_STATUS, FmuInstance, SimulationError
+
+STEP = 0.05
+
+
+def vehicle_run(path, name, torque, steps=100, parameters=None):
+    vehicle = FmuInstance(path, name)
+    vehicle.instantiate(parameters or {})
+    vehicle.exit_initialization()
+    vehicle.set_values({"turbine_torque": torque})
+    return vehicle
+
+
+def engine_instance(path, name, parameters=None, turbine_speed=0.0):
+    engine = FmuInstance(path, name)
+    engine.instantiate({"initial_mode": "stall", **(parameters or {})})
+    engine.set_values({"turbine_speed": turbine_speed})
+    engine.exit_initialization()
+    return engine
+
+
+def advance(instance, steps, start=0):
+    for k in range(start, start + steps):
+        instance.do_step(k * STEP, STEP)
+        instance.time = (k + 1) * STEP
+
+
+def test_two_instances_of_each_fmu_do_not_interfere(fmus):
+    engine_path, vehicle_path = fmus
+    slow = vehicle_run(vehicle_path, "slow", 40.0)
+    fast = vehicle_run(vehicle_path, "fast", 120.0, parameters={"mass": 1500.0})
+    full = engine_instance(engine_path, "full", turbine_speed=300.0)
+    half = engine_instance(engine_path, "half", turbine_speed=300.0)
+    half.set_values({"fuel_supply": 0.5})
+    for k in range(200):  # interleaved stepping
+        for instance in (slow, full, fast, half):
+            instance.do_step(k * STEP, STEP)
+    interleaved = [i.get_real(n) for i, n in ((slow, "vehicle_speed"), (fast, "vehicle_speed"),
+                                              (full, "pump_speed"), (half, "pump_speed"))]
+    for instance in (slow, fast, full, half):
+        instance.close()
+    alone = []
+    for name, torque, parameters in (("slow", 40.0, None), ("fast", 120.0, {"mass": 1500.0})):
+        vehicle = vehicle_run(vehicle_path, name + "2", torque, parameters=parameters)
+        advance(vehicle, 200)
+        alone.append(vehicle.get_real("vehicle_speed"))
+        vehicle.close()
+    for fuel in (1.0, 0.5):
+        engine = engine_instance(engine_path, f"e{fuel}", turbine_speed=300.0)
+        engine.set_values({"fuel_supply": fuel})
+        advance(engine, 200)
+        alone.append(engine.get_real("pump_speed"))
+        engine.close()
+    assert interleaved == alone, "results depend on other instances in the process"
+    assert interleaved[0] < interleaved[1] and interleaved[3] < interleaved[2]
+
+
+def test_many_instances_in_sequence(fmus):
+    """pythonfmu 0.7.0 loses the script module after repeated instantiation unless held (slave.py)."""
+    for k in range(12):
+        vehicle = vehicle_run(fmus[1], f"again{k}", 70.0)
+        vehicle.do_step(0.0, STEP)
+        vehicle.close()
+
+
+def test_state_round_trip_gives_identical_outputs(fmus):
+    engine = engine_instance(fmus[0], "state", turbine_speed=200.0)
+    engine.set_values({"turbine_acceleration": 30.0})
+    outputs = ["pump_speed", "turbine_torque", "turbine_torque_rate", "pump_acceleration"]
+    advance(engine, 20)
+    state = engine.get_state()
+    advance(engine, 10, start=20)
+    first = [engine.get_real(n) for n in outputs]
+    engine.set_state(state)
+    engine.time = 20 * STEP
+    advance(engine, 10, start=20)
+    second = [engine.get_real(n) for n in outputs]
+    engine.free_state(state)
+    engine.close()
+    assert first == second
+
+
+def test_serialized_state_restores_another_instance(fmus):
+    vehicle = vehicle_run(fmus[1], "serial", 90.0)
+    advance(vehicle, 40)
+    slave = vehicle.slave
+    state = slave.getFMUstate()
+    data = slave.serializeFMUstate(state)
+    advance(vehicle, 40, start=40)
+    expected = vehicle.get_real("distance")
+    other = vehicle_run(fmus[1], "serial2", 0.0)
+    restored = other.slave.deSerializeFMUstate(data)
+    other.slave.setFMUstate(restored)
+    advance(other, 40, start=40)
+    assert other.get_real("distance") == expected
+    for instance in (vehicle, other):
+        instance.close()
+
+
+def initialization_error(path, parameters):
+    instance = FmuInstance(path, "bad")
+    try:
+        instance.instantiate(parameters)
+        with pytest.raises(SimulationError) as caught:
+            instance.exit_initialization()
+    finally:
+        instance.close()
+    return caught.value
+
+
+@pytest.mark.parametrize("model, parameters, words", [
+    ("Vehicle", {"mass": -1.0}, ["mass = -1: must be > 0 kg"]),
+    ("Vehicle", {"planetary_efficiency": 1.2}, ["planetary_efficiency = 1.2: must be in (0, 1]"]),
+    ("Vehicle", {"rotating_mass": "double"}, ["rotating_mass = 'double'", '"physical"']),
+    ("Engine", {"coupling_start_speed_ratio": 0.95},
+     ["coupling_start_speed_ratio = 0.95: must be <= 0.9", "highest speed ratio of the converter data"]),
+    ("Engine", {"converter_file": "/nonexistent/converter.toml"},
+     ["/nonexistent/converter.toml: no such data file"]),
+    ("Engine", {"max_substep": 0.0}, ["max_substep = 0.0: must be a finite number >= 1e-06 s"]),
+])
+def test_bad_parameters_are_rejected_at_initialization(fmus, model, parameters, words):
+    error = initialization_error(fmus[0] if model == "Engine" else fmus[1], parameters)
+    assert error.call == "fmi2ExitInitializationMode"
+    assert error.status == 4, "pythonfmu 0.7.0 returns fmi2Fatal for any exception"
+    text = " ".join(error.messages)
+    for word in words:
+        assert word in text, f"{word!r} not in the FMU log: {text}"
+
+
+def test_bad_data_file_is_rejected(fmus, tmp_path):
+    bad = tmp_path / "converter.toml"
+    bad.write_text('[meta]\nkind = "hdtc-converter"\nschema_version = 1\n[converter]\nform = "lambda"\n')
+    error = initialization_error(fmus[0], {"converter_file": str(bad)})
+    assert f"{bad}: [converter] missing key 'lambda_speed_unit'" in " ".join(error.messages)
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("fuel_supply", math.nan, "input fuel_supply = nan: must be finite, >= 0, <= 1 1"),
+    ("fuel_supply", 1.5, "input fuel_supply = 1.5: must be finite, >= 0, <= 1 1"),
+    ("turbine_speed", math.inf, "input turbine_speed = inf: must be finite rad/s"),
+])
+def test_impossible_inputs_discard_the_step_with_a_reason(fmus, name, value, words):
+    engine = engine_instance(fmus[0], "inputs")
+    engine.do_step(0.0, STEP)
+    engine.set_values({name: value})
+    with pytest.raises(SimulationError) as caught:
+        engine.do_step(STEP, STEP)
+    assert caught.value.status == DISCARD_STATUS
+    assert words in " ".join(caught.value.messages)
+    engine.set_values({name: 0.5})  # the instance stays usable
+    engine.do_step(STEP, STEP)
+    engine.close()
+
+
+def test_a_step_that_does_not_continue_the_last_one_is_discarded(fmus):
+    vehicle = vehicle_run(fmus[1], "time", 70.0)
+    vehicle.do_step(0.0, STEP)
+    with pytest.raises(SimulationError) as caught:
+        vehicle.do_step(1.0, STEP)
+    assert caught.value.status == DISCARD_STATUS
+    assert "does not continue the last step, which ended at 0.05 s" in " ".join(caught.value.messages)
+    vehicle.close()
+
+
+def test_state_object_type(fmus):
+    """The harness frees every state it takes (fmi2FMUstate pointers, not Python objects)."""
+    engine = engine_instance(fmus[0], "ptr")
+    state = engine.get_state()
+    assert isinstance(state, fmi2FMUstate)
+    engine.free_state(state)
+    engine.close()

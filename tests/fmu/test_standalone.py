@@ -1,0 +1,88 @@
+"""Each FMU alone: through the `fmpy simulate` command line, and in a fresh interpreter."""
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+from hdtc_physics.equilibrium import stall_pump_speed
+
+from support import build_paper_model, relative_error
+
+FMPY = str(Path(sys.executable).with_name("fmpy"))
+
+
+def simulate(fmu: Path, output: Path, *options) -> dict:
+    """Run `fmpy simulate` in a subprocess; returns the last row of the result CSV."""
+    completed = subprocess.run([FMPY, "simulate", str(fmu), "--output-file", str(output), *options],
+                               capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr
+    with open(output, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return {k: float(v) for k, v in rows[-1].items()}
+
+
+def test_engine_alone_settles_at_the_stall_speed(fmus, tmp_path):
+    """Defaults: turbine_speed = 0, full fuel, idle start; after 60 s the pump is at stall."""
+    last = simulate(fmus[0], tmp_path / "engine.csv")
+    model, _ = build_paper_model()
+    expected = stall_pump_speed(model.engine_side, 1.0)
+    assert last["time"] == 60.0
+    assert relative_error(last["pump_speed"], expected) < 1e-4, f"pump {last['pump_speed']} vs stall {expected}"
+    assert abs(last["pump_acceleration"]) < 1e-2
+
+
+def test_vehicle_alone_reaches_the_steady_speed_of_its_torque(fmus, tmp_path):
+    """Defaults: constant turbine torque 70 N·m on a level road; after 500 s v is steady."""
+    last = simulate(fmus[1], tmp_path / "vehicle.csv")
+    model, _ = build_paper_model()
+    expected = model.vehicle_side.steady_speed(70.0, 0.0)
+    assert last["time"] == 500.0
+    assert relative_error(last["vehicle_speed"], expected) < 2e-4, f"v {last['vehicle_speed']} vs {expected}"
+
+
+def test_start_values_from_the_command_line(fmus, tmp_path):
+    """`--start-values` reach the FMU: a planetary ratio of 1.5 turns the turbine 1.5 times faster."""
+    last = simulate(fmus[1], tmp_path / "vehicle.csv", "--start-values", "planetary_ratio", "1.5",
+                    "--stop-time", "50", "--output-interval", "0.5")
+    assert relative_error(last["turbine_speed"], last["vehicle_speed"] * 8.5 * 1.5 / 0.273) < 1e-12
+
+
+SMOKE = r"""
+import sys
+from fmpy import simulate_fmu
+result = simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=0.1)
+bundled = [m for m in sys.modules if m.startswith("_hdtc_physics_") and "." not in m]
+assert "hdtc_physics" not in sys.modules, "the host's package was imported"
+assert len(bundled) == 1, bundled
+print(bundled[0], sys.modules[bundled[0]].__file__, float(result[result.dtype.names[1]][-1]))
+"""
+
+
+def test_each_fmu_in_a_fresh_interpreter_uses_its_bundled_code(fmus):
+    """No hdtc_physics in the host: the FMU runs on the renamed copy it carries in its resources."""
+    for fmu in fmus:
+        completed = subprocess.run([sys.executable, "-c", SMOKE, str(fmu)],
+                                   capture_output=True, text=True, timeout=120)
+        assert completed.returncode == 0, completed.stderr
+        module, location, _ = completed.stdout.split()
+        assert "/resources/" in location, f"{fmu.name} imported {module} from {location}"
+
+
+SHADOWED = r"""
+import sys, types
+# a host process with an unrelated module of the physics package's name
+fake = types.ModuleType("hdtc_physics")
+fake.__path__ = []
+sys.modules["hdtc_physics"] = fake
+from fmpy import simulate_fmu
+result = simulate_fmu(sys.argv[1], stop_time=60.0, output_interval=0.1)
+print(float(result["pump_speed"][-1]))
+"""
+
+
+def test_a_same_named_host_module_cannot_replace_the_bundled_one(fmus):
+    completed = subprocess.run([sys.executable, "-c", SHADOWED, str(fmus[0])], capture_output=True, text=True,
+                               timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    model, _ = build_paper_model()
+    assert relative_error(float(completed.stdout), stall_pump_speed(model.engine_side, 1.0)) < 1e-4
