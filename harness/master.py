@@ -126,11 +126,13 @@ class _Progress:
 
 
 def run_cosimulation(scenario: Scenario, *, progress: bool = False,
-                     step_callback: Optional[Callable[[float], None]] = None) -> CosimResult:
-    """Co-simulate one scenario with fresh FMU instances."""
+                     step_callback: Optional[Callable[[float], None]] = None,
+                     instances: Optional[tuple] = None) -> CosimResult:
+    """Co-simulate one scenario with fresh FMU instances (or the given (engine, vehicle) pair,
+    anything with `FmuInstance`'s interface)."""
     started = wallclock.perf_counter()
-    engine = FmuInstance(scenario.engine_fmu, f"engine[{scenario.name}]")
-    vehicle = FmuInstance(scenario.vehicle_fmu, f"vehicle[{scenario.name}]")
+    engine, vehicle = instances or (FmuInstance(scenario.engine_fmu, f"engine[{scenario.name}]"),
+                                    FmuInstance(scenario.vehicle_fmu, f"vehicle[{scenario.name}]"))
     rows: List[tuple] = []
     error = None
     steps = 0
@@ -141,7 +143,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
         problems = connection_problems(engine, vehicle)
         if problems:
             raise SimulationError("master", 0.0, "connection check", 3, problems)
-        master = _Master(scenario, engine, vehicle, rows)
+        master = Master(scenario, engine, vehicle, rows)
         steps, steady, iterations = master.run(bar, step_callback)
     except SimulationError as failure:
         error = str(failure)
@@ -165,7 +167,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                        wallclock.perf_counter() - started, iterations, warnings)
 
 
-class _Master:
+class Master:
     """The stepping loop; one instance per run."""
 
     def __init__(self, scenario: Scenario, engine: FmuInstance, vehicle: FmuInstance, rows: List[tuple]):
@@ -197,6 +199,7 @@ class _Master:
         engine.instantiate(fmu_parameters(scenario, "engine"))
         self.engine_fuel_in.write((fuel,))
         self.engine_speed_in.write((turbine_speed,))  # a stall start settles the pump at this speed
+        self.engine_ramp_in.write((0.0,))  # plain schemes hold the turbine speed over each step
         engine.exit_initialization()
         self.turbine_speed = turbine_speed
         self.exchange_torque()

@@ -1,0 +1,39 @@
+"""Co-simulation through the FMUs against the monolithic reference, solved fresh, on the paper cases."""
+import pytest
+
+from harness.paper import PAPER_CASES, PAPER_FOLDER
+from harness.runs import cosimulate, solve
+from harness.scenario import load_scenario
+from hdtc_physics.metrics import METRIC_KEYS
+
+from support import relative_error
+
+TARGET = 1e-3  # every metric within 0.1 % of the reference at the default settings (the harness issue)
+
+
+@pytest.mark.parametrize("case", PAPER_CASES)
+def test_default_cosimulation_matches_the_reference(fmus, case):
+    scenario = load_scenario(PAPER_FOLDER / f"{case}.toml")
+    cosim, reference = cosimulate(scenario), solve(scenario)
+    assert cosim.complete and cosim.steady_state_reached
+    for key in METRIC_KEYS:
+        error = relative_error(cosim.metrics[key], reference.metrics[key])
+        assert error < TARGET, f"{case} {key}: co-sim {cosim.metrics[key]:.6g}, reference {reference.metrics[key]:.6g}, error {error:.2e} > {TARGET}"
+
+
+def test_plain_coupling_is_first_order_and_the_default_removes_it(fmus):
+    """Gauss–Seidel at 10 ms is about 1.2 % off in D_max (the harness issue's own figure);
+    the interface-Jacobian scheme at 50 ms is far inside 0.1 %."""
+    from dataclasses import replace
+
+    scenario = load_scenario(PAPER_FOLDER / "fuel100_im1.5.toml")
+    reference = solve(scenario).metrics["dynamic_factor_max"]
+
+    def error(scheme, step):
+        variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step))
+        return (cosimulate(variant).metrics["dynamic_factor_max"] - reference) / reference
+
+    plain = error("gauss-seidel", 0.01)
+    assert 0.008 < plain < 0.016, f"Gauss-Seidel 10 ms: {plain:+.2e}"
+    assert -0.016 < error("jacobi", 0.01) < -0.008, "Jacobi errs the other way"
+    assert abs(error("interface-jacobian", 0.05)) < 1e-5

@@ -1,0 +1,121 @@
+"""Which step's output each input saw, for each coupling scheme, with two stand-in slaves.
+
+Step n goes from t_n to t_n+1. A stand-in's outputs after its step n carry the number n, so the
+inputs recorded at each doStep show where they came from:
+
+    vehicle   ──turbine_speed = 1000 + n──▶   engine
+    vehicle   ◀──turbine_torque = 2000 + n──   engine   (+ Jacobian 3000 + n, rate 4000 + n)
+
+    Gauss–Seidel:        V(n) sees M_T from E(n−1);  E(n) sees ω_T from V(n)
+    Jacobi:              V(n) sees M_T from E(n−1);  E(n) sees ω_T from V(n−1)
+    interface Jacobian:  V(n) sees M_T, J, R from E(n−1);  E(n) ramps ω_T from V(n−1) to V(n)
+"""
+from dataclasses import replace
+from types import SimpleNamespace
+
+import pytest
+
+from harness.fmus import SimulationError
+from harness.master import run_cosimulation
+from harness.scenario import load_scenario
+from hdtc_fmi.variables import ENGINE_VARIABLES, VEHICLE_VARIABLES
+
+from support import ROOT
+
+H = 0.5
+STEPS = 6
+
+
+class StandInPort:
+    def __init__(self, slave, names):
+        self.slave, self.names = slave, names
+
+    def read(self):
+        return [self.slave.values.get(name, 0.0) for name in self.names]
+
+    def write(self, values):
+        self.slave.values.update(zip(self.names, values))
+
+
+class StandIn:
+    """Records its inputs at each doStep; its outputs after step n encode n."""
+
+    def __init__(self, table, inputs_seen, outputs, fail_at=None):
+        self.variables = {v.name: SimpleNamespace(causality=v.causality, unit=v.unit) for v in table}
+        self.path = SimpleNamespace(name="stand-in")
+        self.inputs_seen, self.outputs = inputs_seen, outputs
+        self.values = {name: base - 1 for name, base in outputs.items()}  # "step −1": the initial values
+        self.values.update(acceleration=1.0, pump_acceleration=1.0)
+        self.seen, self.steps, self.fail_at = [], 0, fail_at
+        self.time, self.warnings = 0.0, []
+
+    def port(self, names):
+        return StandInPort(self, names)
+
+    def instantiate(self, parameters):
+        pass
+
+    def exit_initialization(self):
+        pass
+
+    def do_step(self, time, step):
+        if self.steps == self.fail_at:
+            raise SimulationError("stand-in", time, "fmi2DoStep", 2, ["stand-in gives up"])
+        assert time == pytest.approx(self.steps * H) and step == H
+        self.seen.append({name: self.values.get(name) for name in self.inputs_seen})
+        self.values.update({name: base + self.steps for name, base in self.outputs.items()})
+        self.steps += 1
+
+    def close(self):
+        pass
+
+
+def run(scheme, fail_at=None):
+    scenario = load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.toml")
+    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=H),
+                       run=replace(scenario.run, max_time=STEPS * H))
+    engine = StandIn(ENGINE_VARIABLES, ("turbine_speed", "turbine_acceleration"),
+                     {"turbine_torque": 2000.0, "turbine_torque_speed_derivative": 3000.0,
+                      "turbine_torque_rate": 4000.0}, fail_at=fail_at)
+    vehicle = StandIn(VEHICLE_VARIABLES, ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate"),
+                      {"turbine_speed": 1000.0})
+    result = run_cosimulation(scenario, instances=(engine, vehicle))
+    return result, engine.seen, vehicle.seen
+
+
+def test_gauss_seidel_engine_sees_the_new_turbine_speed():
+    _, engine, vehicle = run("gauss-seidel")
+    for n in range(STEPS):
+        assert vehicle[n]["turbine_torque"] == 2000 + n - 1, f"vehicle step {n}"
+        assert vehicle[n]["turbine_torque_speed_derivative"] == 0.0, "plain coupling: no Jacobian"
+        assert engine[n]["turbine_speed"] == 1000 + n, f"engine step {n}"
+        assert engine[n]["turbine_acceleration"] == 0.0
+
+
+def test_jacobi_both_see_the_previous_values():
+    _, engine, vehicle = run("jacobi")
+    for n in range(STEPS):
+        assert vehicle[n]["turbine_torque"] == 2000 + n - 1, f"vehicle step {n}"
+        assert engine[n]["turbine_speed"] == 1000 + n - 1, f"engine step {n}"
+
+
+def test_interface_jacobian_passes_jacobian_and_ramp():
+    _, engine, vehicle = run("interface-jacobian")
+    for n in range(STEPS):
+        assert (vehicle[n]["turbine_torque"], vehicle[n]["turbine_torque_speed_derivative"],
+                vehicle[n]["turbine_torque_rate"]) == (2000 + n - 1, 3000 + n - 1, 4000 + n - 1), f"vehicle step {n}"
+        assert engine[n]["turbine_speed"] == 1000 + n - 1, "the ramp starts at the old speed"
+        assert engine[n]["turbine_acceleration"] == pytest.approx(((1000 + n) - (1000 + n - 1)) / H)
+
+
+def test_time_is_a_step_count_and_records_are_complete():
+    result, engine, vehicle = run("gauss-seidel")
+    assert result.complete and result.communication_steps == STEPS
+    assert list(result.series["time"]) == [k * H for k in range(STEPS + 1)]
+
+
+def test_a_failing_step_stops_the_run_and_keeps_partial_results():
+    result, engine, _ = run("gauss-seidel", fail_at=3)
+    assert not result.complete
+    assert "stand-in: fmi2DoStep at t = 1.5 s returned Discard: stand-in gives up" in result.error
+    assert list(result.series["time"]) == [0.0, 0.5, 1.0, 1.5], "the samples up to the failure are kept"
