@@ -27,6 +27,7 @@ from fmpy.fmi1 import calloc, free
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 DISCARD_STATUS = 2
+FATAL_STATUS = 4
 # One extraction per FMU file and process. The binaries stay loaded for the life of the process:
 # unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
 _EXTRACTED: Dict[tuple, str] = {}
@@ -114,6 +115,7 @@ class FmuInstance:
                                modelIdentifier=self.description.coSimulation.modelIdentifier,
                                instanceName=instance_name)
         self.component = None
+        self.fatal = False
         self._do_step = self.slave._functions["fmi2DoStep"]
 
     def _log(self, _environment, _instance, status, category, message):
@@ -149,6 +151,8 @@ class FmuInstance:
 
     # -- life cycle ------------------------------------------------------------------------------
     def fail(self, call: str, status: int, detail: str = ""):
+        if status >= FATAL_STATUS:
+            self.fatal = True
         messages = list(self.messages)
         if detail:
             messages.append(detail)
@@ -195,7 +199,13 @@ class FmuInstance:
         self.slave._functions["fmi2FreeFMUstate"](self.component, ctypes.byref(state))
 
     def close(self):
-        """Terminate and free the instance (the library stays loaded, see `extracted_folder`)."""
+        """Terminate and free the instance (the library stays loaded, see `extracted_folder`).
+
+        An instance that returned fmi2Fatal is left alone: pythonfmu 0.7.0 has already released
+        its Python objects when it reported the exception, and freeing the instance would
+        release them a second time and corrupt the interpreter."""
+        if self.fatal:
+            self.component = None
         if self.component is not None:
             try:
                 self.slave.terminate()
