@@ -156,6 +156,26 @@ def command_j643(args) -> int:
     return EXIT_OK
 
 
+def command_coupling_study(args) -> int:
+    from .results import atomic_write
+    from .study import coupling_study, study_markdown, study_plot
+
+    path = Path(args.scenario)
+    rows = coupling_study(path, steps=args.steps, repeats=args.repeats, out=lambda m: print(m, file=sys.stderr))
+    out = Path(args.out)
+    study_plot(rows, out / "coupling_study.png", f"{path.stem}: error against step")
+    atomic_write(out / "coupling_study.md", (study_markdown(rows) + "\n").encode())
+    print(study_markdown(rows))
+    return EXIT_OK
+
+
+def command_docs(args) -> int:
+    from .docs import regenerate_all
+
+    regenerate_all(args.block or None)
+    return EXIT_OK
+
+
 def parser() -> argparse.ArgumentParser:
     main = argparse.ArgumentParser(prog="hdtc", description="Vehicle performance with a hydrodynamic torque "
                                    "converter: FMU build, co-simulation, reference, regression.",
@@ -205,6 +225,17 @@ def parser() -> argparse.ArgumentParser:
     regen = sub.add_parser("regen", help="regenerate a scenario's expected metrics with the monolithic reference")
     regen.add_argument("scenario", nargs="+")
     regen.set_defaults(func=command_regen)
+
+    study = sub.add_parser("coupling-study", help="metric error against communication step for each coupling scheme")
+    study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
+    study.add_argument("--steps", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5])
+    study.add_argument("--repeats", type=int, default=3, help="runs per setting; the wall time is their median")
+    study.add_argument("--out", default="docs", help="folder for coupling_study.md and coupling_study.png")
+    study.set_defaults(func=command_coupling_study)
+
+    docs = sub.add_parser("docs", help="regenerate the generated blocks of docs/*.md (variable tables, paper table)")
+    docs.add_argument("--block", action="append", help="only this block (repeatable)")
+    docs.set_defaults(func=command_docs)
 
     j643 = sub.add_parser("j643", help="write a lambda-form converter characteristic as SAE J643 test data")
     j643.add_argument("converter", help="hdtc-converter file in lambda form")

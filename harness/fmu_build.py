@@ -30,7 +30,7 @@ from typing import Dict, Iterable, List
 from xml.dom import minidom
 from xml.etree import ElementTree
 
-from hdtc_fmi.variables import DISPLAY_UNITS, FMU_VARIABLES, UNITS
+from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES, UNITS
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = ROOT / "fmu_src"
@@ -104,7 +104,7 @@ def stage(model: str, digest: str, folder: Path) -> List[Path]:
             destination.parent.mkdir(parents=True, exist_ok=True)
             destination.write_text(_rewrite_imports(path.read_text(), digest))
         project_files.append(target)
-    data = folder / "data"
+    data = folder / BUNDLED_DATA_FOLDER
     data.mkdir()
     for name in DATA_FILES:
         shutil.copy2(DEFAULT_DATA / name, data / name)

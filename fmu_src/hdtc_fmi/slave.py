@@ -25,10 +25,10 @@ from pythonfmu.enums import Fmi2Status
 from hdtc_physics.data import DataError, load_powertrain
 from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
 
-from .variables import FmuVariable
+from .variables import BUNDLED_DATA_FOLDER, FmuVariable, start_values
 
 AUTHOR = "hdtc-fmu"
-DEFAULT_DATA = Path("data") / "powertrain.toml"  # inside the FMU's resources folder
+DEFAULT_DATA = Path(BUNDLED_DATA_FOLDER) / "powertrain.toml"  # inside the FMU's resources folder
 
 
 class StepRejected(ValueError):
@@ -97,17 +97,7 @@ class HdtcSlave(Fmi2Slave):
     def _default_values(self) -> dict:
         """Start values: the variable table's, else the bundled default data set's."""
         data_file = self.resources_folder / DEFAULT_DATA
-        parameters = load_powertrain(data_file).parameters
-        values = {}
-        for variable in self.VARIABLES:
-            if variable.start is not None:
-                values[variable.name] = variable.start
-            elif variable.name in PARAMETERS_BY_NAME:
-                value = getattr(parameters, variable.name)
-                if PARAMETERS_BY_NAME[variable.name].unit == "path":
-                    value = str(Path(value).relative_to(self.resources_folder))
-                values[variable.name] = value
-        return values
+        return start_values(self.VARIABLES, load_powertrain(data_file).parameters, data_file.parent)
 
     def _set(self, name: str, value):
         setattr(self, name, value)

@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-from hdtc_physics.parameters import PARAMETERS
+from hdtc_physics.parameters import PARAMETERS, PARAMETERS_BY_NAME
 
 
 @dataclass(frozen=True)
@@ -151,3 +151,29 @@ DISPLAY_UNITS = {
     "m/s": {KMH: 3.6},
     "rad": {"deg": 180.0 / math.pi},
 }
+
+
+BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, inside its resources
+
+
+def start_values(variables, parameters, data_folder) -> dict:
+    """Start value of every non-output variable: the table's own, else the data set's.
+
+    `parameters` are the default data set's (`PowertrainParameters`), loaded from
+    `data_folder`; data-file paths become `data/<file>`, relative to the FMU's resources folder,
+    where the FMU resolves them.
+    """
+    from pathlib import Path
+
+    values = {}
+    for variable in variables:
+        if variable.causality == "output":
+            continue
+        if variable.start is not None:
+            values[variable.name] = variable.start
+        else:
+            value = getattr(parameters, variable.name)
+            if PARAMETERS_BY_NAME[variable.name].unit == "path":
+                value = f"{BUNDLED_DATA_FOLDER}/{Path(value).relative_to(data_folder).as_posix()}"
+            values[variable.name] = value
+    return values

@@ -1,0 +1,90 @@
+"""Generated parts of the documentation, kept in marked blocks so they cannot drift.
+
+A block in a Markdown file looks like::
+
+    <!-- BEGIN GENERATED: engine-variables -->
+    ...
+    <!-- END GENERATED: engine-variables -->
+
+`hdtc docs` rewrites every block from its generator; the tests check that the committed blocks
+equal what the generators give now.
+"""
+import re
+from pathlib import Path
+from typing import Callable, Dict
+
+from hdtc_fmi.variables import ENGINE_VARIABLES, VEHICLE_VARIABLES, start_values
+from hdtc_physics.data import load_powertrain
+
+from .report import markdown_table
+from .results import atomic_write
+from .scenario import ROOT
+
+DOCS = ROOT / "docs"
+DEFAULT_DATA = ROOT / "data" / "paper" / "powertrain.toml"
+_BLOCK = re.compile(r"(<!-- BEGIN GENERATED: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END GENERATED: (?P=name) -->)",
+                    re.DOTALL)
+
+
+def _format_start(value) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    return f"{value:.6g}"
+
+
+def variable_table(variables) -> str:
+    """name, causality, unit, start, description: the FMU's variables as registered."""
+    parameters = load_powertrain(DEFAULT_DATA).parameters
+    starts = start_values(variables, parameters, DEFAULT_DATA.parent)
+    rows = []
+    for variable in variables:
+        unit = variable.unit or "-"
+        if variable.display_unit:
+            unit += f" (display {variable.display_unit})"
+        depends = f"; depends directly on {', '.join(variable.depends_on)}" if variable.depends_on else ""
+        rows.append([f"`{variable.name}`", variable.causality, unit,
+                     _format_start(starts[variable.name]) if variable.name in starts else "-",
+                     variable.description + depends])
+    return markdown_table(["name", "causality", "unit", "start", "description"], rows)
+
+
+def paper_table() -> str:
+    from .paper import comparison_markdown, run_paper_cases
+
+    return comparison_markdown(run_paper_cases())
+
+
+GENERATORS: Dict[str, Callable[[], str]] = {
+    "engine-variables": lambda: variable_table(ENGINE_VARIABLES),
+    "vehicle-variables": lambda: variable_table(VEHICLE_VARIABLES),
+    "paper-table": paper_table,
+}
+
+
+def generated_blocks(path: Path) -> Dict[str, str]:
+    return {m.group("name"): m.group("body") for m in _BLOCK.finditer(path.read_text())}
+
+
+def regenerate(path: Path, names=None) -> list:
+    """Rewrite the generated blocks of one file (all, or those in `names`); returns their names."""
+    text = path.read_text()
+    done = []
+
+    def replace(match):
+        name = match.group("name")
+        if name not in GENERATORS or (names is not None and name not in names):
+            return match.group(0)
+        done.append(name)
+        return match.group(1) + GENERATORS[name]().rstrip("\n") + "\n" + match.group(4)
+
+    new = _BLOCK.sub(replace, text)
+    if new != text:
+        atomic_write(path, new.encode())
+    return done
+
+
+def regenerate_all(names=None, out=print) -> None:
+    for path in sorted(DOCS.glob("*.md")) + [ROOT / "README.md"]:
+        if path.is_file():
+            for name in regenerate(path, names):
+                out(f"{path.relative_to(ROOT)}: regenerated {name}")

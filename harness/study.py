@@ -1,0 +1,80 @@
+"""The coupling study: metric error against communication step for each scheme (docs/coupling.md).
+
+For one scenario, every scheme is run at several communication steps; each run's metrics are
+compared with the monolithic reference, and its wall time recorded (a median over repeats, as
+the machine is shared). Writes a Markdown table and a PNG of error against step and against
+wall time, so a user can pick settings.
+"""
+import statistics
+from dataclasses import replace
+from pathlib import Path
+from typing import List, Sequence
+
+from hdtc_physics.metrics import METRIC_KEYS
+
+from .report import markdown_table
+from .results import atomic_write
+from .runs import cosimulate, solve
+from .scenario import SCHEMES, load_scenario
+
+DEFAULT_STEPS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+STUDY_METRICS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration")
+
+
+def coupling_study(scenario_path: Path, steps: Sequence[float] = DEFAULT_STEPS, schemes: Sequence[str] = SCHEMES,
+                   repeats: int = 3, out=print) -> List[dict]:
+    """One row per (scheme, step): errors of the metrics, median wall time, steps, passes."""
+    scenario = load_scenario(scenario_path)
+    reference = solve(scenario).metrics
+    rows = []
+    for scheme in schemes:
+        for step in steps:
+            variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step),
+                              run=replace(scenario.run, max_time=round(scenario.run.max_time / step) * step))
+            records = [cosimulate(variant) for _ in range(repeats)]
+            record = records[0]
+            errors = {key: abs(record.metrics[key] - reference[key]) / abs(reference[key]) for key in METRIC_KEYS}
+            row = {"scheme": scheme, "step": step, "wall_time": statistics.median(r.wall_time for r in records),
+                   "communication_steps": record.communication_steps, "complete": record.complete,
+                   "max_error": max(errors[key] for key in STUDY_METRICS), **errors}
+            rows.append(row)
+            out(f"  {scheme:<20} h = {step:<6g} max error {row['max_error']:.2e}  wall {row['wall_time']:.2f} s")
+    return rows
+
+
+def study_markdown(rows: List[dict]) -> str:
+    header = ["scheme", "step [s]", "D_max", "V_Dmax", "v_max", "j_max", "wall time [s] (median)", "steps"]
+    body = [[r["scheme"], f"{r['step']:g}", *(f"{r[k]:.1e}" for k in STUDY_METRICS), f"{r['wall_time']:.2f}",
+             str(r["communication_steps"])] for r in rows]
+    return markdown_table(header, body)
+
+
+def study_plot(rows: List[dict], path: Path, title: str) -> Path:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for scheme in dict.fromkeys(r["scheme"] for r in rows):
+        mine = [r for r in rows if r["scheme"] == scheme]
+        errors = [max(r["max_error"], 1e-12) for r in mine]
+        left.loglog([r["step"] for r in mine], errors, "o-", label=scheme)
+        right.loglog([r["wall_time"] for r in mine], errors, "o-", label=scheme)
+    for axis in (left, right):
+        axis.axhline(1e-3, color="gray", linestyle="--", linewidth=0.8)
+        axis.grid(True, which="both", alpha=0.3)
+        axis.set_ylabel("largest relative error of D_max, V_Dmax, v_max, j_max")
+    left.set_xlabel("communication step [s]")
+    right.set_xlabel("wall time per run [s] (median)")
+    left.legend(loc="best")
+    left.set_title(title)
+    right.set_title("accuracy per cost (0.1 % target dashed)")
+    buffer = io.BytesIO()
+    figure.tight_layout()
+    figure.savefig(buffer, format="png", dpi=100)
+    plt.close(figure)
+    atomic_write(path, buffer.getvalue())
+    return path
