@@ -157,15 +157,17 @@ def command_j643(args) -> int:
 
 
 def command_coupling_study(args) -> int:
-    from .results import atomic_write
+    from .docs import DOCS, regenerate
     from .study import coupling_study, study_markdown, study_plot
 
     path = Path(args.scenario)
     rows = coupling_study(path, steps=args.steps, repeats=args.repeats, out=lambda m: print(m, file=sys.stderr))
     out = Path(args.out)
     study_plot(rows, out / "coupling_study.png", f"{path.stem}: error against step")
-    atomic_write(out / "coupling_study.md", (study_markdown(rows) + "\n").encode())
-    print(study_markdown(rows))
+    table = study_markdown(rows)
+    if out.resolve() == DOCS.resolve():
+        regenerate(DOCS / "coupling.md", names=["coupling-study"], contents={"coupling-study": table})
+    print(table)
     return EXIT_OK
 
 
@@ -230,7 +232,8 @@ def parser() -> argparse.ArgumentParser:
     study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
     study.add_argument("--steps", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5])
     study.add_argument("--repeats", type=int, default=3, help="runs per setting; the wall time is their median")
-    study.add_argument("--out", default="docs", help="folder for coupling_study.md and coupling_study.png")
+    study.add_argument("--out", default="docs",
+                       help="folder for coupling_study.png (default docs: also updates the table in docs/coupling.md)")
     study.set_defaults(func=command_coupling_study)
 
     docs = sub.add_parser("docs", help="regenerate the generated blocks of docs/*.md (variable tables, paper table)")

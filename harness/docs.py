@@ -65,17 +65,25 @@ def generated_blocks(path: Path) -> Dict[str, str]:
     return {m.group("name"): m.group("body") for m in _BLOCK.finditer(path.read_text())}
 
 
-def regenerate(path: Path, names=None) -> list:
-    """Rewrite the generated blocks of one file (all, or those in `names`); returns their names."""
+def regenerate(path: Path, names=None, contents: Dict[str, str] = None) -> list:
+    """Rewrite the generated blocks of one file (all, or those in `names`) from their generators,
+    or from `contents` (name → text) where given; returns the names rewritten."""
     text = path.read_text()
+    contents = contents or {}
     done = []
 
     def replace(match):
         name = match.group("name")
-        if name not in GENERATORS or (names is not None and name not in names):
+        if names is not None and name not in names:
+            return match.group(0)
+        if name in contents:
+            body = contents[name]
+        elif name in GENERATORS:
+            body = GENERATORS[name]()
+        else:  # a block only a slow study command writes (coupling-study)
             return match.group(0)
         done.append(name)
-        return match.group(1) + GENERATORS[name]().rstrip("\n") + "\n" + match.group(4)
+        return match.group(1) + body.rstrip("\n") + "\n" + match.group(4)
 
     new = _BLOCK.sub(replace, text)
     if new != text:
