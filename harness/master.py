@@ -152,7 +152,8 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
         warnings = engine.warnings + vehicle.warnings
         engine.close()
         vehicle.close()
-    series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(COLUMNS)}
+    columns = COLUMNS + tuple(name for _, name in scenario.record_variables)
+    series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(columns)}
     metrics = {}
     if len(rows) >= 3:
         vehicle_side = make_vehicle_side(**side_parameters(scenario.model_parameters.__dict__, "vehicle"))
@@ -186,6 +187,12 @@ class Master:
         self.vehicle_speed_out = vehicle.port(["turbine_speed"])
         self.vehicle_acceleration_out = vehicle.port(["acceleration"])
         self.vehicle_record = vehicle.port(VEHICLE_RECORD)
+        # extra recorded outputs: one port per FMU, read back in the scenario's order
+        extra = scenario.record_variables
+        names = {role: [n for r, n in extra if r == role] for role in ("engine", "vehicle")}
+        self.extra_ports = {role: fmu.port(names[role]) for role, fmu in (("engine", engine), ("vehicle", vehicle))
+                            if names[role]}
+        self.extra_positions = [(role, names[role].index(name)) for role, name in extra]
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
 
     # -- initialization -------------------------------------------------------------------------
@@ -217,7 +224,9 @@ class Master:
     def record(self, time: float, inputs):
         vehicle_values = tuple(self.vehicle_record.read())
         engine_values = tuple(self.engine_record.read())
-        self.rows.append((time, *inputs, *vehicle_values, *engine_values))
+        extra = {role: tuple(port.read()) for role, port in self.extra_ports.items()}
+        self.rows.append((time, *inputs, *vehicle_values, *engine_values,
+                          *(extra[role][k] for role, k in self.extra_positions)))
 
     # -- stepping -------------------------------------------------------------------------------
     def run(self, bar: _Progress, step_callback) -> tuple:

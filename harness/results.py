@@ -16,6 +16,7 @@ from typing import Dict, Mapping, Optional
 
 import numpy as np
 
+from hdtc_fmi.variables import FMU_VARIABLES
 from hdtc_physics.metrics import METRIC_KEYS
 from hdtc_physics.reference import SERIES_UNITS
 
@@ -97,13 +98,16 @@ def atomic_write(path: Path, data: bytes) -> None:
         raise
 
 
+UNITS = {**{v.name: v.unit for table in FMU_VARIABLES.values() for v in table}, **SERIES_UNITS}
+
+
 def series_csv(series: Mapping[str, np.ndarray]) -> bytes:
     """CSV with a header row of names and a second header row of SI units."""
     names = list(series)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(names)
-    writer.writerow([SERIES_UNITS.get(name, "") for name in names])
+    writer.writerow([UNITS.get(name, "") for name in names])
     columns = [np.asarray(series[name]) for name in names]
     for row in zip(*columns):
         writer.writerow([repr(float(v)) for v in row])

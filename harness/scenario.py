@@ -67,6 +67,7 @@ class Scenario:
     coupling: Coupling
     record_every: int
     expected: Optional[Expected]
+    record_variables: Tuple[Tuple[str, str], ...] = ()  # extra FMU outputs to record: (role, name)
     paper: Dict[str, float] = field(default_factory=dict)
 
     @property
@@ -220,14 +221,17 @@ def load_scenario(path) -> Scenario:
 
     record = _Table(path, "record", document.get("record", {}))
     interval = record.number("interval", step, lower=0.0, lower_open=True, unit="s")
+    extra = _record_variables(record, record.get("variables", []))
     record.finish()
     _on_grid(path, "record", "interval", interval, step)
 
     expected = _expected(path, document.get("expected")) if "expected" in document else None
     paper = _paper(path, document.get("paper", {}))
-    scenario = Scenario(path, name, description, data, engine_fmu, vehicle_fmu, parameters, initial_speed,
-                        replace(settings, output_interval=interval), coupling, int(round(interval / step)),
-                        expected, paper)
+    scenario = Scenario(path=path, name=name, description=description, data=data, engine_fmu=engine_fmu,
+                        vehicle_fmu=vehicle_fmu, parameters=parameters, initial_speed=initial_speed,
+                        run=replace(settings, output_interval=interval), coupling=coupling,
+                        record_every=int(round(interval / step)), expected=expected, paper=paper,
+                        record_variables=extra)
     try:  # the combination must make a model: curve files load, i_c within the converter data, ...
         make_powertrain(scenario.model_data)
     except (DataError, ParameterError) as error:
@@ -291,6 +295,28 @@ def _on_grid(path: Path, table: str, key: str, value: float, step: float):
             f"{path}: [{table}] {key} = {value:g} s is not on the communication grid of step {step:g} s "
             f"(must be a multiple, e.g. {round(count) * step:g} s)"
         )
+
+
+def _record_variables(reader: _Table, names) -> Tuple[Tuple[str, str], ...]:
+    """Extra outputs to record, as "engine.<output>" or "vehicle.<output>"."""
+    from hdtc_fmi.variables import FMU_VARIABLES
+
+    from .master import COLUMNS
+
+    if not isinstance(names, list):
+        reader.fail("variables", f"= {names!r}: must be an array of names like \"engine.reducer_torque\"")
+    outputs = {role: {v.name for v in FMU_VARIABLES[model] if v.causality == "output"}
+               for role, model in (("engine", "Engine"), ("vehicle", "Vehicle"))}
+    result = []
+    for name in names:
+        role, _, variable = name.partition(".") if isinstance(name, str) else ("", "", "")
+        if role not in outputs or variable not in outputs[role]:
+            known = ", ".join(f"{r}.{v}" for r in outputs for v in sorted(outputs[r]) if v not in COLUMNS)
+            reader.fail("variables", f"entry {name!r} is not an FMU output; allowed: {known}")
+        if variable in COLUMNS or (role, variable) in result:
+            reader.fail("variables", f"entry {name!r} is recorded already")
+        result.append((role, variable))
+    return tuple(result)
 
 
 def _events(path: Path, events, step: float) -> Tuple[Event, ...]:

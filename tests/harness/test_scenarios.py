@@ -63,6 +63,11 @@ CASES = [
     ("[[events]]", "[extras]\nx = 1\n[[events]]", "unknown table [extras]"),
     ('name = "probe"\n', "", "[scenario] missing key 'name'"),
     ("fuel_supply = 0.5\n", "", "[events[0]] time = 10: the event changes nothing"),
+    ("[[events]]", '[record]\nvariables = ["engine.torque_of_doom"]\n[[events]]',
+     "[record] variables entry 'engine.torque_of_doom' is not an FMU output; allowed: engine.reducer_torque"),
+    ("[[events]]", '[record]\nvariables = ["vehicle.vehicle_speed"]\n[[events]]',
+     "[record] variables entry 'vehicle.vehicle_speed' is recorded already"),
+    ("[[events]]", "[record]\ninterval = 0.07\n[[events]]", "[record] interval = 0.07 s is not on the communication grid"),
 ]
 
 
@@ -109,3 +114,13 @@ def test_relative_paths_resolve_against_the_scenario_file():
     scenario = load_scenario(ROOT / "scenarios" / "j643_converter.toml")
     assert scenario.model_parameters.converter_file == str(DATA / "converter_j643.toml")
     assert scenario.model_data.test_conditions is not None, "the J643 file was loaded for the reference"
+
+
+def test_extra_recorded_outputs_reach_the_series(fmus):
+    from harness.runs import cosimulate
+
+    scenario = load_scenario(ROOT / "scenarios" / "coast_down_overrun.toml")
+    series = cosimulate(scenario).series
+    after_cut = series["time"] > 70.0  # the pump has run down to the turbine speed
+    assert series["reducer_torque"][after_cut] == pytest.approx(-20.0 * 0.35 / 0.96), "motored engine in overrun"
+    assert (series["speed_ratio"][after_cut] > 1.0).all()

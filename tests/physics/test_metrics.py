@@ -1,0 +1,52 @@
+"""Metrics from sampled series: peak refinement, stretches cut by input events, the grade formula."""
+import math
+
+import numpy as np
+import pytest
+
+from hdtc_physics.metrics import compute_metrics, exact_grade_percent, input_breaks, refine_peak
+
+
+def test_peak_refinement_between_samples():
+    """A smooth peak sampled every 0.5 s: refined to 1e-6 of its true place and height."""
+    time = np.arange(0.0, 20.0, 0.5)
+    values = 0.3 - 0.002 * (time - 7.3) ** 2 + 1e-5 * (time - 7.3) ** 3
+    t_peak, peak, index = refine_peak(time, values)
+    assert t_peak == pytest.approx(7.3, abs=1e-6)
+    assert peak == pytest.approx(0.3, abs=1e-9)
+    assert time[index] == 7.5
+
+
+def test_peak_at_the_end_of_the_series_is_the_last_sample():
+    time = np.linspace(0.0, 10.0, 11)
+    assert refine_peak(time, time * 2.0)[:2] == (10.0, 20.0)
+
+
+def test_peak_cut_off_by_an_event_is_the_left_limit():
+    """D rises until a fuel cut at t = 6 s: the maximum is the rising stretch's limit at 6 s."""
+    time = np.arange(0.0, 12.0, 0.5)
+    fuel = np.where(time < 6.0, 1.0, 0.0)
+    values = np.where(time < 6.0, 0.1 + 0.01 * time, 0.05 - 0.001 * time)
+    breaks = input_breaks({"time": time, "fuel_supply": fuel})
+    assert breaks == (12,)
+    t_peak, peak, _ = refine_peak(time, values, breaks)
+    assert (t_peak, peak) == pytest.approx((6.0, 0.16), abs=1e-12)
+
+
+def test_exact_grade_by_hand():
+    """sin u + f cos u = D: for D = 0.2915, f = 0.02: u = asin(D/√(1+f²)) − atan f."""
+    u = math.asin(0.2915 / math.sqrt(1 + 0.02**2)) - math.atan(0.02)
+    assert exact_grade_percent(0.2915, 0.02) == pytest.approx(100 * math.tan(u), rel=1e-14)
+    assert math.sin(u) + 0.02 * math.cos(u) == pytest.approx(0.2915, rel=1e-14)
+    assert math.isnan(exact_grade_percent(1.5, 0.02)), "no grade holds D > √(1 + f²)"
+
+
+def test_paper_forms_of_acceleration_and_grade():
+    time = np.linspace(0.0, 10.0, 101)
+    d = 0.25 - 0.001 * (time - 5.0) ** 2
+    metrics = compute_metrics({"time": time, "vehicle_speed": time, "acceleration": d, "dynamic_factor": d},
+                              rolling_resistance_coefficient=0.02, rotating_mass_coefficient=2.5, gravity=9.81)
+    assert metrics["dynamic_factor_max"] == pytest.approx(0.25, abs=1e-12)
+    assert metrics["speed_at_dynamic_factor_max"] == pytest.approx(5.0, abs=1e-9)
+    assert metrics["max_acceleration_paper"] == pytest.approx((0.25 - 0.02) * 9.81 / 2.5, rel=1e-12)
+    assert metrics["max_grade_percent_paper"] == pytest.approx(23.0, rel=1e-12)
