@@ -5,8 +5,6 @@ values out of range, event times off the communication grid, missing files. Ever
 `ScenarioError` naming the file, the key and what is allowed. Checks that need the FMUs
 (variables, causality, units) are in `harness.fmus.check_connections`.
 """
-import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, Optional, Tuple
@@ -22,6 +20,7 @@ from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import METRIC_KEYS
 from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.run import Event, RunSettings
+from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,65 +91,8 @@ class Scenario:
         return int(round(self.run.max_time / self.coupling.communication_step))
 
 
-class _Table:
-    """Strict reader of one scenario table (every key read once; unknown keys are errors)."""
-
-    def __init__(self, path: Path, name: str, table):
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{path}: [{name}] must be a table")
-        self.path, self.name, self.table, self.read = path, name, table, set()
-
-    def fail(self, key: str, message: str):
-        raise ScenarioError(f"{self.path}: [{self.name}] {key} {message}")
-
-    def get(self, key: str, default=None, required: bool = False):
-        if key not in self.table:
-            if required:
-                raise ScenarioError(f"{self.path}: [{self.name}] missing key {key!r}")
-            return default
-        self.read.add(key)
-        return self.table[key]
-
-    def text(self, key: str, default=None, choices=(), required=False) -> Optional[str]:
-        value = self.get(key, default, required)
-        if value is None:
-            return None
-        if not isinstance(value, str):
-            self.fail(key, f"= {value!r}: must be a string")
-        if choices and value not in choices:
-            self.fail(key, f"= {value!r}: must be one of {', '.join(repr(c) for c in choices)}")
-        return value
-
-    def number(self, key: str, default=None, *, lower=None, lower_open=False, upper=None, required=False,
-               unit="") -> Optional[float]:
-        value = self.get(key, default, required)
-        if value is None:
-            return None
-        return self.check_number(key, value, lower=lower, lower_open=lower_open, upper=upper, unit=unit)
-
-    def check_number(self, key, value, *, lower=None, lower_open=False, upper=None, unit="") -> float:
-        suffix = f" {unit}" if unit else ""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(key, f"= {value!r}: must be a number")
-        if not math.isfinite(value):
-            self.fail(key, f"= {value}: must be finite")
-        if lower is not None and (value < lower or (lower_open and value == lower)):
-            self.fail(key, f"= {value:g}: must be {'>' if lower_open else '>='} {lower:g}{suffix}")
-        if upper is not None and value > upper:
-            self.fail(key, f"= {value:g}: must be <= {upper:g}{suffix}")
-        return float(value)
-
-    def boolean(self, key: str, default: bool) -> bool:
-        value = self.get(key, default)
-        if not isinstance(value, bool):
-            self.fail(key, f"= {value!r}: must be true or false")
-        return value
-
-    def finish(self):
-        unknown = sorted(set(self.table) - self.read)
-        if unknown:
-            raise ScenarioError(f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; "
-                                f"allowed: {', '.join(sorted(self.read)) or 'none given'}")
+def _table(path: Path, name: str, table) -> StrictTable:
+    return StrictTable(path, name, table, ScenarioError)
 
 
 TABLES = ("scenario", "parameters", "initial", "inputs", "events", "coupling", "stop", "record", "expected", "paper")
@@ -158,19 +100,13 @@ TABLES = ("scenario", "parameters", "initial", "inputs", "events", "coupling", "
 
 def load_scenario(path) -> Scenario:
     path = Path(path).resolve()
-    try:
-        with open(path, "rb") as handle:
-            document = tomllib.load(handle)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ScenarioError(f"{path}: not valid TOML: {error}") from None
+    document = read_toml(path, ScenarioError, "scenario file")
     unknown = sorted(set(document) - set(TABLES))
     if unknown:
         raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}")
 
-    head = _Table(path, "scenario", document.get("scenario", {}))
-    name = head.text("name", required=True)
+    head = _table(path, "scenario", document.get("scenario", {}))
+    name = head.text("name")
     description = head.text("description", "")
     data_file = _existing_file(path, head, "data", required=True)
     engine_fmu = _existing_file(path, head, "engine_fmu", default=DEFAULT_FMU_FOLDER / "Engine.fmu")
@@ -182,7 +118,7 @@ def load_scenario(path) -> Scenario:
         raise ScenarioError(f"{path}: [scenario] data: {error}") from None
 
     parameters = _parameters(path, document.get("parameters", {}))
-    initial = _Table(path, "initial", document.get("initial", {}))
+    initial = _table(path, "initial", document.get("initial", {}))
     mode = initial.text("mode", None, choices=PARAMETERS_BY_NAME["initial_mode"].choices)
     if mode is not None:
         parameters["initial_mode"] = mode
@@ -198,14 +134,14 @@ def load_scenario(path) -> Scenario:
 
     coupling = _coupling(path, document.get("coupling", {}))
     step = coupling.communication_step
-    inputs = _Table(path, "inputs", document.get("inputs", {}))
-    fuel = inputs.number("fuel_supply", required=True, lower=0.0, upper=1.0)
+    inputs = _table(path, "inputs", document.get("inputs", {}))
+    fuel = inputs.number("fuel_supply", lower=0.0, upper=1.0)
     grade = inputs.number("road_grade_percent", 0.0, unit="%")
     brake = inputs.number("brake_force", 0.0, lower=0.0, unit="N")
     inputs.finish()
     events = _events(path, document.get("events", []), step)
 
-    stop = _Table(path, "stop", document.get("stop", {}))
+    stop = _table(path, "stop", document.get("stop", {}))
     max_time = stop.number("max_time", 900.0, lower=0.0, lower_open=True, unit="s")
     settings = RunSettings(
         fuel_supply=fuel, grade_angle=grade_percent_to_angle(grade), brake_force=brake, events=events,
@@ -219,7 +155,7 @@ def load_scenario(path) -> Scenario:
     stop.finish()
     _on_grid(path, "stop", "max_time", max_time, step)
 
-    record = _Table(path, "record", document.get("record", {}))
+    record = _table(path, "record", document.get("record", {}))
     interval = record.number("interval", step, lower=0.0, lower_open=True, unit="s")
     extra = _record_variables(record, record.get("variables", []))
     record.finish()
@@ -239,8 +175,8 @@ def load_scenario(path) -> Scenario:
     return scenario
 
 
-def _existing_file(path: Path, table: _Table, key: str, default: Path = None, required=False) -> Path:
-    value = table.text(key, None, required=required)
+def _existing_file(path: Path, table: StrictTable, key: str, default: Path = None, required=False) -> Path:
+    value = table.text(key, MISSING if required else None)
     target = default if value is None else (path.parent / value).resolve()
     if not target.is_file():
         hint = " (build them with `hdtc build`)" if key.endswith("_fmu") else ""
@@ -249,7 +185,7 @@ def _existing_file(path: Path, table: _Table, key: str, default: Path = None, re
 
 
 def _parameters(path: Path, table) -> dict:
-    reader = _Table(path, "parameters", table)
+    reader = _table(path, "parameters", table)
     values = {}
     for key in list(table):
         spec = PARAMETERS_BY_NAME.get(key)
@@ -270,7 +206,7 @@ def _parameters(path: Path, table) -> dict:
 
 
 def _coupling(path: Path, table) -> Coupling:
-    reader = _Table(path, "coupling", table)
+    reader = _table(path, "coupling", table)
     scheme = reader.text("scheme", DEFAULT_SCHEME, choices=SCHEMES)
     step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=0.0, lower_open=True, unit="s")
     iterations = reader.get("max_iterations", Coupling.max_iterations)
@@ -297,7 +233,7 @@ def _on_grid(path: Path, table: str, key: str, value: float, step: float):
         )
 
 
-def _record_variables(reader: _Table, names) -> Tuple[Tuple[str, str], ...]:
+def _record_variables(reader: _table, names) -> Tuple[Tuple[str, str], ...]:
     """Extra outputs to record, as "engine.<output>" or "vehicle.<output>"."""
     from hdtc_fmi.variables import FMU_VARIABLES
 
@@ -324,8 +260,8 @@ def _events(path: Path, events, step: float) -> Tuple[Event, ...]:
         raise ScenarioError(f"{path}: [[events]] must be an array of tables")
     result = []
     for k, table in enumerate(events):
-        reader = _Table(path, f"events[{k}]", table)
-        time = reader.number("time", required=True, lower=0.0, lower_open=True, unit="s")
+        reader = _table(path, f"events[{k}]", table)
+        time = reader.number("time", lower=0.0, lower_open=True, unit="s")
         _on_grid(path, f"events[{k}]", "time", time, step)
         grade = reader.number("road_grade_percent", None, unit="%")
         event = Event(
@@ -343,16 +279,16 @@ def _events(path: Path, events, step: float) -> Tuple[Event, ...]:
 
 
 def _expected(path: Path, table) -> Expected:
-    reader = _Table(path, "expected", table)
-    source = reader.text("source", required=True)
+    reader = _table(path, "expected", table)
+    source = reader.text("source")
     default = reader.number("relative_tolerance", DEFAULT_RELATIVE_TOLERANCE, lower=0.0, lower_open=True)
-    metrics_table = _Table(path, "expected.metrics", reader.get("metrics", required=True))
+    metrics_table = _table(path, "expected.metrics", reader.get("metrics"))
     metrics = {}
     for key in list(metrics_table.table):
         if key not in METRIC_KEYS:
             metrics_table.fail(key, f"is not a metric; allowed: {', '.join(METRIC_KEYS)}")
         metrics[key] = metrics_table.number(key)
-    tolerance_table = _Table(path, "expected.tolerances", reader.get("tolerances", {}))
+    tolerance_table = _table(path, "expected.tolerances", reader.get("tolerances", {}))
     tolerances = {key: default for key in metrics}
     for key in list(tolerance_table.table):
         if key not in metrics:
@@ -367,7 +303,7 @@ PAPER_KEYS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", 
 
 
 def _paper(path: Path, table) -> Dict[str, float]:
-    reader = _Table(path, "paper", table)
+    reader = _table(path, "paper", table)
     values = {}
     for key in list(table):
         if key not in PAPER_KEYS:

@@ -13,8 +13,6 @@ unknown or missing keys, wrong types, non-finite numbers, values out of range, t
 abscissa does not increase. Nothing is clamped or defaulted.
 """
 import json
-import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence, Tuple, Union
@@ -28,6 +26,7 @@ from .converter import (
 from .curves import Polynomial, Table
 from .engine import FullLoadCurve
 from .parameters import PARAMETERS, ParameterError, PowertrainParameters
+from .tomlfile import StrictTable, read_toml
 from .units import RAD_S_PER_REV_S, RAD_S_PER_RPM
 
 SCHEMA_VERSION = 1
@@ -41,108 +40,21 @@ class DataError(ValueError):
     """A data file that cannot be used; the message names file, key, value and what is allowed."""
 
 
-def _type_name(value) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
-            list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
-
-
-class _Section:
-    """Strict reader of one TOML table: every key must be read once, unknown keys are errors."""
-
-    def __init__(self, path: Path, name: str, table: dict):
-        self.path, self.name, self.table = path, name, table
-        self._read = set()
-
-    def where(self, key: str) -> str:
-        return f"{self.path}: [{self.name}] {key}"
-
-    def fail(self, key: str, message: str):
-        raise DataError(f"{self.where(key)} {message}")
-
-    def raw(self, key: str, what: str):
-        if key not in self.table:
-            raise DataError(f"{self.path}: [{self.name}] missing key {key!r} ({what})")
-        self._read.add(key)
-        return self.table[key]
-
-    def text(self, key: str, choices: Sequence[str] = ()) -> str:
-        value = self.raw(key, "a string" + (f", one of {', '.join(choices)}" if choices else ""))
-        if not isinstance(value, str):
-            self.fail(key, f"= {value!r}: must be a string, not {_type_name(value)}")
-        if choices and value not in choices:
-            self.fail(key, f"= {value!r}: must be one of {', '.join(repr(c) for c in choices)}")
-        return value
-
-    def number(self, key: str, what: str, *, lower: Optional[float] = None, lower_open: bool = False) -> float:
-        value = self.raw(key, what)
-        return self.check_number(key, value, what, lower=lower, lower_open=lower_open)
-
-    def check_number(self, key, value, what, *, lower=None, lower_open=False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(key, f"= {value!r}: must be {what}, not {_type_name(value)}")
-        if not math.isfinite(value):
-            self.fail(key, f"= {value}: must be finite ({what})")
-        if lower is not None and (value < lower or (lower_open and value == lower)):
-            self.fail(key, f"= {value:g}: must be {'>' if lower_open else '>='} {lower:g} ({what})")
-        return float(value)
-
-    def numbers(self, key: str, what: str) -> Tuple[float, ...]:
-        value = self.raw(key, what)
-        if not isinstance(value, list) or not value:
-            self.fail(key, f"= {value!r}: must be a non-empty array of numbers ({what})")
-        return tuple(self.check_number(f"{key}[{k}]", v, "a number") for k, v in enumerate(value))
-
-    def rows(self, key: str, columns: Sequence[str]) -> Tuple[Tuple[float, ...], ...]:
-        """A table of points, one row per point, with the given columns; first column increasing."""
-        what = f"an array of [{', '.join(columns)}] rows"
-        value = self.raw(key, what)
-        if not isinstance(value, list) or len(value) < 2:
-            self.fail(key, f"must be {what} with at least two rows")
-        rows = []
-        for k, row in enumerate(value):
-            if not isinstance(row, list) or len(row) != len(columns):
-                self.fail(f"{key}[{k}]", f"= {row!r}: must be [{', '.join(columns)}]")
-            rows.append(tuple(self.check_number(f"{key}[{k}]", v, "a number") for v in row))
-        for k in range(1, len(rows)):
-            if rows[k][0] <= rows[k - 1][0]:
-                self.fail(
-                    f"{key}[{k}]",
-                    f"= {list(rows[k])}: {columns[0]} {rows[k][0]:g} must be greater than the previous "
-                    f"row's {rows[k - 1][0]:g} (strictly increasing)",
-                )
-        return tuple(rows)
-
-    def section(self, key: str) -> "_Section":
-        value = self.raw(key, "a table")
-        if not isinstance(value, dict):
-            self.fail(key, f"must be a table, not {_type_name(value)}")
-        return _Section(self.path, f"{self.name}.{key}", value)
-
-    def finish(self):
-        unknown = sorted(set(self.table) - self._read)
-        if unknown:
-            raise DataError(
-                f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(self._read))}"
-            )
+def _section(path: Path, name: str, table) -> StrictTable:
+    return StrictTable(path, name, table, DataError)
 
 
 def _read_toml(path: Union[str, Path], kind: str) -> Tuple[Path, dict]:
     path = Path(path)
-    try:
-        with open(path, "rb") as handle:
-            document = tomllib.load(handle)
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such data file") from None
-    except tomllib.TOMLDecodeError as error:
-        raise DataError(f"{path}: not valid TOML: {error}") from None
+    document = read_toml(path, DataError, "data file")
     meta = document.get("meta")
     if not isinstance(meta, dict):
         raise DataError(f"{path}: missing [meta] table with kind = {kind!r} and schema_version = {SCHEMA_VERSION}")
-    section = _Section(path, "meta", meta)
+    section = _section(path, "meta", meta)
     found = section.text("kind")
     if found != kind:
         section.fail("kind", f"= {found!r}: this file must be of kind {kind!r}")
-    version = section.raw("schema_version", f"the integer {SCHEMA_VERSION}")
+    version = section.get("schema_version", what=f"the integer {SCHEMA_VERSION}")
     if version != SCHEMA_VERSION or isinstance(version, bool):
         section.fail("schema_version", f"= {version!r}: must be {SCHEMA_VERSION}")
     if "source" in meta:
@@ -159,7 +71,7 @@ def _top_sections(path: Path, document: dict, names: Sequence[str]):
     for name in names:
         if name not in document or not isinstance(document[name], dict):
             raise DataError(f"{path}: missing table [{name}]")
-        sections[name] = _Section(path, name, document[name])
+        sections[name] = _section(path, name, document[name])
     return sections
 
 
@@ -168,9 +80,9 @@ def load_full_load_curve(path: Union[str, Path]) -> FullLoadCurve:
     """Read an ``hdtc-full-load`` file; the curve is converted exactly to ω_e in rad/s."""
     path, document = _read_toml(path, "hdtc-full-load")
     section = _top_sections(path, document, ["full_load"])["full_load"]
-    form = section.text("form", ("polynomial", "table"))
-    unit = section.text("speed_unit", tuple(ENGINE_SPEED_UNITS))
-    section.text("torque_unit", ("N.m",))
+    form = section.text("form", choices=("polynomial", "table"))
+    unit = section.text("speed_unit", choices=tuple(ENGINE_SPEED_UNITS))
+    section.text("torque_unit", choices=("N.m",))
     scale = ENGINE_SPEED_UNITS[unit]
     if form == "polynomial":
         curve = Polynomial(section.numbers("coefficients", "torque polynomial coefficients c0, c1, ... [N.m]"))
@@ -196,9 +108,9 @@ class TestConditions:
     fluid_density: float
 
 
-def _converter_curve(section: _Section, value_name: str):
+def _converter_curve(section: StrictTable, value_name: str):
     """A λ or k curve: polynomial with its valid range, or a table of [speed ratio, value]."""
-    form = section.text("form", ("polynomial", "table"))
+    form = section.text("form", choices=("polynomial", "table"))
     if form == "polynomial":
         curve = Polynomial(section.numbers("coefficients", f"{value_name} polynomial coefficients in i"))
         lower, upper = section.numbers("valid_speed_ratio", "[lowest, highest] speed ratio of the fit")
@@ -220,20 +132,20 @@ def load_converter_characteristic(path: Union[str, Path]):
     """
     path, document = _read_toml(path, "hdtc-converter")
     section = _top_sections(path, document, ["converter"])["converter"]
-    form = section.text("form", ("lambda", "j643"))
+    form = section.text("form", choices=("lambda", "j643"))
     conditions = None
     if form == "lambda":
-        factor = LAMBDA_SPEED_UNITS[section.text("lambda_speed_unit", tuple(LAMBDA_SPEED_UNITS))]
+        factor = LAMBDA_SPEED_UNITS[section.text("lambda_speed_unit", choices=tuple(LAMBDA_SPEED_UNITS))]
         lam, lam_range = _converter_curve(section.section("pump_torque_coefficient"), "lambda_p")
         k, k_range = _converter_curve(section.section("torque_ratio"), "torque ratio k")
         if factor != 1.0:
             lam = _scaled_values(lam, factor)
         valid = (max(lam_range[0], k_range[0]), min(lam_range[1], k_range[1]))
     else:
-        unit = section.text("capacity_factor_unit", CAPACITY_FACTOR_UNITS)
-        diameter = section.number("test_diameter_m", "the active diameter of the tested converter [m]",
+        unit = section.text("capacity_factor_unit", choices=CAPACITY_FACTOR_UNITS)
+        diameter = section.number("test_diameter_m", what="the active diameter of the tested converter [m]",
                                   lower=0.0, lower_open=True)
-        density = section.number("test_fluid_density_kg_per_m3", "the fluid density of the test [kg/m3]",
+        density = section.number("test_fluid_density_kg_per_m3", what="the fluid density of the test [kg/m3]",
                                  lower=0.0, lower_open=True)
         rows = section.rows("points", ("speed ratio", "torque ratio", f"capacity factor [{unit}]"))
         for k, row in enumerate(rows):
@@ -297,7 +209,7 @@ def load_powertrain(path: Union[str, Path]) -> PowertrainData:
     values = {}
     for spec in PARAMETERS:
         section = sections[spec.section]
-        raw = section.raw(spec.key, f"{spec.description}, {spec.allowed()}")
+        raw = section.get(spec.key, what=f"{spec.description}, {spec.allowed()}")
         try:
             if spec.unit == "path":
                 value = str(path.parent / spec.check(raw, section.where(spec.key)))

@@ -92,18 +92,6 @@ CONVERTER_CASES = [
 ]
 
 
-@pytest.mark.parametrize("old, new, name, words", CONVERTER_CASES)
-def test_bad_converter_file(data_copy, old, new, name, words):
-    _, edit = data_copy
-    path = edit(name, old, new)
-    with pytest.raises(DataError) as caught:
-        load_converter_characteristic(path)
-    message = str(caught.value)
-    assert str(path) in message
-    for word in words:
-        assert word in message, f"{word!r} not in: {message}"
-
-
 ENGINE_CASES = [
     ("[1000, 136.5]", "[700, 136.5]", "engine_full_load_table.toml",
      ["[full_load] points[2]", "700 must be greater than the previous row's 800"]),
@@ -116,12 +104,16 @@ ENGINE_CASES = [
 ]
 
 
-@pytest.mark.parametrize("old, new, name, words", ENGINE_CASES)
-def test_bad_full_load_file(data_copy, old, new, name, words):
+CURVE_CASES = ([(load_converter_characteristic, *case) for case in CONVERTER_CASES]
+               + [(load_full_load_curve, *case) for case in ENGINE_CASES])
+
+
+@pytest.mark.parametrize("loader, old, new, name, words", CURVE_CASES)
+def test_bad_curve_file(data_copy, loader, old, new, name, words):
     _, edit = data_copy
     path = edit(name, old, new)
     with pytest.raises(DataError) as caught:
-        load_full_load_curve(path)
+        loader(path)
     message = str(caught.value)
     assert str(path) in message
     for word in words:

@@ -1,0 +1,125 @@
+"""Strict reading of TOML files: every key read once, unknown keys, wrong types and ranges refused.
+
+Used by the data files (`data.py`, `DataError`) and the harness's scenario files
+(`ScenarioError`): each problem is one exception of the caller's class whose message names the
+file, the table, the key, the value and what is allowed.
+"""
+import math
+import tomllib
+from pathlib import Path
+from typing import Optional, Sequence, Tuple, Type
+
+MISSING = object()  # "no default": the key is required
+
+
+def read_toml(path: Path, error: Type[Exception], what: str) -> dict:
+    """The parsed document; a missing file or a syntax error raises `error`."""
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except tomllib.TOMLDecodeError as problem:
+        raise error(f"{path}: not valid TOML: {problem}") from None
+
+
+def _type_name(value) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+class StrictTable:
+    """One TOML table of a file; `finish()` refuses the keys nobody read."""
+
+    def __init__(self, path: Path, name: str, table, error: Type[Exception]):
+        if not isinstance(table, dict):
+            raise error(f"{path}: [{name}] must be a table, not {_type_name(table)}")
+        self.path, self.name, self.table, self.error = path, name, table, error
+        self._read = set()
+
+    def where(self, key: str) -> str:
+        return f"{self.path}: [{self.name}] {key}"
+
+    def fail(self, key: str, message: str):
+        raise self.error(f"{self.where(key)} {message}")
+
+    def get(self, key: str, default=MISSING, what: str = ""):
+        """The raw value; missing without a default is an error (`what` says what belongs there)."""
+        if key not in self.table:
+            if default is MISSING:
+                raise self.error(f"{self.path}: [{self.name}] missing key {key!r}" + (f" ({what})" if what else ""))
+            return default
+        self._read.add(key)
+        return self.table[key]
+
+    def text(self, key: str, default=MISSING, choices: Sequence[str] = ()) -> Optional[str]:
+        value = self.get(key, default, "a string" + (f", one of {', '.join(choices)}" if choices else ""))
+        if value is None and default is None:
+            return None
+        if not isinstance(value, str):
+            self.fail(key, f"= {value!r}: must be a string, not {_type_name(value)}")
+        if choices and value not in choices:
+            self.fail(key, f"= {value!r}: must be one of {', '.join(repr(c) for c in choices)}")
+        return value
+
+    def number(self, key: str, default=MISSING, **bounds) -> Optional[float]:
+        """A finite number within `bounds` (lower, lower_open, upper; unit and what for the message)."""
+        value = self.get(key, default, bounds.get("what", ""))
+        if value is None and default is None:
+            return None
+        return self.check_number(key, value, **bounds)
+
+    def check_number(self, key: str, value, *, lower: Optional[float] = None, lower_open: bool = False,
+                     upper: Optional[float] = None, unit: str = "", what: str = "") -> float:
+        note = f" ({what})" if what else ""
+        suffix = f" {unit}" if unit else ""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(key, f"= {value!r}: must be a number{note}, not {_type_name(value)}")
+        if not math.isfinite(value):
+            self.fail(key, f"= {value}: must be finite{note}")
+        if lower is not None and (value < lower or (lower_open and value == lower)):
+            self.fail(key, f"= {value:g}: must be {'>' if lower_open else '>='} {lower:g}{suffix}{note}")
+        if upper is not None and value > upper:
+            self.fail(key, f"= {value:g}: must be <= {upper:g}{suffix}{note}")
+        return float(value)
+
+    def boolean(self, key: str, default=MISSING) -> bool:
+        value = self.get(key, default, "true or false")
+        if not isinstance(value, bool):
+            self.fail(key, f"= {value!r}: must be true or false")
+        return value
+
+    def numbers(self, key: str, what: str) -> Tuple[float, ...]:
+        value = self.get(key, what=what)
+        if not isinstance(value, list) or not value:
+            self.fail(key, f"= {value!r}: must be a non-empty array of numbers ({what})")
+        return tuple(self.check_number(f"{key}[{k}]", v) for k, v in enumerate(value))
+
+    def rows(self, key: str, columns: Sequence[str]) -> Tuple[Tuple[float, ...], ...]:
+        """A table of points, one row per point, with the given columns; first column increasing."""
+        what = f"an array of [{', '.join(columns)}] rows"
+        value = self.get(key, what=what)
+        if not isinstance(value, list) or len(value) < 2:
+            self.fail(key, f"must be {what} with at least two rows")
+        rows = []
+        for k, row in enumerate(value):
+            if not isinstance(row, list) or len(row) != len(columns):
+                self.fail(f"{key}[{k}]", f"= {row!r}: must be [{', '.join(columns)}]")
+            rows.append(tuple(self.check_number(f"{key}[{k}]", v) for v in row))
+        for k in range(1, len(rows)):
+            if rows[k][0] <= rows[k - 1][0]:
+                self.fail(
+                    f"{key}[{k}]",
+                    f"= {list(rows[k])}: {columns[0]} {rows[k][0]:g} must be greater than the previous "
+                    f"row's {rows[k - 1][0]:g} (strictly increasing)",
+                )
+        return tuple(rows)
+
+    def section(self, key: str, default=MISSING) -> "StrictTable":
+        return StrictTable(self.path, f"{self.name}.{key}", self.get(key, default, "a table"), self.error)
+
+    def finish(self):
+        unknown = sorted(set(self.table) - self._read)
+        if unknown:
+            raise self.error(f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; "
+                             f"allowed keys: {', '.join(sorted(self._read)) or 'none'}")
