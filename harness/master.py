@@ -5,7 +5,8 @@ engine, the engine's `turbine_torque` (direct feedthrough on turbine speed) feed
 Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k → t_k+1:
 
 * ``gauss-seidel``: vehicle steps with M_T(t_k) held; engine steps with the new ω_T(t_k+1) held;
-* ``jacobi``: both step with the values of t_k, then exchange;
+* ``jacobi``: both step with the values of t_k, then exchange the outputs both have at t_k+1
+  (the engine's torque still from the turbine speed of t_k, as in libcosim's fixed-step algorithm);
 * ``interface-jacobian`` (default): Gauss–Seidel, where the vehicle expands the turbine torque
   within its step, M_T ≈ M_T(t_k) + ∂M_T/∂ω_T·(ω_T − ω_T(t_k)) + (dM_T/dt)_pump·(t − t_k), from
   two extra engine outputs, and the engine ramps ω_T linearly from ω_T(t_k) to ω_T(t_k+1). The
@@ -279,11 +280,14 @@ class Master:
         return 1
 
     def _jacobi(self, t: float, h: float) -> int:
+        """Both step from t_k; then all outputs are read before any input changes, so the
+        engine's torque at t_k+1 still reflects the turbine speed of t_k (classic Jacobi, as
+        libcosim's fixed-step algorithm)."""
         self.vehicle.do_step(t, h)
         self.engine.do_step(t, h)
         self.turbine_speed = self.vehicle_speed_out.read()[0]
-        self.engine_speed_in.write((self.turbine_speed,))
         self.exchange_torque()
+        self.engine_speed_in.write((self.turbine_speed,))
         return 1
 
     def _interface_jacobian(self, t: float, h: float) -> int:

@@ -23,7 +23,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from hdtc_physics.data import DataError, load_powertrain
-from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
+from hdtc_physics.parameters import ParameterError
 
 from .variables import BUNDLED_DATA_FOLDER, FmuVariable, start_values
 
@@ -131,16 +131,8 @@ class HdtcSlave(Fmi2Slave):
             raise
 
     def _checked_parameter(self, name: str):
-        value = getattr(self, name)
-        spec = PARAMETERS_BY_NAME.get(name)
-        if spec is None:  # an FMU-only parameter: the variable table bounds it
-            variable = self._variables[name]
-            if not (isinstance(value, (int, float)) and math.isfinite(value)) or (
-                variable.min is not None and value < variable.min
-            ):
-                raise ParameterError(f"{name} = {value!r}: must be a finite number >= {variable.min:g} {variable.unit}")
-            return float(value)
-        value = spec.check(value, name)
+        spec = self._variables[name].spec
+        value = spec.check(getattr(self, name), name)
         if spec.unit == "path":
             value = self.resolve_path(value)
         return value

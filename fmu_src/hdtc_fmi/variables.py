@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-from hdtc_physics.parameters import PARAMETERS, PARAMETERS_BY_NAME
+from hdtc_physics.parameters import PARAMETERS, ParameterSpec
 
 
 @dataclass(frozen=True)
@@ -30,32 +30,37 @@ class FmuVariable:
     min: Optional[float] = None
     max: Optional[float] = None
     display_unit: Optional[str] = None
+    spec: Optional[ParameterSpec] = None  # parameters: the allowed values, checked at initialization
+
+
+def _parameter(spec: ParameterSpec, start=None) -> FmuVariable:
+    text = spec.is_text
+    description = spec.description
+    if spec.choices:
+        description += f" (one of: {', '.join(spec.choices)})"
+    return FmuVariable(
+        name=spec.name, causality="parameter", unit="" if text else spec.unit,
+        description=description, type="String" if text else "Real", start=start,
+        min=None if text else spec.lower, max=None if text else spec.upper,
+        display_unit=spec.display_unit, spec=spec,
+    )
 
 
 def _parameters(side: str, starts: dict = None) -> Tuple[FmuVariable, ...]:
     """The physics parameters of one side; `starts` overrides the data set's start values."""
     starts = starts or {}
-    variables = []
-    for spec in PARAMETERS:
-        if spec.side != side:
-            continue
-        text = spec.is_text
-        description = spec.description
-        if spec.choices:
-            description += f" (one of: {', '.join(spec.choices)})"
-        variables.append(FmuVariable(
-            name=spec.name, causality="parameter", unit="" if text else spec.unit,
-            description=description, type="String" if text else "Real", start=starts.get(spec.name),
-            min=None if text else spec.lower, max=None if text else spec.upper,
-            display_unit=spec.display_unit,
-        ))
-    return tuple(variables)
+    return tuple(_parameter(spec, starts.get(spec.name)) for spec in PARAMETERS if spec.side == side)
 
 
-def _max_substep(start: float) -> FmuVariable:
-    return FmuVariable("max_substep", "parameter", "s",
-                       "Longest internal RK4 sub-step; each communication step is split into equal sub-steps",
-                       start=start, min=1e-6)
+def _fmu_only(name, side, unit, description, start, **bounds) -> FmuVariable:
+    """A parameter of the FMU itself (numerics, initial condition), not of the data set."""
+    return _parameter(ParameterSpec(name, side, "", "", unit, description, **bounds), start)
+
+
+def _max_substep(side: str, start: float) -> FmuVariable:
+    return _fmu_only("max_substep", side, "s",
+                     "Longest internal RK4 sub-step; each communication step is split into equal sub-steps",
+                     start, lower=0.0, lower_open=True)
 
 
 RPM = "rpm"
@@ -64,7 +69,7 @@ KMH = "km/h"
 # Alone, the Engine FMU starts at idle so that its default run is a stall test (the harness
 # sets the scenario's initial mode, "stall" in the paper data set).
 ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine", starts={"initial_mode": "idle"}) + (
-    _max_substep(0.01),
+    _max_substep("engine", 0.01),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
                 start=0.0, display_unit=RPM),
@@ -96,8 +101,8 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine", starts={"initi
 )
 
 VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
-    FmuVariable("initial_speed", "parameter", "m/s", "Vehicle speed at t = 0", start=0.0, display_unit=KMH),
-    _max_substep(0.05),
+    _fmu_only("initial_speed", "vehicle", "m/s", "Vehicle speed at t = 0", 0.0, display_unit=KMH),
+    _max_substep("vehicle", 0.05),
     FmuVariable("turbine_torque", "input", "N.m", "Turbine torque M_T at the start of the step", start=70.0),
     FmuVariable("road_grade", "input", "rad", "Road grade angle u (uphill positive; 100 tan u in %)",
                 start=0.0, min=-math.pi / 2, max=math.pi / 2, display_unit="deg"),
@@ -173,7 +178,7 @@ def start_values(variables, parameters, data_folder) -> dict:
             values[variable.name] = variable.start
         else:
             value = getattr(parameters, variable.name)
-            if PARAMETERS_BY_NAME[variable.name].unit == "path":
+            if variable.spec.unit == "path":
                 value = f"{BUNDLED_DATA_FOLDER}/{Path(value).relative_to(data_folder).as_posix()}"
             values[variable.name] = value
     return values

@@ -122,7 +122,8 @@ def initialization_error(path, parameters):
      ["coupling_start_speed_ratio = 0.95: must be <= 0.9", "highest speed ratio of the converter data"]),
     ("Engine", {"converter_file": "/nonexistent/converter.toml"},
      ["/nonexistent/converter.toml: no such data file"]),
-    ("Engine", {"max_substep": 0.0}, ["max_substep = 0.0: must be a finite number >= 1e-06 s"]),
+    ("Engine", {"max_substep": 0.0}, ["max_substep = 0: must be > 0 s"]),
+    ("Vehicle", {"initial_speed": float("nan")}, ["initial_speed = nan: must be finite"]),
 ])
 def test_bad_parameters_are_rejected_at_initialization(fmus, model, parameters, words):
     error = initialization_error(fmus[0] if model == "Engine" else fmus[1], parameters)

@@ -22,8 +22,9 @@ def test_default_cosimulation_matches_the_reference(fmus, case):
 
 
 def test_plain_coupling_is_first_order_and_the_default_removes_it(fmus):
-    """Gauss–Seidel at 10 ms is about 1.2 % off in D_max (the harness issue's own figure);
-    the interface-Jacobian scheme at 50 ms is far inside 0.1 %."""
+    """Gauss–Seidel at 10 ms is about 1.2 % off in D_max (the harness issue's own figure), and
+    classic Jacobi too (its torque still answers the turbine speed of the step before); the
+    interface-Jacobian scheme at 50 ms is far inside 0.1 %."""
     from dataclasses import replace
 
     scenario = load_scenario(PAPER_FOLDER / "fuel100_im1.5.toml")
@@ -35,5 +36,5 @@ def test_plain_coupling_is_first_order_and_the_default_removes_it(fmus):
 
     plain = error("gauss-seidel", 0.01)
     assert 0.008 < plain < 0.016, f"Gauss-Seidel 10 ms: {plain:+.2e}"
-    assert -0.016 < error("jacobi", 0.01) < -0.008, "Jacobi errs the other way"
+    assert 0.008 < error("jacobi", 0.01) < 0.016, "classic Jacobi: first order as well"
     assert abs(error("interface-jacobian", 0.05)) < 1e-5
