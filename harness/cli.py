@@ -46,10 +46,12 @@ def _metrics_lines(record, folder) -> List[str]:
 
 
 def command_build(args) -> int:
-    from .fmu_build import BuildError, build_all
+    from .fmu_build import BuildError, build_all, build_container
 
     try:
         build_all(Path(args.out), validate=not args.no_validate, out=lambda m: print(m, file=sys.stderr))
+        if args.container:
+            print(f"built {build_container(Path(args.out))}", file=sys.stderr)
     except BuildError as error:
         print(f"hdtc build: FMU validation failed:\n{error}", file=sys.stderr)
         return EXIT_BUILD
@@ -171,6 +173,15 @@ def command_coupling_study(args) -> int:
     return EXIT_OK
 
 
+def command_export(args) -> int:
+    from .export import export
+    from .scenario import load_scenario
+
+    for path in export(load_scenario(args.scenario), args.format, Path(args.out), args.with_jacobian):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
 def command_docs(args) -> int:
     from .docs import regenerate_all
 
@@ -189,6 +200,8 @@ def parser() -> argparse.ArgumentParser:
 
     build.add_argument("--out", default=str(BUILD_DIR), help="output folder (default: %(default)s)")
     build.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
+    build.add_argument("--container", action="store_true",
+                       help="also build Powertrain.fmu, both FMUs in one container FMU (fmucontainer)")
     build.set_defaults(func=command_build)
 
     def outputs(command, json_help=True):
@@ -235,6 +248,14 @@ def parser() -> argparse.ArgumentParser:
     study.add_argument("--out", default="docs",
                        help="folder for coupling_study.png (default docs: also updates the table in docs/coupling.md)")
     study.set_defaults(func=command_coupling_study)
+
+    export = sub.add_parser("export", help="write a scenario as an SSP or OSP system structure for other FMI tools")
+    export.add_argument("scenario")
+    export.add_argument("--format", required=True, choices=["ssp", "osp"])
+    export.add_argument("--out", required=True, help="folder to write into")
+    export.add_argument("--with-jacobian", action="store_true",
+                        help="also connect the engine's interface Jacobian and torque rate to the vehicle")
+    export.set_defaults(func=command_export)
 
     docs = sub.add_parser("docs", help="regenerate the generated blocks of docs/*.md (variable tables, paper table)")
     docs.add_argument("--block", action="append", help="only this block (repeatable)")

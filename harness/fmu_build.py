@@ -253,13 +253,41 @@ def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = MODELS,
     return built
 
 
+CONTAINER_STEP = 0.001  # s: the container steps its FMUs at this fixed rate (docs/interop.md)
+CONTAINER_INPUTS = (("fuel_supply", "Engine"), ("road_grade", "Vehicle"), ("brake_force", "Vehicle"))
+
+
+def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP) -> Path:
+    """build/fmus/Powertrain.fmu: both FMUs in one FMU made with fmucontainer (FMU Manipulation
+    Toolbox), Gauss–Seidel order (Vehicle, then Engine) at a fixed internal step. Inputs
+    fuel_supply, road_grade and brake_force; every output of both FMUs; their parameters as
+    "engine.<name>" and "vehicle.<name>"; the engine starts at stall, as the paper's runs."""
+    from fmu_manipulation_toolbox.container import FMUContainer
+
+    container = FMUContainer("Powertrain", destination, fmi_version=2)
+    for model in ("Vehicle", "Engine"):  # the order is the stepping order in sequential mode
+        container.get_fmu(f"{model}.fmu")
+    for name, model in CONTAINER_INPUTS:
+        container.add_input(name, f"{model}.fmu", name)
+    for source_role, source, target_role, target in (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
+                                                     ("Engine", "turbine_torque", "Vehicle", "turbine_torque")):
+        container.add_link(f"{source_role}.fmu", source, f"{target_role}.fmu", target)
+    container.add_start_value("Engine.fmu", "initial_mode", "stall")
+    container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
+    container.make_fmu("Powertrain.fmu", step_size=step, sequential=True)
+    return destination / "Powertrain.fmu"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="build_fmu.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder (default: build/fmus)")
     parser.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
+    parser.add_argument("--container", action="store_true", help="also build Powertrain.fmu (both FMUs in one)")
     arguments = parser.parse_args(argv)
     try:
         build_all(arguments.out, validate=not arguments.no_validate)
+        if arguments.container:
+            print(f"built {build_container(arguments.out)}")
     except BuildError as error:
         print(f"build_fmu: FMU validation failed:\n{error}", file=sys.stderr)
         return 1

@@ -1,0 +1,163 @@
+"""System structure files for other FMI tools, generated from a scenario (docs/interop.md).
+
+* ``OspSystemStructure.xml`` for the Open Simulation Platform's libcosim: both FMUs with their
+  start values, the connections, the fixed-step algorithm and the scenario's communication step;
+* SSP 1.0: ``SystemStructure.ssd`` referencing the FMUs, and a zipped ``<name>.ssp`` that holds
+  the .ssd and the FMUs themselves (``resources/``).
+
+The connections are the power bond, torque forward and speed back; with `with_jacobian` also the
+engine's interface Jacobian and torque rate to the vehicle. Start values are every FMU
+parameter of the scenario (its data set with its overrides) and the inputs at t = 0. A scenario
+with timed events cannot be exported (these files hold start values only).
+"""
+import os
+import zipfile
+from pathlib import Path
+from typing import Dict, List
+from xml.dom import minidom
+from xml.etree import ElementTree
+
+from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, ENGINE_VARIABLES, VEHICLE_VARIABLES
+
+from .fmu_build import DATA_FILES, DEFAULT_DATA, FIXED_TIMESTAMP, PROJECT_VERSION
+from .master import CONNECTIONS, fmu_parameters
+from .scenario import Scenario, ScenarioError
+
+OSP_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+FORMATS = ("osp", "ssp")
+VARIABLES = {"engine": {v.name: v for v in ENGINE_VARIABLES}, "vehicle": {v.name: v for v in VEHICLE_VARIABLES}}
+ROLES = ("engine", "vehicle")
+
+
+def _portable(value, variable) -> object:
+    """A bundled default data file becomes the FMU-relative path the FMU resolves itself."""
+    if variable.spec is not None and variable.spec.unit == "path":
+        path = Path(value)
+        if path.parent == DEFAULT_DATA and path.name in DATA_FILES:
+            return f"{BUNDLED_DATA_FOLDER}/{path.name}"
+    return value
+
+
+def start_values(scenario: Scenario) -> Dict[str, Dict[str, object]]:
+    """For each FMU role, the start value of every parameter and driven input of the scenario."""
+    if scenario.run.events:
+        raise ScenarioError(f"{scenario.path}: has {len(scenario.run.events)} timed event(s); an exported system "
+                            "structure holds start values only (run it with `hdtc run`)")
+    fuel, grade, brake = scenario.run.inputs_at(0.0)
+    values = {role: fmu_parameters(scenario, role) for role in ROLES}
+    values["engine"]["fuel_supply"] = fuel
+    values["vehicle"].update(road_grade=grade, brake_force=brake)
+    return {role: {name: _portable(value, VARIABLES[role][name]) for name, value in values[role].items()}
+            for role in ROLES}
+
+
+def connections(with_jacobian: bool) -> list:
+    return list(CONNECTIONS if with_jacobian else CONNECTIONS[:2])
+
+
+def _pretty(root: ElementTree.Element) -> bytes:
+    return minidom.parseString(ElementTree.tostring(root, encoding="utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def _typed(role: str, name: str) -> str:
+    return VARIABLES[role][name].type
+
+
+def osp_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: bool = False) -> bytes:
+    """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`)."""
+    ElementTree.register_namespace("", OSP_NAMESPACE)
+
+    def element(parent, tag, text=None, **attributes):
+        node = ElementTree.SubElement(parent, f"{{{OSP_NAMESPACE}}}{tag}", attributes)
+        if text is not None:
+            node.text = text
+        return node
+
+    root = ElementTree.Element(f"{{{OSP_NAMESPACE}}}OspSystemStructure", version="0.1")
+    step = repr(scenario.coupling.communication_step)
+    element(root, "StartTime", "0.0")
+    element(root, "BaseStepSize", step)
+    element(root, "Algorithm", "fixedStep")
+    simulators = element(root, "Simulators")
+    for role, values in start_values(scenario).items():
+        simulator = element(simulators, "Simulator", name=role, source=sources[role], stepSize=step)
+        initial = element(simulator, "InitialValues")
+        for name, value in values.items():
+            entry = element(initial, "InitialValue", variable=name)
+            element(entry, _typed(role, name), value=str(value) if _typed(role, name) == "String" else repr(float(value)))
+    links = element(root, "Connections")
+    for source_role, source, target_role, target in connections(with_jacobian):
+        link = element(links, "VariableConnection")
+        element(link, "Variable", simulator=source_role, name=source)
+        element(link, "Variable", simulator=target_role, name=target)
+    return _pretty(root)
+
+
+def ssd_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: bool = False) -> bytes:
+    """SystemStructure.ssd (SSP 1.0): components, connectors, parameter bindings, connections."""
+    for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
+        ElementTree.register_namespace(prefix, uri)
+
+    def element(parent, namespace, tag, **attributes):
+        return ElementTree.SubElement(parent, f"{{{namespace}}}{tag}", attributes)
+
+    root = ElementTree.Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name,
+                               generationTool=f"hdtc-fmu {PROJECT_VERSION} (hdtc export)")
+    system = element(root, SSD, "System", name="powertrain", description=scenario.description or scenario.name)
+    elements = element(system, SSD, "Elements")
+    links = connections(with_jacobian)
+    for role, values in start_values(scenario).items():
+        component = element(elements, SSD, "Component", name=role, source=sources[role],
+                            type="application/x-fmu-sharedlibrary")
+        connectors = element(component, SSD, "Connectors")
+        exchanged = {(r, n) for link in links for r, n in (link[:2], link[2:])}
+        for variable in VARIABLES[role].values():
+            if variable.name in values or (role, variable.name) in exchanged:
+                kind = "parameter" if variable.causality == "parameter" else variable.causality
+                connector = element(connectors, SSD, "Connector", name=variable.name, kind=kind)
+                element(connector, SSC, variable.type)
+        bindings = element(component, SSD, "ParameterBindings")
+        binding = element(bindings, SSD, "ParameterBinding")
+        holder = element(binding, SSD, "ParameterValues")
+        parameter_set = element(holder, SSV, "ParameterSet", version="1.0", name=f"{role}_start_values")
+        parameters = element(parameter_set, SSV, "Parameters")
+        for name, value in values.items():
+            parameter = element(parameters, SSV, "Parameter", name=name)
+            kind = _typed(role, name)
+            element(parameter, SSV, kind, value=str(value) if kind == "String" else repr(float(value)))
+    wires = element(system, SSD, "Connections")
+    for source_role, source, target_role, target in links:
+        element(wires, SSD, "Connection", startElement=source_role, startConnector=source,
+                endElement=target_role, endConnector=target)
+    element(root, SSD, "DefaultExperiment", startTime="0.0", stopTime=repr(scenario.run.max_time))
+    return _pretty(root)
+
+
+def export(scenario: Scenario, form: str, folder: Path, with_jacobian: bool = False) -> List[Path]:
+    """Write the system structure of `scenario` in `folder`; returns the files written."""
+    from .results import atomic_write
+
+    if form not in FORMATS:
+        raise ScenarioError(f"--format {form}: must be one of {', '.join(FORMATS)}")
+    folder.mkdir(parents=True, exist_ok=True)
+    fmus = {"engine": scenario.engine_fmu, "vehicle": scenario.vehicle_fmu}
+    relative = {role: Path(os.path.relpath(path, folder)).as_posix() for role, path in fmus.items()}
+    if form == "osp":
+        target = folder / "OspSystemStructure.xml"
+        atomic_write(target, osp_document(scenario, relative, with_jacobian))
+        return [target]
+    ssd = folder / "SystemStructure.ssd"
+    atomic_write(ssd, ssd_document(scenario, relative, with_jacobian))
+    inside = {role: f"resources/{path.name}" for role, path in fmus.items()}
+    archive = folder / f"{scenario.name}.ssp"
+    temporary = archive.with_suffix(".ssp.tmp")
+    with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as ssp:
+        ssp.writestr(zipfile.ZipInfo("SystemStructure.ssd", FIXED_TIMESTAMP),
+                     ssd_document(scenario, inside, with_jacobian))
+        for role, path in fmus.items():
+            ssp.writestr(zipfile.ZipInfo(inside[role], FIXED_TIMESTAMP), path.read_bytes())
+    temporary.replace(archive)
+    return [ssd, archive]
