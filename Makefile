@@ -5,7 +5,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
-FMUS := build/fmus/Engine.fmu build/fmus/Vehicle.fmu
+FMUS := build/fmus/Engine.fmu build/fmus/Vehicle.fmu build/fmus/Powertrain.fmu
 FMU_INPUTS := $(shell find fmu_src data/paper -name '*.py' -o -name '*.toml') harness/fmu_build.py
 
 .PHONY: run test fmus setup clean
@@ -28,7 +28,7 @@ $(STAMP): pyproject.toml requirements.lock
 	touch $(STAMP)
 
 $(FMUS) &: $(STAMP) $(FMU_INPUTS)
-	$(BIN)/python build_fmu.py
+	$(BIN)/python build_fmu.py --container
 
 clean:
 	rm -rf build out .pytest_cache

@@ -136,6 +136,12 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: boo
     return _pretty(root)
 
 
+def relative_sources(scenario: Scenario, folder: Path) -> Dict[str, str]:
+    """The scenario's FMU files as seen from `folder` (system files refer to them relatively)."""
+    fmus = {"engine": scenario.engine_fmu, "vehicle": scenario.vehicle_fmu}
+    return {role: Path(os.path.relpath(path, folder.resolve())).as_posix() for role, path in fmus.items()}
+
+
 def export(scenario: Scenario, form: str, folder: Path, with_jacobian: bool = False) -> List[Path]:
     """Write the system structure of `scenario` in `folder`; returns the files written."""
     from .results import atomic_write
@@ -144,7 +150,7 @@ def export(scenario: Scenario, form: str, folder: Path, with_jacobian: bool = Fa
         raise ScenarioError(f"--format {form}: must be one of {', '.join(FORMATS)}")
     folder.mkdir(parents=True, exist_ok=True)
     fmus = {"engine": scenario.engine_fmu, "vehicle": scenario.vehicle_fmu}
-    relative = {role: Path(os.path.relpath(path, folder)).as_posix() for role, path in fmus.items()}
+    relative = relative_sources(scenario, folder)
     if form == "osp":
         target = folder / "OspSystemStructure.xml"
         atomic_write(target, osp_document(scenario, relative, with_jacobian))

@@ -29,3 +29,14 @@ def built_fmus():
     if not is_up_to_date(BUILD_DIR):
         build_all(BUILD_DIR, out=lambda message: None)
     return BUILD_DIR / "Engine.fmu", BUILD_DIR / "Vehicle.fmu"
+
+
+def built_container():
+    """build/fmus/Powertrain.fmu, rebuilt if missing or older than the FMUs it holds."""
+    from harness.fmu_build import BUILD_DIR, build_container
+
+    engine, vehicle = built_fmus()
+    container = BUILD_DIR / "Powertrain.fmu"
+    if not container.is_file() or container.stat().st_mtime < max(engine.stat().st_mtime, vehicle.stat().st_mtime):
+        build_container(BUILD_DIR)
+    return container

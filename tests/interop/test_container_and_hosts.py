@@ -1,0 +1,114 @@
+"""The container FMU under `fmpy simulate`, the FMUs in a C host, and the README's fmpy commands."""
+import csv
+import os
+import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+import pytest
+
+import fmpy
+from harness.runs import cosimulate
+from harness.scenario import load_scenario
+from hdtc_physics.metrics import compute_metrics
+
+from support import ROOT, build_paper_model, built_container, relative_error
+
+FMPY = str(Path(sys.executable).with_name("fmpy"))
+
+
+def read_csv(path):
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return {name: np.array([float(row[name]) for row in rows]) for name in rows[0]}
+
+
+def test_container_fmu_matches_the_harness(fmus, tmp_path):
+    """Powertrain.fmu (defaults: the paper data, i_m = 1, full fuel, stall start) through
+    `fmpy simulate`; its metrics within 0.1 % of the harness's fuel100_im1 run. The container
+    steps its FMUs Gauss–Seidel at 1 ms: D_max comes out 0.07 % high (docs/interop.md)."""
+    container = built_container()
+    output = tmp_path / "powertrain.csv"
+    completed = subprocess.run([FMPY, "simulate", str(container), "--output-interval", "0.05", "--stop-time", "240",
+                                "--output-file", str(output)], capture_output=True, text=True, timeout=900)
+    assert completed.returncode == 0, completed.stderr
+    series = read_csv(output)
+    model, _ = build_paper_model(1.0)
+    side = model.vehicle_side
+    metrics = compute_metrics(series, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
+                              rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
+    harness = cosimulate(load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.toml")).metrics
+    for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
+        assert relative_error(metrics[key], harness[key]) < 1e-3, f"{key}: container {metrics[key]}, harness {harness[key]}"
+
+
+def test_container_exposes_inputs_outputs_and_parameters(fmus):
+    with zipfile.ZipFile(built_container()) as archive:
+        root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    causality = {v.get("name"): v.get("causality") for v in root.find("ModelVariables")}
+    assert {causality[n] for n in ("fuel_supply", "road_grade", "brake_force")} == {"input"}
+    assert {causality[n] for n in ("vehicle_speed", "dynamic_factor", "engine_speed", "speed_ratio")} == {"output"}
+    assert causality["vehicle.planetary_ratio"] == "parameter" and causality["engine.initial_mode"] == "parameter"
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler (gcc) on this machine")
+def test_vehicle_fmu_in_a_c_host(fmus, tmp_path):
+    """interop/fmu_host.c dlopens Vehicle.fmu's binary, runs its default experiment and prints the
+    vehicle speed: equal to fmpy's run. It needs libpython preloaded: without, the load fails."""
+    host = tmp_path / "fmu_host"
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", "-I", str(include), "-o", str(host),
+                    str(ROOT / "interop" / "fmu_host.c"), "-ldl", "-lm"], check=True, timeout=120)
+    folder = tmp_path / "Vehicle"
+    with zipfile.ZipFile(fmus[1]) as archive:
+        archive.extractall(folder)
+        root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    reference = next(v.get("valueReference") for v in root.find("ModelVariables") if v.get("name") == "vehicle_speed")
+    experiment = root.find("DefaultExperiment")
+    arguments = [str(host), str(folder / "binaries" / "linux64" / "Vehicle.so"), (folder / "resources").as_uri(),
+                 root.get("guid"), reference, experiment.get("startTime"), experiment.get("stopTime"),
+                 experiment.get("stepSize")]
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    python_bin = str(Path(sys.base_prefix) / "bin")
+    environment = {**os.environ, "LD_PRELOAD": str(libpython), "PATH": python_bin + os.pathsep + os.environ["PATH"]}
+    environment.pop("PYTHONPATH", None)
+    completed = subprocess.run(arguments, capture_output=True, text=True, timeout=300, env=environment)
+    assert completed.returncode == 0, completed.stderr
+    c_speed = float(completed.stdout)
+    result = fmpy.simulate_fmu(str(fmus[1]), output_interval=float(experiment.get("stepSize")))
+    assert c_speed == pytest.approx(float(result["vehicle_speed"][-1]), rel=1e-12)
+    without = subprocess.run(arguments, capture_output=True, text=True, timeout=60,
+                             env={k: v for k, v in environment.items() if k != "LD_PRELOAD"})
+    assert without.returncode != 0 and "undefined symbol: _Py" in without.stderr
+
+
+def readme_fmpy_commands():
+    text = (ROOT / "README.md").read_text()
+    return [line.strip() for line in text.splitlines() if re.match(r"\s*\.venv/bin/fmpy simulate ", line)]
+
+
+def test_readme_shows_fmpy_commands_for_each_fmu():
+    commands = " ".join(readme_fmpy_commands())
+    for name in ("Engine.fmu", "Vehicle.fmu", "Powertrain.fmu"):
+        assert name in commands
+    for option in ("--output-interval", "--start-values", "--input-file"):
+        assert option in commands
+
+
+@pytest.mark.parametrize("command", readme_fmpy_commands())
+def test_each_readme_fmpy_command_runs(fmus, tmp_path, command):
+    built_container()
+    words = command.split("#")[0].split()
+    words[0] = FMPY
+    words = [str(ROOT / w) if w.startswith(("build/", "interop/")) else w for w in words]
+    completed = subprocess.run(words, capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    output = tmp_path / words[words.index("--output-file") + 1]
+    series = read_csv(output)
+    assert len(series["time"]) > 10 and np.isfinite(np.concatenate(list(series.values()))).all()

@@ -1,0 +1,95 @@
+"""The exported OSP and SSP system structures in libcosim, against the fmpy harness.
+
+libcosim runs in a subprocess (it loads and unloads the pythonfmu binaries itself). Its
+fixed-step algorithm is classic Jacobi, as the harness's `jacobi` scheme: the vehicle speed must
+agree to rounding. libcosim samples outputs before passing the connections on, so its dynamic
+factor at t_k+1 is the harness's at t_k up to the drag change over one step.
+"""
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from fmpy.ssp.ssd import read_ssd, validate_tree
+from lxml import etree
+
+from harness.export import export, osp_document, relative_sources, ssd_document
+from harness.paper import PAPER_CASES, PAPER_FOLDER
+from harness.results import read_series_csv
+from harness.runs import cosimulate
+from harness.scenario import ScenarioError, load_scenario
+from hdtc_physics.assembly import make_powertrain
+from hdtc_physics.metrics import METRIC_KEYS, compute_metrics
+
+from support import ROOT, relative_error
+
+CASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
+STEP = 0.05
+
+
+@pytest.fixture(scope="module")
+def harness_jacobi(fmus):
+    scenario = load_scenario(CASE)
+    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", communication_step=STEP))
+    return scenario, cosimulate(scenario)
+
+
+def libcosim(system, kind, stop, tmp_path):
+    out = tmp_path / f"{kind}.csv"
+    completed = subprocess.run([sys.executable, "-m", "harness.libcosim_run", str(system), "--kind", kind,
+                                "--step", str(STEP), "--stop", str(stop), "--out", str(out)],
+                               capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert completed.returncode == 0, completed.stderr
+    return read_series_csv(out)
+
+
+@pytest.mark.parametrize("kind", ["osp", "ssp"])
+def test_libcosim_matches_the_harness_jacobi_run(harness_jacobi, tmp_path, kind):
+    scenario, record = harness_jacobi
+    files = export(scenario, kind, tmp_path / "system")
+    system = files[0].parent if kind == "osp" else files[1]  # the folder, or the zipped .ssp
+    trace = libcosim(system, kind, record.simulated_time, tmp_path)
+    ours = record.series
+    assert np.allclose(trace["time"], ours["time"][1:len(trace["time"]) + 1], rtol=0, atol=1e-9)
+    speed = ours["vehicle_speed"][1:len(trace["time"]) + 1]
+    speed_error = np.max(np.abs(trace["vehicle_speed"] - speed) / np.maximum(speed, 1.0))
+    assert speed_error < 1e-6, f"vehicle speed differs by {speed_error:.2e} (relative)"
+    # libcosim's D at t_k+1 is made of the torque of t_k and the drag of t_k+1:
+    # the harness's D at t_k minus the drag change over the step, over m g
+    count = len(trace["time"])
+    weight = scenario.model_parameters.mass * scenario.model_parameters.gravity
+    drag = ours["aero_drag"]
+    expected = ours["dynamic_factor"][:count] - (drag[1:count + 1] - drag[:count]) / weight
+    d_error = np.max(np.abs(trace["dynamic_factor"] - expected))
+    assert d_error < 1e-9, f"dynamic factor differs by {d_error:.2e}"
+    # metrics from libcosim's own trace, its feedthrough outputs put back to the step they belong to
+    retimed = {"time": np.asarray(trace["time"][:-1]), "vehicle_speed": np.asarray(trace["vehicle_speed"][:-1]),
+               "dynamic_factor": np.asarray(trace["dynamic_factor"][1:]),
+               "acceleration": np.asarray(trace["acceleration"][1:])}
+    side = make_powertrain(scenario.model_data).vehicle_side
+    metrics = compute_metrics(retimed, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
+                              rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
+    for key in METRIC_KEYS:
+        error = relative_error(metrics[key], record.metrics[key])
+        assert error < 1e-3, f"{kind} {key}: libcosim {metrics[key]:.6g}, harness {record.metrics[key]:.6g}"
+
+
+def test_shipped_systems_are_current_and_valid(fmus, tmp_path):
+    """systems/<case>/ holds what `hdtc export` writes now; the .ssd and .ssp validate against SSP 1.0."""
+    for case in PAPER_CASES:
+        folder = ROOT / "systems" / case
+        scenario = load_scenario(PAPER_FOLDER / f"{case}.toml")
+        sources = relative_sources(scenario, folder)
+        assert (folder / "OspSystemStructure.xml").read_bytes() == osp_document(scenario, sources), (
+            f"systems/{case}/OspSystemStructure.xml is out of date: `hdtc export ... --format osp`")
+        assert (folder / "SystemStructure.ssd").read_bytes() == ssd_document(scenario, sources), (
+            f"systems/{case}/SystemStructure.ssd is out of date: `hdtc export ... --format ssp`")
+        validate_tree(etree.parse(str(folder / "SystemStructure.ssd")).getroot(), "SystemStructureDescription.xsd")
+    archive = export(load_scenario(CASE), "ssp", tmp_path)[1]
+    read_ssd(str(archive), validate=True)
+
+
+def test_scenarios_with_events_cannot_be_exported(tmp_path):
+    with pytest.raises(ScenarioError, match="has 1 timed event"):
+        export(load_scenario(ROOT / "scenarios" / "tip_in.toml"), "osp", tmp_path)
