@@ -177,7 +177,7 @@ def command_export(args) -> int:
     from .export import export
     from .scenario import load_scenario
 
-    for path in export(load_scenario(args.scenario), args.format, Path(args.out), args.with_jacobian):
+    for path in export(load_scenario(args.scenario), args.format, Path(args.out)):
         print(f"wrote {path}")
     return EXIT_OK
 
@@ -253,8 +253,6 @@ def parser() -> argparse.ArgumentParser:
     export.add_argument("scenario")
     export.add_argument("--format", required=True, choices=["ssp", "osp"])
     export.add_argument("--out", required=True, help="folder to write into")
-    export.add_argument("--with-jacobian", action="store_true",
-                        help="also connect the engine's interface Jacobian and torque rate to the vehicle")
     export.set_defaults(func=command_export)
 
     docs = sub.add_parser("docs", help="regenerate the generated blocks of docs/*.md (variable tables, paper table)")

@@ -5,8 +5,9 @@
 * SSP 1.0: ``SystemStructure.ssd`` referencing the FMUs, and a zipped ``<name>.ssp`` that holds
   the .ssd and the FMUs themselves (``resources/``).
 
-The connections are the power bond, torque forward and speed back; with `with_jacobian` also the
-engine's interface Jacobian and torque rate to the vehicle. Start values are every FMU
+The connections are the power bond, torque forward and speed back (the interface Jacobian and
+torque rate of the harness's default scheme need its turbine-speed ramp to pay off, which a
+fixed-step master cannot send: docs/interop.md). Start values are every FMU
 parameter of the scenario (its data set with its overrides) and the inputs at t = 0. A scenario
 with timed events cannot be exported (these files hold start values only).
 """
@@ -54,8 +55,7 @@ def start_values(scenario: Scenario) -> Dict[str, Dict[str, object]]:
             for role in ROLES}
 
 
-def connections(with_jacobian: bool) -> list:
-    return list(CONNECTIONS if with_jacobian else CONNECTIONS[:2])
+POWER_BOND = CONNECTIONS[:2]  # turbine speed back, turbine torque forward
 
 
 def _pretty(root: ElementTree.Element) -> bytes:
@@ -66,7 +66,7 @@ def _typed(role: str, name: str) -> str:
     return VARIABLES[role][name].type
 
 
-def osp_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: bool = False) -> bytes:
+def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`)."""
     ElementTree.register_namespace("", OSP_NAMESPACE)
 
@@ -89,14 +89,14 @@ def osp_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: boo
             entry = element(initial, "InitialValue", variable=name)
             element(entry, _typed(role, name), value=str(value) if _typed(role, name) == "String" else repr(float(value)))
     links = element(root, "Connections")
-    for source_role, source, target_role, target in connections(with_jacobian):
+    for source_role, source, target_role, target in POWER_BOND:
         link = element(links, "VariableConnection")
         element(link, "Variable", simulator=source_role, name=source)
         element(link, "Variable", simulator=target_role, name=target)
     return _pretty(root)
 
 
-def ssd_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: bool = False) -> bytes:
+def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """SystemStructure.ssd (SSP 1.0): components, connectors, parameter bindings, connections."""
     for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
         ElementTree.register_namespace(prefix, uri)
@@ -108,7 +108,7 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str], with_jacobian: boo
                                generationTool=f"hdtc-fmu {PROJECT_VERSION} (hdtc export)")
     system = element(root, SSD, "System", name="powertrain", description=scenario.description or scenario.name)
     elements = element(system, SSD, "Elements")
-    links = connections(with_jacobian)
+    links = POWER_BOND
     for role, values in start_values(scenario).items():
         component = element(elements, SSD, "Component", name=role, source=sources[role],
                             type="application/x-fmu-sharedlibrary")
@@ -142,7 +142,7 @@ def relative_sources(scenario: Scenario, folder: Path) -> Dict[str, str]:
     return {role: Path(os.path.relpath(path, folder.resolve())).as_posix() for role, path in fmus.items()}
 
 
-def export(scenario: Scenario, form: str, folder: Path, with_jacobian: bool = False) -> List[Path]:
+def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
     """Write the system structure of `scenario` in `folder`; returns the files written."""
     from .results import atomic_write
 
@@ -153,16 +153,16 @@ def export(scenario: Scenario, form: str, folder: Path, with_jacobian: bool = Fa
     relative = relative_sources(scenario, folder)
     if form == "osp":
         target = folder / "OspSystemStructure.xml"
-        atomic_write(target, osp_document(scenario, relative, with_jacobian))
+        atomic_write(target, osp_document(scenario, relative))
         return [target]
     ssd = folder / "SystemStructure.ssd"
-    atomic_write(ssd, ssd_document(scenario, relative, with_jacobian))
+    atomic_write(ssd, ssd_document(scenario, relative))
     inside = {role: f"resources/{path.name}" for role, path in fmus.items()}
     archive = folder / f"{scenario.name}.ssp"
     temporary = archive.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as ssp:
         ssp.writestr(zipfile.ZipInfo("SystemStructure.ssd", FIXED_TIMESTAMP),
-                     ssd_document(scenario, inside, with_jacobian))
+                     ssd_document(scenario, inside))
         for role, path in fmus.items():
             ssp.writestr(zipfile.ZipInfo(inside[role], FIXED_TIMESTAMP), path.read_bytes())
     temporary.replace(archive)
