@@ -182,6 +182,35 @@ def command_export(args) -> int:
     return EXIT_OK
 
 
+def command_sweep(args) -> int:
+    from .sweep import load_sweep, run_sweep
+    from .sweep_plots import write_sweep_plots
+
+    sweep = load_sweep(args.sweep)
+    out = Path(args.out)
+    rows = run_sweep(sweep, out, solver=args.solver, scheduler=args.scheduler, workers=args.workers,
+                     resume=args.resume, progress=not args.quiet)
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{len(rows)} point(s), {len(failed)} failed; table in {out / (sweep.name + '.parquet')} and .csv")
+    for row in failed[:10]:
+        print(f"  point {row['point']} failed: {row['error']}")
+    for path in write_sweep_plots(sweep, rows, out):
+        print(f"plot {path}")
+    return EXIT_OK
+
+
+def command_match(args) -> int:
+    from hdtc_physics.data import load_powertrain
+
+    from .matching import match, match_report, matching_chart
+
+    data = load_powertrain(args.data)
+    print(match_report(data, match(data, args.fraction, args.fuel), args.fuel))
+    chart = matching_chart(data, Path(args.out) / "matching_chart.png")
+    print(f"matching chart: {chart}")
+    return EXIT_OK
+
+
 def command_docs(args) -> int:
     from .docs import regenerate_all
 
@@ -254,6 +283,24 @@ def parser() -> argparse.ArgumentParser:
     export.add_argument("--format", required=True, choices=["ssp", "osp"])
     export.add_argument("--out", required=True, help="folder to write into")
     export.set_defaults(func=command_export)
+
+    sweep = sub.add_parser("sweep", help="run a design-space sweep on Dask (docs/sweeps.md)")
+    sweep.add_argument("sweep", help="sweep file (TOML)")
+    sweep.add_argument("--out", default="out/sweeps", help="folder for the result table and plots (default: %(default)s)")
+    sweep.add_argument("--solver", choices=["cosimulation", "reference"], default="cosimulation")
+    sweep.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a local cluster)")
+    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core)")
+    sweep.add_argument("--resume", action="store_true", help="keep the points already in the table, run the rest")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=command_sweep)
+
+    match = sub.add_parser("match", help="reducer ratio for a target stall speed (eq. 56) and the matching chart")
+    match.add_argument("--data", default=str(Path(__file__).resolve().parents[1] / "data" / "paper" / "powertrain.toml"))
+    match.add_argument("--fraction", type=float, nargs="+", default=[0.75, 0.8, 0.85],
+                       help="target stall speeds as fractions of the max-power speed (default: 0.75 0.8 0.85)")
+    match.add_argument("--fuel", type=float, default=1.0, help="fuel supply of the stall point (default 1)")
+    match.add_argument("--out", default="out", help="folder for matching_chart.png")
+    match.set_defaults(func=command_match)
 
     docs = sub.add_parser("docs", help="regenerate the generated blocks of docs/*.md (variable tables, paper table)")
     docs.add_argument("--block", action="append", help="only this block (repeatable)")

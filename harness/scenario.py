@@ -98,7 +98,9 @@ def _table(path: Path, name: str, table) -> StrictTable:
 TABLES = ("scenario", "parameters", "initial", "inputs", "events", "coupling", "stop", "record", "expected", "paper")
 
 
-def load_scenario(path) -> Scenario:
+def load_scenario(path, require_fmus: bool = True) -> Scenario:
+    """Load and check a scenario file; `require_fmus=False` lets the FMU files be missing (a sweep
+    worker that builds its own)."""
     path = Path(path).resolve()
     document = read_toml(path, ScenarioError, "scenario file")
     unknown = sorted(set(document) - set(TABLES))
@@ -109,8 +111,9 @@ def load_scenario(path) -> Scenario:
     name = head.text("name")
     description = head.text("description", "")
     data_file = _existing_file(path, head, "data", required=True)
-    engine_fmu = _existing_file(path, head, "engine_fmu", default=DEFAULT_FMU_FOLDER / "Engine.fmu")
-    vehicle_fmu = _existing_file(path, head, "vehicle_fmu", default=DEFAULT_FMU_FOLDER / "Vehicle.fmu")
+    engine_fmu = _existing_file(path, head, "engine_fmu", DEFAULT_FMU_FOLDER / "Engine.fmu", must_exist=require_fmus)
+    vehicle_fmu = _existing_file(path, head, "vehicle_fmu", DEFAULT_FMU_FOLDER / "Vehicle.fmu",
+                                 must_exist=require_fmus)
     head.finish()
     try:
         data = load_powertrain(data_file)
@@ -175,10 +178,11 @@ def load_scenario(path) -> Scenario:
     return scenario
 
 
-def _existing_file(path: Path, table: StrictTable, key: str, default: Path = None, required=False) -> Path:
+def _existing_file(path: Path, table: StrictTable, key: str, default: Path = None, required=False,
+                   must_exist: bool = True) -> Path:
     value = table.text(key, MISSING if required else None)
     target = default if value is None else (path.parent / value).resolve()
-    if not target.is_file():
+    if must_exist and not target.is_file():
         hint = " (build them with `hdtc build`)" if key.endswith("_fmu") else ""
         raise ScenarioError(f"{path}: [scenario] {key}: no such file {target}{hint}")
     return target

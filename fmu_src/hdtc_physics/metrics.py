@@ -92,7 +92,11 @@ def refine_peak(time: np.ndarray, values: np.ndarray, breaks: Sequence[int] = ()
 
 
 def value_at(time: np.ndarray, values: np.ndarray, at: float, index: int, breaks: Sequence[int] = ()) -> float:
-    """`values` interpolated at time `at` by the polynomial through the samples around `index`."""
+    """`values` interpolated at time `at` by the polynomial through the samples around `index`
+    (the sample itself where `at` is a sample time)."""
+    exact = np.nonzero(time == at)[0]
+    if exact.size:
+        return float(values[exact[0]])
     piece = _Piece(time, index, breaks)
     if piece.end - piece.start < 3:
         return float(values[index])

@@ -1,0 +1,138 @@
+"""Design sweeps on Dask: same numbers as point by point, resume, failed points, file errors."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from harness.sweep import load_sweep, point_key, read_journal, run_point, run_sweep
+from harness.scenario import ScenarioError
+
+from support import ROOT
+
+BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
+
+
+def sweep_file(tmp_path, body, name="probe"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'[sweep]\nname = "{name}"\nscenario = "{BASE}"\n{body}')
+    return path
+
+
+GRID = """method = "grid"
+[parameters.reducer_ratio]
+values = [0.35, 0.45]
+[parameters.fuel_supply]
+values = [0.75, 1.0]
+"""
+
+
+def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
+    sweep = load_sweep(sweep_file(tmp_path, GRID))
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False)
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
+    assert len({r["worker"] for r in rows}) == 2, "both workers took points"
+    for row, (index, point) in zip(rows, enumerate(sweep.points())):
+        alone = run_point(str(sweep.scenario_path), index, point, "cosimulation")
+        for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
+            assert row[key] == alone[key], f"point {index} {key}: {row[key]} on Dask, {alone[key]} alone"
+    parquet = tmp_path / "out" / "probe.parquet"
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(parquet).to_pylist()
+    assert [r["dynamic_factor_max"] for r in table] == [r["dynamic_factor_max"] for r in rows]
+
+
+def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp_path):
+    sweep = load_sweep(sweep_file(tmp_path, 'method = "list"\n[parameters.planetary_efficiency]\nvalues = [0.98, 1.2, 0.95]\n'))
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False)
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert "planetary_efficiency = 1.2: must be in (0, 1]" in rows[1]["error"]
+
+
+def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_path):
+    path = sweep_file(tmp_path, 'method = "grid"\n[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.44\ncount = 8\n')
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(path), "--out", str(out),
+                                "--workers", "1", "--quiet"], cwd=ROOT, start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = out / "probe.csv"
+    deadline = time.time() + 300
+    while time.time() < deadline and len(read_journal(journal)) < 3:
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    before = read_journal(journal)
+    assert 3 <= len(before) < 8, f"{len(before)} points were done when the sweep was killed"
+    sweep = load_sweep(path)
+    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False)
+    assert sorted(int(r["point"]) for r in rows) == list(range(8)), "every point exactly once"
+    after = read_journal(journal)
+    assert after[:len(before)] == before, "the rows of the first run are kept as they were"
+    resumed = {int(r["point"]) for r in after[len(before):]}
+    assert resumed == set(range(8)) - {int(r["point"]) for r in before}, "only the missing points ran"
+
+
+def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
+    body = 'method = "latin-hypercube"\nsamples = 6\nseed = 7\n[parameters.mass]\nlower = 1000.0\nupper = 1400.0\n'
+    first, second = (load_sweep(sweep_file(tmp_path, body)).points() for _ in range(2))
+    assert first == second
+    masses = sorted(p["mass"] for p in first)
+    assert 1000.0 <= masses[0] and masses[-1] <= 1400.0
+    strata = {int((m - 1000.0) / (400.0 / 6)) for m in masses}
+    assert strata == set(range(6)), "one sample in each stratum"
+    assert point_key(first[0]) != point_key(first[1])
+
+
+@pytest.mark.parametrize("body, message", [
+    ('[parameters.planetary_gear]\nvalues = [1.0]\n', "[parameters.planetary_gear] is not a sweepable parameter"),
+    ('method = "list"\n[parameters.mass]\nvalues = [1.0, 2.0]\n[parameters.gravity]\nvalues = [9.81]\n',
+     "their value lists must have one length"),
+    ('method = "latin-hypercube"\n[parameters.mass]\nlower = 1.0\nupper = 2.0\n', "[sweep] missing key 'samples'"),
+    ('method = "grid"\n[parameters.mass]\nstart = 1.0\nstop = 2.0\ncount = 1\n', "[parameters.mass] count = 1: must be an integer >= 2"),
+    ('method = "random"\n[parameters.mass]\nvalues = [1.0]\n', "[sweep] method = 'random': must be one of"),
+])
+def test_bad_sweep_files(tmp_path, body, message):
+    with pytest.raises(ScenarioError) as caught:
+        load_sweep(sweep_file(tmp_path, body))
+    assert message in str(caught.value)
+
+
+def test_match_command_reproduces_eq56(tmp_path):
+    completed = subprocess.run([sys.executable, "-m", "harness", "match", "--fraction", "0.8", "--out", str(tmp_path)],
+                               capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert completed.returncode == 0, completed.stderr
+    # eq. (56) by hand: i_r = (0.972 * 870 * 0.11^5 * n^2 / (M_full(n) * 0.96))^(1/3), n = 0.8 * 4977/60 rev/s
+    assert "0.80                         0.5632" in completed.stdout
+    assert "stalls the engine at 1373 rpm" in completed.stdout
+    assert (tmp_path / "matching_chart.png").read_bytes()[:4] == b"\x89PNG"
+
+
+WORKER = r"""
+import json, sys
+from harness import sweep
+first = sweep.run_point(sys.argv[1], 0, {"reducer_ratio": 0.35}, "cosimulation")
+folder = str(sweep._WORKER_FMUS["folder"])
+second = sweep.run_point(sys.argv[1], 1, {"reducer_ratio": 0.35}, "cosimulation")
+print(json.dumps([first, second, folder, str(sweep._WORKER_FMUS["folder"])]))
+"""
+
+
+def test_a_worker_without_the_fmu_files_builds_its_own_once(fmus, tmp_path):
+    """A scenario whose FMU files do not exist where the worker runs (a remote cluster): the
+    worker process builds them once and reuses them. Run as a fresh process, as a worker is."""
+    scenario = tmp_path / "remote.toml"
+    scenario.write_text(BASE.read_text().replace(
+        'data = "../../data/paper/powertrain.toml"',
+        f'data = "{ROOT / "data" / "paper" / "powertrain.toml"}"\nengine_fmu = "nowhere/Engine.fmu"\n'
+        'vehicle_fmu = "nowhere/Vehicle.fmu"'))
+    completed = subprocess.run([sys.executable, "-c", WORKER, str(scenario)], capture_output=True, text=True,
+                               timeout=300, cwd=ROOT)
+    assert completed.returncode == 0, completed.stderr
+    first, second, folder, folder_after = json.loads(completed.stdout.splitlines()[-1])
+    assert first["status"] == second["status"] == "ok", first["error"]
+    assert folder == folder_after and "hdtc_worker_fmus_" in folder, "built once, then reused"
+    assert first["dynamic_factor_max"] == second["dynamic_factor_max"]
