@@ -8,13 +8,17 @@ STAMP := $(VENV)/.installed-stamp
 FMUS := build/fmus/Engine.fmu build/fmus/Vehicle.fmu build/fmus/Powertrain.fmu
 FMU_INPUTS := $(shell find fmu_src data/paper -name '*.py' -o -name '*.toml') harness/fmu_build.py
 
-.PHONY: run test fmus setup clean
+.PHONY: run test bench fmus setup clean
 
 run: $(FMUS)
 	$(BIN)/hdtc paper
 
 test: $(FMUS)
 	$(BIN)/python -m pytest
+
+bench: $(FMUS)
+	$(BIN)/python -m pip install --quiet -c requirements.lock pyinstrument
+	$(BIN)/python bench/run_benchmarks.py
 
 setup: $(STAMP)
 

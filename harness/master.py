@@ -36,6 +36,7 @@ ENGINE_RECORD = ("turbine_torque", "pump_speed", "engine_speed", "engine_torque"
                  "speed_ratio", "torque_ratio", "converter_efficiency", "pump_acceleration")
 INPUT_COLUMNS = ("fuel_supply", "road_grade", "brake_force")
 COLUMNS = ("time",) + INPUT_COLUMNS + VEHICLE_RECORD + ENGINE_RECORD
+ACCELERATION_COLUMN = VEHICLE_RECORD.index("acceleration")
 # The exchanged variables: (from FMU, output) → (to FMU, input), and the inputs the master drives.
 CONNECTIONS = (
     ("vehicle", "turbine_speed", "engine", "turbine_speed"),
@@ -223,11 +224,13 @@ class Master:
         self.pump_acceleration = pump_acceleration
 
     def record(self, time: float, inputs):
+        """Append a row of the series; returns the vehicle's acceleration (for the stop test)."""
         vehicle_values = tuple(self.vehicle_record.read())
         engine_values = tuple(self.engine_record.read())
         extra = {role: tuple(port.read()) for role, port in self.extra_ports.items()}
         self.rows.append((time, *inputs, *vehicle_values, *engine_values,
                           *(extra[role][k] for role, k in self.extra_positions)))
+        return vehicle_values[ACCELERATION_COLUMN]
 
     # -- stepping -------------------------------------------------------------------------------
     def run(self, bar: _Progress, step_callback) -> tuple:
@@ -252,10 +255,14 @@ class Master:
             self.engine.time = self.vehicle.time = t_next
             if k in event_steps:
                 inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
-            acceleration = self.vehicle_acceleration_out.read()[0]
-            steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
-            if k % record_every == 0 or steady or k == last:
-                self.record(t_next, inputs)
+            if k % record_every == 0:
+                acceleration = self.record(t_next, inputs)
+                steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
+            else:
+                acceleration = self.vehicle_acceleration_out.read()[0]
+                steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
+                if steady or k == last:
+                    self.record(t_next, inputs)
             if step_callback is not None:
                 step_callback(t_next)
             bar.update(t_next)

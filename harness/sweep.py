@@ -40,7 +40,7 @@ METHODS = ("grid", "list", "latin-hypercube")
 SOLVERS = ("cosimulation", "reference")
 INPUT_PARAMETERS = ("fuel_supply",)  # run inputs that can be swept besides the model parameters
 RESULT_FIELDS = ("point", "key", "status", "error") + METRIC_KEYS + (
-    "simulated_time", "wall_time", "steady_state_reached", "worker")
+    "simulated_time", "wall_time", "steady_state_reached", "worker", "finished_at")
 
 
 @dataclass(frozen=True)
@@ -241,7 +241,7 @@ def run_sweep(sweep: Sweep, out: Path, *, solver: str = "cosimulation", schedule
                 writer.writeheader()
             failed = sum(r["status"] == "failed" for r in done)
             for future in as_completed(futures):
-                row = future.result()
+                row = {**future.result(), "finished_at": time.time()}  # UNIX time the client got it
                 writer.writerow(row)
                 handle.flush()
                 rows.append(row)

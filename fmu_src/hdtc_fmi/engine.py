@@ -44,6 +44,10 @@ class EngineSlave(HdtcSlave):
             self.fuel_supply, step, self.max_substep,
         )
 
+    def compute_state_outputs(self) -> dict:
+        return {"pump_speed": self.state_pump_speed,
+                "engine_speed": self.model.reducer.engine_speed(self.state_pump_speed)}
+
     def compute_outputs(self) -> dict:
         out = self.model.outputs(self.state_pump_speed, self.turbine_speed, self.fuel_supply)
         return {

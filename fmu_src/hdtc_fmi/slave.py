@@ -80,6 +80,15 @@ class HdtcSlave(Fmi2Slave):
         self._outputs: Optional[Dict[str, float]] = None
         for variable in self.VARIABLES:
             self.register_variable(self._fmi_variable(variable))
+        # value reference → (kind, name) of the Real variables, for the fast get_real; outputs that
+        # depend on no input (ModelStructure) are "state" outputs, which inputs do not invalidate
+        state_outputs = {v.name for v in self.VARIABLES if v.causality == "output" and not v.depends_on}
+        self._reals = {
+            vr: ("state" if v.name in state_outputs else "output" if v.causality == Fmi2Causality.output
+                 else "value", v.name)
+            for vr, v in self.vars.items() if isinstance(v, Real)
+        }
+        self._state_outputs: Optional[Dict[str, float]] = None
 
     # -- registration ---------------------------------------------------------------------------
     def _fmi_variable(self, variable: FmuVariable):
@@ -102,6 +111,8 @@ class HdtcSlave(Fmi2Slave):
     def _set(self, name: str, value):
         setattr(self, name, value)
         self._outputs = None
+        if not self.initialized:  # before the first step the initial state follows the inputs
+            self._state_outputs = None
         if name in self._parameter_names:
             if self.initialized:
                 self.log(f"{name}: a fixed parameter cannot change after initialization", Fmi2Status.error)
@@ -162,7 +173,7 @@ class HdtcSlave(Fmi2Slave):
             self.log(f"{self.instance_name} at t = {current_time:.16g} s: {reason}", Fmi2Status.error)
             return False
         self.time = current_time + step_size
-        self._outputs = None
+        self._outputs = self._state_outputs = None
         return True
 
     def check_input(self, name: str, value: float):
@@ -171,6 +182,34 @@ class HdtcSlave(Fmi2Slave):
         if not math.isfinite(value) or (low is not None and value < low) or (high is not None and value > high):
             bounds = "".join([f", >= {low:g}" if low is not None else "", f", <= {high:g}" if high is not None else ""])
             raise StepRejected(f"input {name} = {value!r}: must be finite{bounds} {variable.unit}")
+
+    def get_real(self, vrs):
+        """Like pythonfmu's, but the outputs are computed once for the whole request, and outputs of
+        the state alone without the rest when only those are asked for."""
+        reals = self._reals
+        for vr in vrs:
+            if vr not in reals:
+                raise TypeError(f"Variable with valueReference={vr} is not of type Real!")
+        kinds = [reals[vr] for vr in vrs]
+        if all(kind == "state" for kind, _ in kinds):
+            if self._state_outputs is None:
+                self._state_outputs = (self._outputs if self._outputs is not None
+                                       else self._ensured(self.compute_state_outputs))
+            return [self._state_outputs[name] for _, name in kinds]
+        outputs = None
+        values = []
+        for kind, name in kinds:
+            if kind == "value":
+                values.append(float(getattr(self, name)))
+            else:
+                if outputs is None:
+                    outputs = self._output_values()
+                values.append(outputs[name])
+        return values
+
+    def _ensured(self, compute):
+        self._ensure_ready()
+        return compute()
 
     def _output_values(self) -> Dict[str, float]:
         if self._outputs is None:
@@ -192,7 +231,7 @@ class HdtcSlave(Fmi2Slave):
             setattr(self, name, value)
         self.time = state["time"]
         self.initialized = state["initialized"]
-        self._outputs = None
+        self._outputs = self._state_outputs = None
         if self.initialized:
             self._ensure_ready()  # rebuilds the model if the parameters differed; keeps the state
 
@@ -207,4 +246,8 @@ class HdtcSlave(Fmi2Slave):
         raise NotImplementedError
 
     def compute_outputs(self) -> Dict[str, float]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def compute_state_outputs(self) -> Dict[str, float]:  # pragma: no cover - abstract
+        """The outputs that depend on no input (a subset of `compute_outputs`, cheaper)."""
         raise NotImplementedError

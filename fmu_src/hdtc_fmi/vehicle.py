@@ -2,6 +2,7 @@
 from pythonfmu.default_experiment import DefaultExperiment
 
 from hdtc_physics.assembly import make_vehicle_side, side_parameters
+from hdtc_physics.road import aero_drag
 from hdtc_physics.stepping import advance_vehicle
 
 from .slave import HdtcSlave
@@ -30,6 +31,11 @@ class VehicleSlave(HdtcSlave):
             self.turbine_torque_speed_derivative, self.turbine_torque_rate, self.road_grade,
             self.brake_force, step, self.max_substep,
         )
+
+    def compute_state_outputs(self) -> dict:
+        speed = self.state_speed
+        return {"turbine_speed": self.model.driveline.turbine_speed(speed), "vehicle_speed": speed,
+                "aero_drag": aero_drag(self.model.aero_drag_factor, speed), "distance": self.state_distance}
 
     def compute_outputs(self) -> dict:
         out = self.model.outputs(self.state_speed, self.turbine_torque, self.road_grade, self.brake_force)

@@ -135,24 +135,39 @@ class Converter:
         d_ds = (6 * s2 - 6 * s) * k_c + (3 * s2 - 4 * s + 1) * m_c + (-6 * s2 + 6 * s)
         return value, d_ds / width
 
+    def _lambda_value(self, i: float) -> float:
+        """λ(i) alone: the hot-path twin of `_lambda_and_slope` (same formulas, no slope)."""
+        i_c = self.coupling_start_speed_ratio
+        if i <= i_c:
+            return self.characteristic.pump_torque_coefficient.value(i if i > 0.0 else 0.0)
+        s = (i - i_c) / (1.0 - i_c)
+        one_minus = 1.0 - s
+        return one_minus * (self._lambda_c * (1.0 + s) + self._lambda_slope_c * (1.0 - i_c) * s * one_minus)
+
+    def _k_value(self, i: float) -> float:
+        """k(i) alone for i < 1: the hot-path twin of `_k_and_slope`."""
+        i_c = self.coupling_start_speed_ratio
+        if i <= i_c:
+            return self.characteristic.torque_ratio.value(i if i > 0.0 else 0.0)
+        s = (i - i_c) / (1.0 - i_c)
+        s2 = s * s
+        return (2.0 * s2 * s - 3.0 * s2 + 1.0) * (self._k_c - 1.0) + (s2 * s - 2.0 * s2 + s) * self._k_slope_c * (
+            1.0 - i_c) + 1.0
+
     # -- torques ----------------------------------------------------------------------------
     def torques(self, pump_speed: float, turbine_speed: float):
         """(M_p, M_T) [N·m] at pump speed ω_p and turbine speed ω_T [rad/s] (eqs. 4, 12)."""
         if pump_speed < 0.0 or (pump_speed == 0.0 and turbine_speed < 0.0):
             pump_torque, turbine_torque = self.torques(-pump_speed, -turbine_speed)
             return -pump_torque, -turbine_torque
-        capacity = self.capacity
         if turbine_speed > pump_speed:  # overrun: mirrored coupling driven by the turbine
-            lam = self._lambda_and_slope(pump_speed / turbine_speed)[0]
-            pump_torque = -lam * capacity * turbine_speed * turbine_speed
+            pump_torque = -self._lambda_value(pump_speed / turbine_speed) * self.capacity * turbine_speed * turbine_speed
             return pump_torque, pump_torque
         if pump_speed == 0.0:
             return 0.0, 0.0
         i = turbine_speed / pump_speed
-        lam = self._lambda_and_slope(i)[0]
-        k = self._k_and_slope(i)[0]
-        pump_torque = lam * capacity * pump_speed * pump_speed
-        return pump_torque, k * pump_torque
+        pump_torque = self._lambda_value(i) * self.capacity * pump_speed * pump_speed
+        return pump_torque, self._k_value(i) * pump_torque
 
     def operating_point(self, pump_speed: float, turbine_speed: float) -> ConverterPoint:
         """Torques with their partial derivatives (for interface Jacobians and tests)."""

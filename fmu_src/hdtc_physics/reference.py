@@ -42,7 +42,7 @@ class ReferenceResult:
     function_evaluations: int
 
 
-def _sample_row(model: Powertrain, t: float, state, inputs: tuple) -> tuple:
+def sample_row(model: Powertrain, t: float, state, inputs: tuple) -> tuple:
     engine, vehicle = model.outputs(float(state[0]), float(state[1]), *inputs)
     return (
         t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
@@ -84,7 +84,7 @@ def solve_reference(
             t_out = next_output * interval
             if t_out > end + 1e-12 or (not inclusive and t_out >= end - 1e-12):
                 return
-            rows.append(_sample_row(model, t_out, solution(t_out), inputs))
+            rows.append(sample_row(model, t_out, solution(t_out), inputs))
             next_output += 1
 
     segment = 0
@@ -131,7 +131,7 @@ def solve_reference(
             pump_acceleration, acceleration = model.derivatives(state[0], state[1], *inputs)
             steady = settings.is_steady(t_end, acceleration, pump_acceleration)
         t = t_end
-    rows.append(_sample_row(model, t, state, inputs))
+    rows.append(sample_row(model, t, state, inputs))
     series = {name: np.array([row[k] for row in rows]) for k, (name, _) in enumerate(SERIES_COLUMNS)}
     metrics = compute_metrics(
         series,

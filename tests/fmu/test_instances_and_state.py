@@ -176,3 +176,16 @@ def test_state_object_type(fmus):
     assert isinstance(state, fmi2FMUstate)
     engine.free_state(state)
     engine.close()
+
+
+def test_outputs_follow_inputs_at_once_and_state_outputs_do_not_depend_on_them(fmus):
+    """Feedthrough: a new turbine speed changes turbine_torque without a step; the pump speed
+    (a state output) does not change with it."""
+    engine = engine_instance(fmus[0], "feedthrough", turbine_speed=100.0)
+    engine.do_step(0.0, STEP)
+    pump_before = engine.get_real("pump_speed")
+    torque_before = engine.get_real("turbine_torque")
+    engine.set_values({"turbine_speed": 300.0})
+    assert engine.get_real("turbine_torque") != torque_before
+    assert engine.get_real("pump_speed") == pump_before
+    engine.close()

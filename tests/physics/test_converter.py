@@ -160,3 +160,10 @@ def test_j643_file_round_trip(characteristic):
     for omega_t in (0.0, 200.0, 450.0, 495.0, 520.0):
         a, b = lambda_converter.torques(500.0, omega_t), j643_converter.torques(500.0, omega_t)
         assert b[0] == pytest.approx(a[0], rel=2e-6, abs=1e-9) and b[1] == pytest.approx(a[1], rel=2e-6, abs=1e-9)
+
+
+def test_hot_path_twins_equal_the_curves_with_slopes(converter):
+    """Converter.torques uses value-only twins of the regularised curves; they must not drift."""
+    for i in np.linspace(-0.5, 0.999, 3000):
+        assert converter._lambda_value(i) == pytest.approx(converter._lambda_and_slope(i)[0], abs=1e-15)
+        assert converter._k_value(i) == pytest.approx(converter._k_and_slope(i)[0], abs=1e-15)

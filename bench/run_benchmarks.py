@@ -1,0 +1,382 @@
+"""`make bench`: speed, cost per communication step, accuracy per cost, sweep scaling.
+
+Writes docs/benchmarks.md (and its plot). The machine is shared and noisy: every time is a
+median over repeats, and what matters are the ratios measured side by side in the same run.
+Nothing here is asserted by the tests.
+
+    .venv/bin/python bench/run_benchmarks.py [--repeats N] [--quick]
+"""
+import argparse
+import datetime
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from harness.fmus import FmuInstance  # noqa: E402
+from harness.master import ENGINE_RECORD, VEHICLE_RECORD, fmu_parameters  # noqa: E402
+from harness.paper import paper_scenarios  # noqa: E402
+from harness.report import markdown_table  # noqa: E402
+from harness.results import atomic_write  # noqa: E402
+from harness.runs import cosimulate, reference_model, solve  # noqa: E402
+from harness.scenario import load_scenario  # noqa: E402
+from hdtc_physics.fixed_step import solve_fixed_step  # noqa: E402
+from hdtc_physics.metrics import METRIC_KEYS  # noqa: E402
+
+DOC = ROOT / "docs" / "benchmarks.md"
+STEP_COST_CASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
+SWEEP = ROOT / "scenarios" / "sweeps" / "reducer_and_diameter.toml"
+
+
+def median_of(function, repeats):
+    values = [function() for _ in range(repeats)]
+    return statistics.median(v[0] for v in values), values[0][1]
+
+
+def worst_error(metrics, reference):
+    return max(abs(metrics[k] - reference[k]) / abs(reference[k]) for k in METRIC_KEYS)
+
+
+# -- 1. the paper table ------------------------------------------------------------------------------
+def paper_table(repeats: int, out=print):
+    rows, totals = [], {"cosim": 0.0, "rk4": 0.0, "reference": 0.0, "simulated": 0.0}
+    worst = 0.0
+    for scenario in paper_scenarios():
+        model, parameters = reference_model(scenario)
+        start = dict(initial_mode=parameters.initial_mode, idle_speed=parameters.idle_speed)
+
+        def cosim():
+            record = cosimulate(scenario)
+            return record.wall_time, record
+
+        def rk4():
+            result = solve_fixed_step(model, scenario.run, step=1e-3, **start)
+            return result.wall_time, result
+
+        def scipy_reference():
+            record = solve(scenario)
+            return record.wall_time, record
+
+        reference_time, reference = median_of(scipy_reference, repeats)
+        cosim_time, record = median_of(cosim, repeats)
+        rk4_time, rk4_result = median_of(rk4, repeats)
+        error = worst_error(record.metrics, reference.metrics)
+        worst = max(worst, error)
+        simulated = record.simulated_time
+        for key, value in (("cosim", cosim_time), ("rk4", rk4_time), ("reference", reference_time),
+                           ("simulated", simulated)):
+            totals[key] += value
+        rows.append([scenario.name, f"{simulated:.1f}", f"{cosim_time:.3f}", f"{rk4_time:.3f}", f"{reference_time:.3f}",
+                     f"{cosim_time / rk4_time:.2f}", f"{cosim_time / reference_time:.2f}",
+                     f"{simulated / cosim_time:.0f}", f"{error:.1e}",
+                     f"{worst_error(rk4_result.metrics, reference.metrics):.1e}"])
+        out(f"  paper {scenario.name}: co-sim {cosim_time:.3f} s, RK4 {rk4_time:.3f} s, scipy {reference_time:.3f} s")
+    rows.append(["**all six**", f"{totals['simulated']:.1f}", f"{totals['cosim']:.3f}", f"{totals['rk4']:.3f}",
+                 f"{totals['reference']:.3f}", f"**{totals['cosim'] / totals['rk4']:.2f}**",
+                 f"{totals['cosim'] / totals['reference']:.2f}", f"{totals['simulated'] / totals['cosim']:.0f}",
+                 f"**{worst:.1e}**", ""])
+    header = ["case", "simulated [s]", "co-sim [s]", "(a) RK4 1 ms [s]", "(b) scipy [s]", "co-sim / (a)",
+              "co-sim / (b)", "sim s per wall s", "co-sim worst metric error", "(a) worst metric error"]
+    return markdown_table(header, rows), totals, worst
+
+
+# -- 2. cost per communication step -----------------------------------------------------------------
+def bare_loop(scenario, steps: int, step: float, record: bool = True) -> float:
+    """Gauss–Seidel with nothing but FMU2Slave.setReal/doStep/getReal: wall time per step.
+
+    With `record`, it also gets the outputs the harness records, every step, and keeps them: the
+    same FMI traffic as the harness, so the difference is the master's own work."""
+    engine, vehicle = (FmuInstance(scenario.engine_fmu, "bare-engine"), FmuInstance(scenario.vehicle_fmu, "bare-vehicle"))
+    fuel, grade, brake = scenario.run.inputs_at(0.0)
+    vehicle.instantiate(fmu_parameters(scenario, "vehicle"))
+    vehicle.exit_initialization()
+    engine.instantiate(fmu_parameters(scenario, "engine"))
+    engine.exit_initialization()
+    e, v = engine.slave, vehicle.slave
+    speed_vr = [vehicle.value_reference("turbine_speed")]
+    engine_speed_vr = [engine.value_reference("turbine_speed")]
+    torque_vr = [engine.value_reference("turbine_torque")]
+    vehicle_torque_vr = [vehicle.value_reference("turbine_torque")]
+    vehicle_record = [vehicle.value_reference(n) for n in VEHICLE_RECORD] if record else []
+    engine_record = [engine.value_reference(n) for n in ENGINE_RECORD] if record else []
+    e.setReal(engine_speed_vr, v.getReal(speed_vr))
+    v.setReal(vehicle_torque_vr, e.getReal(torque_vr))
+    rows = []
+    started = time.perf_counter()
+    for k in range(steps):
+        t = k * step
+        v.doStep(t, step)
+        e.setReal(engine_speed_vr, v.getReal(speed_vr))
+        e.doStep(t, step)
+        v.setReal(vehicle_torque_vr, e.getReal(torque_vr))
+        if record:
+            rows.append((t + step, *v.getReal(vehicle_record), *e.getReal(engine_record)))
+    elapsed = time.perf_counter() - started
+    engine.close()
+    vehicle.close()
+    return elapsed / steps
+
+
+def harness_loop(scenario, steps: int, step: float, scheme: str) -> float:
+    """The harness's master (recording every step, testing the stop criterion): wall time per step."""
+    variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step),
+                      run=replace(scenario.run, max_time=steps * step, stop_on_steady_state=False))
+    from harness.master import run_cosimulation
+
+    clock = StepClock()
+    result = run_cosimulation(variant, step_callback=clock)
+    assert result.communication_steps == steps
+    return (clock.last - clock.first) / (steps - 1)
+
+
+class StepClock:
+    """The wall clock after the first and after the last step of a run."""
+
+    def __init__(self):
+        self.first = self.last = None
+
+    def __call__(self, _time):
+        self.last = time.perf_counter()
+        if self.first is None:
+            self.first = self.last
+
+
+def step_cost(repeats: int, out=print):
+    """Per-step wall time of each loop, measured in interleaved rounds; ratios per round, median."""
+    scenario = load_scenario(STEP_COST_CASE)
+    steps, step = 2000, 0.05
+    loops = {
+        "bare FMU2Slave loop, Gauss–Seidel, getting the recorded outputs every step":
+            lambda: bare_loop(scenario, steps, step),
+        "bare FMU2Slave loop, Gauss–Seidel, exchange only (for reference)":
+            lambda: bare_loop(scenario, steps, step, record=False),
+        "harness, gauss-seidel": lambda: harness_loop(scenario, steps, step, "gauss-seidel"),
+        "harness, interface-jacobian (default)": lambda: harness_loop(scenario, steps, step, "interface-jacobian"),
+    }
+    rounds = [{label: loop() for label, loop in loops.items()} for _ in range(max(repeats, 5))]
+    base = next(iter(loops))
+    rows = []
+    for label in loops:
+        cost = statistics.median(r[label] for r in rounds)
+        ratio = statistics.median(r[label] / r[base] for r in rounds)
+        rows.append([label, f"{cost * 1e6:.1f}", f"{ratio:.2f}"])
+        out(f"  step cost {label}: {cost * 1e6:.1f} us ({ratio:.2f})")
+    return markdown_table(["loop", "wall time per step [µs] (median)", "ratio to the first (median of rounds)"],
+                          rows)
+
+
+# -- 4. sweep scaling -----------------------------------------------------------------------------------
+SWEEP_PROBE = r"""
+import sys, time, json
+from pathlib import Path
+from harness.sweep import load_sweep, run_sweep
+sweep = load_sweep(sys.argv[1])
+started = time.perf_counter()
+rows = run_sweep(sweep, Path(sys.argv[2]), workers=int(sys.argv[3]), progress=False)
+finished = sorted(float(r["finished_at"]) for r in rows)
+print(json.dumps({"wall": time.perf_counter() - started, "points": len(rows),
+                  "run_time": sum(float(r["wall_time"]) for r in rows),
+                  "running_rate": (len(rows) - 1) / (finished[-1] - finished[0]),
+                  "failed": sum(r["status"] != "ok" for r in rows)}))
+"""
+
+
+def sweep_scaling(repeats: int, out=print):
+    import json
+    import tempfile
+
+    results = {}
+    for workers in (1, 2):
+        walls = []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as folder:
+                completed = subprocess.run([sys.executable, "-c", SWEEP_PROBE, str(SWEEP), folder, str(workers)],
+                                           capture_output=True, text=True, cwd=ROOT, check=True)
+                walls.append(json.loads(completed.stdout.splitlines()[-1]))
+        wall = statistics.median(w["wall"] for w in walls)
+        results[workers] = {"wall": wall, "points": walls[0]["points"],
+                            "run_time": statistics.median(w["run_time"] for w in walls),
+                            "running_rate": statistics.median(w["running_rate"] for w in walls)}
+        out(f"  sweep with {workers} worker(s): {wall:.2f} s for {walls[0]['points']} points")
+    scenario = load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml")
+    single = statistics.median(cosimulate(scenario).wall_time for _ in range(repeats))
+    rows = []
+    for workers, result in results.items():
+        rate = result["points"] / result["wall"]
+        running = result["running_rate"]
+        per_point = workers / running  # wall seconds of one worker per point, once running
+        rows.append([str(workers), f"{result['wall']:.2f}", f"{rate:.2f}",
+                     f"{rate / (results[1]['points'] / results[1]['wall']):.2f}", f"{running:.2f}",
+                     f"{running / results[1]['running_rate']:.2f}", f"{result['run_time'] / result['points']:.3f}",
+                     f"{per_point - single:+.3f}"])
+    table = markdown_table(["workers", "wall time [s], cluster start included", "points/s", "speed-up",
+                            "points/s once running", "speed-up once running", "run time per point [s]",
+                            "overhead per point against a single run [s]"], rows)
+    return table, results, single
+
+
+# -- 5. profile ------------------------------------------------------------------------------------------
+def profile(out=print) -> str:
+    try:
+        from pyinstrument import Profiler
+    except ImportError:
+        return "(pyinstrument not installed: `pip install pyinstrument`)"
+    scenario = load_scenario(ROOT / "scenarios" / "paper" / "fuel50_im1.toml")
+    cosimulate(scenario)
+    profiler = Profiler(interval=0.0005)
+    profiler.start()
+    cosimulate(scenario)
+    profiler.stop()
+    text = profiler.output_text(unicode=False, color=False)
+    lines = [line for line in text.splitlines() if line.strip() and not line.startswith(("  _", " /_", "/  "))]
+    out("  profiled fuel50_im1")
+    return "\n".join(lines[:45])
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{platform.system()} {platform.release()}, {cpu}, {os.cpu_count()} cores, "
+            f"Python {platform.python_version()}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="one repeat, no accuracy study (a smoke run)")
+    arguments = parser.parse_args(argv)
+    repeats = 1 if arguments.quick else arguments.repeats
+    say = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
+    started = time.perf_counter()
+    say("1. paper table")
+    table, totals, worst = paper_table(repeats, say)
+    say("2. cost per communication step")
+    cost = step_cost(repeats, say)
+    study_table = "(skipped with --quick)"
+    if not arguments.quick:
+        say("3. accuracy per cost")
+        from harness.study import coupling_study, study_markdown, study_plot
+
+        rows = coupling_study(ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml", repeats=repeats, out=say)
+        study_plot(rows, ROOT / "docs" / "benchmarks_accuracy.png", "fuel100_im1.5: error against step")
+        study_table = study_markdown(rows)
+    say("4. sweep scaling")
+    sweep_table, sweep_results, single = sweep_scaling(repeats, say)
+    say("5. profile")
+    profile_text = profile(say)
+    speedup = (sweep_results[2]["points"] / sweep_results[2]["wall"]) / (sweep_results[1]["points"] / sweep_results[1]["wall"])
+    running_speedup = sweep_results[2]["running_rate"] / sweep_results[1]["running_rate"]
+    command = " ".join(["python", "bench/run_benchmarks.py", *(argv if argv is not None else sys.argv[1:])])
+    text = TEMPLATE.format(
+        date=datetime.date.today().isoformat(), machine=machine(), command=command, repeats=repeats,
+        paper_table=table, ratio_a=totals["cosim"] / totals["rk4"], ratio_b=totals["cosim"] / totals["reference"],
+        worst=worst, cost_table=cost, study_table=study_table, sweep_table=sweep_table, speedup=speedup,
+        running_speedup=running_speedup,
+        single=single, profile=profile_text, duration=time.perf_counter() - started,
+        accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
+    )
+    atomic_write(DOC, text.encode())
+    say(f"wrote {DOC} in {time.perf_counter() - started:.0f} s")
+    return 0
+
+
+TEMPLATE = """# Benchmarks
+
+Measured on {date}: {machine}. The machine is shared and noisy: times are medians of {repeats}
+repeat(s), and the ratios compare runs made side by side in the same benchmark run. Command:
+`make bench` (`{command}`, {duration:.0f} s in all). Nothing here is asserted by the tests.
+
+## 1. The paper table: co-simulation against monolithic solvers
+
+The six paper cases to steady state. Co-simulation: the Engine and Vehicle FMUs through the
+harness at its default settings (interface-Jacobian coupling, 0.05 s), FMU loading and
+instantiation included. (a): a monolithic fixed-step RK4 at 1 ms in pure Python over the same
+physics (`hdtc_physics/fixed_step.py`). (b): the scipy reference (LSODA, rtol 10⁻¹⁰). Errors are the
+largest relative deviation of any metric from (b).
+
+{paper_table}
+
+**Co-simulation takes {ratio_a:.2f} times the wall time of the 1 ms RK4 (target ≤ 2) and
+{ratio_b:.2f} times that of scipy's LSODA, with every metric within {worst:.1e} of the reference
+(target 10⁻³).** The fixed-step baseline pays for its 1 ms step on the slow approach to top speed;
+the co-simulation's 0.05 s steps are second-order accurate in the coupling (docs/coupling.md).
+
+## 2. Cost per communication step
+
+2000 steps of 0.05 s of the 100 % / i_m = 1.5 case, timed from the first to the last step, in
+interleaved rounds (the ratios are medians over rounds, each taken side by side). The bare loop
+calls only `FMU2Slave.setReal`, `doStep` and `getReal` in Gauss–Seidel order, and gets the same 16
+outputs the harness records every step, so the two move the same data through the same FMUs; the
+harness also keeps its time as a step count, tests the stop criterion, and by default passes the
+interface Jacobian and the speed ramp (two more calls). Target: the harness adds ≤ 30 %.
+
+{cost_table}
+
+The harness's ports call the FMI functions on preallocated ctypes buffers (`harness/fmus.py`), which
+is what keeps its extra work (two more reads, recording, the stop test) within the budget of fmpy's
+own wrappers. Most of a step is the FMUs' own work: RK4 sub-steps and output evaluation in Python.
+
+## 3. Accuracy per cost
+
+Every coupling scheme at several communication steps on the 100 % / i_m = 1.5 case (the study of
+docs/coupling.md, rerun here): the largest error of D_max, V_Dmax, v_max and j_max against the
+median wall time of a run.
+
+{accuracy_plot}
+
+{study_table}
+
+## 4. Sweep scaling on Dask
+
+The example sweep (`scenarios/sweeps/reducer_and_diameter.toml`, 25 co-simulations) on a local
+Dask cluster of 1 and 2 worker processes, each started fresh (cluster start-up included). A single
+run of the base case alone takes {single:.3f} s (median).
+
+{sweep_table}
+
+**Speed-up with 2 workers: {running_speedup:.2f} once the cluster runs, {speedup:.2f} including its
+start-up** (target ≥ 1.8 on 2 cores). "Once running" counts the points from the first result to the
+last; the start-up (a fresh local cluster, the imports and the FMU extraction in each worker) is a
+fixed cost of a second or so that a 25-point sweep of 0.25 s runs does not amortise. The overhead
+per point is a worker's wall time per point, once running, beyond a single run in this process:
+task dispatch, the journal and the scheduler share the same 2 cores as the workers.
+
+## 5. Profile
+
+pyinstrument over one co-simulation of the longest case (fuel50_im1, 11 350 steps), the top of
+the call tree:
+
+```
+{profile}
+```
+
+What the profile showed, and what was done about it:
+
+* The converter's torque evaluation computed λ and k *with their slopes* in the inner RK4 loop,
+  where only the values are needed. Value-only twins of the regularised curves
+  (`Converter._lambda_value`, `_k_value`; tested equal to 10⁻¹⁵) made `Converter.torques`
+  1.7–2.0 times faster (847 → 510 ns at i = 0.25, 958 → 491 ns at i = 0.96, medians of timeit
+  repeats); a whole engine right-hand side now costs about 1 µs.
+* FMI calls through fmpy's `getReal`/`setReal` wrappers build ctypes arrays on every call; the
+  harness's `RealPort`s preallocate them and call the C functions directly.
+* pythonfmu's `get_real` walks the variables one by one; the FMUs compute all outputs once per
+  change of state or input and serve the rest from a cache.
+* Left as is: the RK4 sub-steps themselves (pure-float Python; the engine uses 2 per step at the
+  default settings, the accuracy would allow 1) and pythonfmu's per-call C↔Python bridging.
+"""
+
+if __name__ == "__main__":
+    sys.exit(main())
