@@ -6,7 +6,6 @@ the classic one: the engine's full-load torque referred to the pump shaft, M_r(�
 φ M_full(i_r ω_p) i_r η_r, against the pump's load parabolas M_p = λ(i) ρ D⁵ n_p² for several
 speed ratios; where they cross the engine and converter run together at that speed ratio.
 """
-import io
 from dataclasses import dataclass
 from typing import List, Sequence
 
@@ -15,7 +14,6 @@ from hdtc_physics.data import PowertrainData
 from hdtc_physics.equilibrium import max_power_point, pump_equilibrium_speed, reducer_ratio_for_stall_speed
 from hdtc_physics.units import rad_s_to_rpm
 
-from .results import atomic_write
 
 CHART_SPEED_RATIOS = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98)
 CHART_FUEL_SUPPLIES = (1.0, 0.75, 0.5)
@@ -74,11 +72,9 @@ def match_report(data: PowertrainData, points: List[MatchPoint], fuel_supply: fl
 
 def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=CHART_FUEL_SUPPLIES):
     """The engine–converter matching chart as a PNG (torques at the pump shaft against pump speed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+
+    from .plots import plt, save_figure
 
     side = make_powertrain(data).engine_side
     reducer, converter = side.reducer, side.converter
@@ -103,9 +99,4 @@ def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=
     axis.set_title("Engine–converter matching (M_p = λ(i) ρ D⁵ n_p²)")
     axis.grid(True, alpha=0.3)
     axis.legend(loc="upper left", fontsize=8)
-    buffer = io.BytesIO()
-    figure.tight_layout()
-    figure.savefig(buffer, format="png", dpi=110)
-    plt.close(figure)
-    atomic_write(path, buffer.getvalue())
-    return path
+    return save_figure(figure, path)

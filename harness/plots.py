@@ -12,11 +12,13 @@ import numpy as np  # noqa: E402
 from hdtc_physics.units import rad_s_to_rpm  # noqa: E402
 
 
-def _save(figure, path: Path) -> Path:
+def save_figure(figure, path: Path, dpi: int = 110) -> Path:
+    """Write a figure as PNG atomically (every plot of the project goes through here)."""
     from .results import atomic_write
 
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
+    figure.tight_layout()
+    figure.savefig(buffer, format="png", dpi=dpi)
     plt.close(figure)
     atomic_write(path, buffer.getvalue())
     return path
@@ -41,7 +43,7 @@ def dynamic_factor_plot(record, path: Path) -> Path:
     axis.set_title(_title(record))
     axis.grid(True, alpha=0.3)
     axis.legend(loc="best")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def speed_acceleration_plot(record, path: Path) -> Path:
@@ -55,7 +57,7 @@ def speed_acceleration_plot(record, path: Path) -> Path:
     bottom.set_xlabel("time [s]")
     for axis in (top, bottom):
         axis.grid(True, alpha=0.3)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def engine_plot(record, path: Path) -> Path:
@@ -75,7 +77,7 @@ def engine_plot(record, path: Path) -> Path:
     bottom.legend(loc="best")
     for axis in (top, bottom):
         axis.grid(True, alpha=0.3)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def write_plots(record, folder: Path) -> Dict[str, Path]:

@@ -13,7 +13,6 @@ from typing import List, Sequence
 from hdtc_physics.metrics import METRIC_KEYS
 
 from .report import markdown_table
-from .results import atomic_write
 from .runs import cosimulate, solve
 from .scenario import SCHEMES, load_scenario
 
@@ -50,12 +49,7 @@ def study_markdown(rows: List[dict]) -> str:
 
 
 def study_plot(rows: List[dict], path: Path, title: str) -> Path:
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plt, save_figure
 
     figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
     for scheme in dict.fromkeys(r["scheme"] for r in rows):
@@ -72,9 +66,4 @@ def study_plot(rows: List[dict], path: Path, title: str) -> Path:
     left.legend(loc="best")
     left.set_title(title)
     right.set_title("accuracy per cost (0.1 % target dashed)")
-    buffer = io.BytesIO()
-    figure.tight_layout()
-    figure.savefig(buffer, format="png", dpi=100)
-    plt.close(figure)
-    atomic_write(path, buffer.getvalue())
-    return path
+    return save_figure(figure, path, dpi=100)

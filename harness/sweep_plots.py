@@ -2,12 +2,11 @@
 
 The base scenario's own values, the design point, are marked.
 """
-import io
 import math
 from pathlib import Path
 from typing import List
 
-from .results import METRIC_LABELS, atomic_write
+from .results import METRIC_LABELS
 from .scenario import load_scenario
 from .sweep import Sweep, typed
 
@@ -21,23 +20,10 @@ def design_point(sweep: Sweep) -> dict:
             for name in sweep.parameters}
 
 
-def _save(figure, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    figure.tight_layout()
-    figure.savefig(buffer, format="png", dpi=100)
-    plt.close(figure)
-    atomic_write(path, buffer.getvalue())
-    return path
-
-
 def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+
+    from .plots import plt, save_figure
 
     rows = [typed(r) for r in rows if r["status"] == "ok"]
     if not rows:
@@ -61,7 +47,7 @@ def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
             axis.set_xlabel(x_name)
             axis.set_ylabel(y_name)
             axis.legend(loc="upper right", fontsize=8)
-        written.append(_save(figure, out / f"{sweep.name}_map.png"))
+        written.append(save_figure(figure, out / f"{sweep.name}_map.png", dpi=100))
     for x_name in names:
         figure, axes = plt.subplots(1, len(PLOTTED), figsize=(5 * len(PLOTTED), 4))
         others = [n for n in names if n != x_name]
@@ -81,5 +67,5 @@ def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
             axis.grid(True, alpha=0.3)
         if len(groups) <= 8:
             axes[0].legend(fontsize=7)
-        written.append(_save(figure, out / f"{sweep.name}_{x_name}.png"))
+        written.append(save_figure(figure, out / f"{sweep.name}_{x_name}.png", dpi=100))
     return written

@@ -136,3 +136,14 @@ def test_a_worker_without_the_fmu_files_builds_its_own_once(fmus, tmp_path):
     assert first["status"] == second["status"] == "ok", first["error"]
     assert folder == folder_after and "hdtc_worker_fmus_" in folder, "built once, then reused"
     assert first["dynamic_factor_max"] == second["dynamic_factor_max"]
+
+
+def test_sweep_command_writes_table_and_plots(fmus, tmp_path):
+    path = sweep_file(tmp_path, GRID.replace("values = [0.75, 1.0]", "values = [1.0]"))
+    out = tmp_path / "out"
+    completed = subprocess.run([sys.executable, "-m", "harness", "sweep", str(path), "--out", str(out), "--workers", "2",
+                                "--quiet"], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert completed.returncode == 0, completed.stderr
+    assert "2 point(s), 0 failed" in completed.stdout
+    for name in ("probe.csv", "probe.parquet", "probe_map.png", "probe_reducer_ratio.png", "probe_fuel_supply.png"):
+        assert (out / name).stat().st_size > 0, name
