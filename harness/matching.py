@@ -11,7 +11,13 @@ from typing import List, Sequence
 
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.data import PowertrainData
-from hdtc_physics.equilibrium import max_power_point, pump_equilibrium_speed, reducer_ratio_for_stall_speed
+from hdtc_physics.equilibrium import (
+    max_power_point,
+    max_torque_point,
+    pump_equilibrium_speed,
+    reducer_ratio_for_stall_speed,
+    zero_torque_speed,
+)
 from hdtc_physics.units import rad_s_to_rpm
 
 
@@ -55,10 +61,13 @@ def match_report(data: PowertrainData, points: List[MatchPoint], fuel_supply: fl
 
     powertrain = make_powertrain(data)
     side = powertrain.engine_side
-    top = max_power_point(side.engine.full_load)
+    full_load = side.engine.full_load
+    top, peak = max_power_point(full_load), max_torque_point(full_load)
     stall = pump_equilibrium_speed(side, 0.0, fuel_supply)
     lines = [
-        f"engine: max power {top.power / 1e3:.1f} kW at {rad_s_to_rpm(top.speed):.0f} rpm; fuel supply {fuel_supply:g}",
+        f"engine: max torque {peak.torque:.1f} N.m at {rad_s_to_rpm(peak.speed):.0f} rpm, max power "
+        f"{top.power / 1e3:.1f} kW at {rad_s_to_rpm(top.speed):.0f} rpm, zero torque at "
+        f"{rad_s_to_rpm(zero_torque_speed(full_load)):.0f} rpm; fuel supply {fuel_supply:g}",
         f"data set: i_r = {side.reducer.ratio:g} stalls the engine at {rad_s_to_rpm(side.reducer.engine_speed(stall)):.0f} rpm "
         f"({side.reducer.engine_speed(stall) / top.speed:.2f} of the max-power speed)",
         "",

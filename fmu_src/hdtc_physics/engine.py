@@ -39,10 +39,6 @@ class FullLoadCurve:
     def torque(self, engine_speed: float) -> float:
         return self.curve.value(engine_speed)
 
-    def torque_slope(self, engine_speed: float) -> float:
-        """dM_full/dω_e [N·m·s/rad]."""
-        return self.curve.derivative(engine_speed)
-
 
 @dataclass(frozen=True)
 class Engine:
@@ -62,13 +58,6 @@ class Engine:
         fade = min(1.0, abs(engine_speed) / FRICTION_FADE_SPEED)
         friction_now = friction * fade if engine_speed >= 0.0 else -friction * fade
         return fuel_supply * (self.full_load.torque(engine_speed) + friction) - friction_now
-
-    def torque_slope(self, engine_speed: float, fuel_supply: float) -> float:
-        """∂M_e/∂ω_e [N·m·s/rad] at constant fuel supply."""
-        slope = fuel_supply * self.full_load.torque_slope(engine_speed)
-        if self.friction_torque != 0.0 and abs(engine_speed) < FRICTION_FADE_SPEED:
-            slope -= self.friction_torque / FRICTION_FADE_SPEED
-        return slope
 
 
 @dataclass(frozen=True)

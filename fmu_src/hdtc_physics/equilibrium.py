@@ -138,8 +138,3 @@ def reducer_ratio_for_stall_speed(
     lam = converter.pump_torque_coefficient(0.0)
     return (lam * converter.capacity * stall_engine_speed**2 / (engine_torque * reducer_efficiency)) ** (1.0 / 3.0)
 
-
-def stall_engine_speed_for_reducer(side: EngineSide, fuel_supply: float = 1.0) -> float:
-    """Engine speed [rad/s] at stall for the side's reducer: the inverse of eq. (56)."""
-    return side.reducer.ratio * stall_pump_speed(side, fuel_supply)
-

@@ -3,7 +3,6 @@
 Both the monolithic reference and the co-simulation harness execute a `RunSettings`, and both
 stop with the same `is_steady` test, so their results describe the same run.
 """
-import math
 from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
@@ -80,8 +79,3 @@ class RunSettings:
         """Times at which the inputs change, within (0, max_time)."""
         return tuple(sorted({e.time for e in self.sorted_events if 0.0 < e.time < self.max_time}))
 
-
-def output_times(start: float, end: float, interval: float):
-    """Output grid start + k·interval within [start, end] (time from an integer count)."""
-    count = int(math.floor((end - start) / interval + 1e-9))
-    return [start + k * interval for k in range(count + 1)]

@@ -62,8 +62,6 @@ def test_fuel_models(full_load):
     half_fade = 0.5 * FRICTION_FADE_SPEED
     assert friction.torque(half_fade, 0.0) == pytest.approx(-10.0, rel=1e-12), "friction fades at rest"
     assert friction.torque(0.0, 0.0) == 0.0
-    slope = friction.torque_slope(half_fade, 0.0)
-    assert slope == pytest.approx(-20.0 / FRICTION_FADE_SPEED, rel=1e-12)
 
 
 def test_reducer_efficiency_follows_power_flow():

@@ -8,7 +8,6 @@ from hdtc_physics.equilibrium import (
     max_power_point,
     pump_equilibrium_speed,
     reducer_ratio_for_stall_speed,
-    stall_engine_speed_for_reducer,
     stall_pump_speed,
 )
 from hdtc_physics.units import rad_s_to_rpm
@@ -39,7 +38,7 @@ def test_stall_point_against_independent_solution(model_im1, fuel):
 
 def test_stall_engine_speed_of_the_paper_reducer(model_im1):
     """With i_r = 0.35 the engine stalls at about 1373 rpm at full fuel."""
-    assert rad_s_to_rpm(stall_engine_speed_for_reducer(model_im1.engine_side)) == pytest.approx(1373.1, abs=0.1)
+    assert rad_s_to_rpm(0.35 * stall_pump_speed(model_im1.engine_side, 1.0)) == pytest.approx(1373.1, abs=0.1)
 
 
 def test_pump_equilibrium_with_turbine_turning(model_im1):
@@ -80,4 +79,4 @@ def test_reducer_matching_round_trip():
     ratio = reducer_ratio_for_stall_speed(model.engine_side.engine.full_load, model.engine_side.converter,
                                           0.96, target)
     matched, _ = build_paper_model(1.0, reducer_ratio=ratio)
-    assert stall_engine_speed_for_reducer(matched.engine_side) == pytest.approx(target, rel=1e-9)
+    assert ratio * stall_pump_speed(matched.engine_side, 1.0) == pytest.approx(target, rel=1e-9)
