@@ -214,7 +214,8 @@ class Master:
         self.exchange_torque()
 
     def exchange_torque(self):
-        """Engine outputs at the current turbine speed → vehicle inputs. Returns pump acceleration."""
+        """Engine outputs at the current turbine speed → vehicle inputs; keeps the torque and the
+        pump acceleration for the step and the stop test."""
         torque, jacobian, rate, pump_acceleration = self.engine_out.read()
         self.torque = torque
         if self.uses_jacobian:
@@ -255,14 +256,11 @@ class Master:
             self.engine.time = self.vehicle.time = t_next
             if k in event_steps:
                 inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
-            if k % record_every == 0:
-                acceleration = self.record(t_next, inputs)
-                steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
-            else:
-                acceleration = self.vehicle_acceleration_out.read()[0]
-                steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
-                if steady or k == last:
-                    self.record(t_next, inputs)
+            recorded = k % record_every == 0
+            acceleration = self.record(t_next, inputs) if recorded else self.vehicle_acceleration_out.read()[0]
+            steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
+            if not recorded and (steady or k == last):
+                self.record(t_next, inputs)
             if step_callback is not None:
                 step_callback(t_next)
             bar.update(t_next)

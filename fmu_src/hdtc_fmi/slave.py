@@ -109,14 +109,15 @@ class HdtcSlave(Fmi2Slave):
         return start_values(self.VARIABLES, load_powertrain(data_file).parameters, data_file.parent)
 
     def _set(self, name: str, value):
+        is_parameter = name in self._parameter_names
+        if is_parameter and self.initialized:  # refused before it changes anything
+            self.log(f"{name}: a fixed parameter cannot change after initialization", Fmi2Status.error)
+            raise ParameterError(f"{name} is fixed after initialization")
         setattr(self, name, value)
         self._outputs = None
         if not self.initialized:  # before the first step the initial state follows the inputs
             self._state_outputs = None
-        if name in self._parameter_names:
-            if self.initialized:
-                self.log(f"{name}: a fixed parameter cannot change after initialization", Fmi2Status.error)
-                raise ParameterError(f"{name} is fixed after initialization")
+        if is_parameter:
             self.model = None
 
     # -- FMI life cycle -------------------------------------------------------------------------
@@ -136,7 +137,7 @@ class HdtcSlave(Fmi2Slave):
                     self.check_input(name, getattr(self, name))
                 for name, value in zip(self.STATE_NAMES, self.initial_state()):
                     setattr(self, name, value)
-        except (ParameterError, DataError, ValueError, StepRejected) as error:
+        except (ParameterError, DataError, ValueError) as error:  # StepRejected is a ValueError
             self.model = None
             self.log(f"{self.instance_name}: {error}", Fmi2Status.error)
             raise
