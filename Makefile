@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 FMUS := build/fmus/Engine.fmu build/fmus/Vehicle.fmu build/fmus/Powertrain.fmu
-FMU_INPUTS := $(shell find fmu_src data/paper -name '*.py' -o -name '*.toml') harness/fmu_build.py
+FMU_INPUTS := $(shell find fmu_src data/paper -name "*.py" -o -name "*.toml") harness/fmu/build.py
 
 .PHONY: run test bench fmus setup clean
 

@@ -1,7 +1,7 @@
-"""Build build/fmus/Engine.fmu and build/fmus/Vehicle.fmu (same as `hdtc build`); see harness/fmu_build.py."""
+"""Build build/fmus/Engine.fmu and Vehicle.fmu: the same as `hdtc build` (harness/fmu/build.py)."""
 import sys
 
-from harness.fmu_build import main
+from hdtc.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["build", *sys.argv[1:]]))

@@ -20,15 +20,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from harness.fmus import FmuInstance  # noqa: E402
-from harness.master import ENGINE_RECORD, VEHICLE_RECORD, fmu_parameters  # noqa: E402
-from harness.paper import paper_scenarios  # noqa: E402
-from harness.report import markdown_table  # noqa: E402
-from harness.results import atomic_write  # noqa: E402
-from harness.runs import cosimulate, reference_model, solve  # noqa: E402
-from harness.scenario import load_scenario  # noqa: E402
+from hdtc.cosim.fmus import FmuInstance  # noqa: E402
+from hdtc.cosim.master import ENGINE_RECORD, VEHICLE_RECORD, fmu_parameters  # noqa: E402
+from hdtc.studies.paper import paper_scenarios  # noqa: E402
+from hdtc.core.tables import markdown_table  # noqa: E402
+from hdtc.core.files import atomic_write  # noqa: E402
+from hdtc.results.runs import cosimulate, reference_model, solve  # noqa: E402
+from hdtc.scenarios.scenario import load_scenario  # noqa: E402
 from hdtc_physics.fixed_step import solve_fixed_step  # noqa: E402
-from hdtc_physics.metrics import METRIC_KEYS  # noqa: E402
+from hdtc_physics.outputs import METRIC_KEYS  # noqa: E402
 
 DOC = ROOT / "docs" / "benchmarks.md"
 STEP_COST_CASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
@@ -128,7 +128,7 @@ def harness_loop(scenario, steps: int, step: float, scheme: str) -> float:
     """The harness's master (recording every step, testing the stop criterion): wall time per step."""
     variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step),
                       run=replace(scenario.run, max_time=steps * step, stop_on_steady_state=False))
-    from harness.master import run_cosimulation
+    from hdtc.cosim.master import run_cosimulation
 
     clock = StepClock()
     result = run_cosimulation(variant, step_callback=clock)
@@ -176,7 +176,7 @@ def step_cost(repeats: int, out=print):
 SWEEP_PROBE = r"""
 import sys, time, json
 from pathlib import Path
-from harness.sweep import load_sweep, run_sweep
+from hdtc.studies.sweep import load_sweep, run_sweep
 sweep = load_sweep(sys.argv[1])
 started = time.perf_counter()
 rows = run_sweep(sweep, Path(sys.argv[2]), workers=int(sys.argv[3]), progress=False)
@@ -268,7 +268,7 @@ def main(argv=None) -> int:
     study_table = "(skipped with --quick)"
     if not arguments.quick:
         say("3. accuracy per cost")
-        from harness.study import coupling_study, study_markdown, study_plot
+        from hdtc.studies.coupling_study import coupling_study, study_markdown, study_plot
 
         rows = coupling_study(ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml", repeats=repeats, out=say)
         study_plot(rows, ROOT / "docs" / "benchmarks_accuracy.png", "fuel100_im1.5: error against step")

@@ -1,4 +1,4 @@
-"""`python -m harness` is the `hdtc` command."""
+"""`python -m hdtc` is the `hdtc` command."""
 import sys
 
 from .cli import main

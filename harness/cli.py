@@ -1,169 +1,211 @@
-"""The `hdtc` command line (also `python -m harness`). Subcommands are library functions.
+"""The `hdtc` command line (also `python -m hdtc`). Each subcommand parses its arguments, calls
+the Python API (`hdtc.api`) and prints; `main` is the one error boundary.
 
-Exit codes: 0 success; 1 a check or regression found problems (`check`: their count,
-`regress`: the number of failed metrics, both capped at 100); 2 bad input (a scenario, data
-file or argument that cannot be used); 3 a simulation stopped on an FMU error (partial results
-written, marked incomplete); 4 an FMU build or validation failed.
+Exit codes: 0 success; 1 problems found (`check`, `regress`: the count is printed); 2 bad input
+(a file, value, argument, path or address that cannot be used); 3 a simulation stopped on an
+FMU error (its results are written, marked incomplete), or every point of a sweep failed; 4 an
+FMU file could not be built, validated or loaded; 5 an internal error (a bug: rerun with
+--debug and report the traceback); 130 interrupted (SIGINT), 143 terminated (SIGTERM); 141 the
+reader of stdout went away. Every failure is one line on stderr; `--debug` (or HDTC_DEBUG=1)
+adds the traceback.
 """
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 from typing import List
 
-EXIT_OK, EXIT_PROBLEMS, EXIT_INPUT, EXIT_SIMULATION, EXIT_BUILD = 0, 1, 2, 3, 4
-DEFAULT_OUT = Path("out")
+from .core.errors import (
+    EXIT_BROKEN_PIPE,
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    EXIT_PROBLEMS,
+    EXIT_SIMULATION,
+    HdtcError,
+    describe_os_error,
+)
+
+DEFAULT_OUT = "out"
+SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")  # = scenarios.scenario.SCHEMES (tested)
 
 
-def _scenarios(paths: List[str]):
-    from .scenario import load_scenario
-
-    return [load_scenario(path) for path in paths]
-
-
-def _json_entry(record) -> dict:
-    return record.summary()
-
-
-def _emit(args, records, text_lines):
-    if args.json:
-        print(json.dumps([_json_entry(r) for r in records], indent=2))
-    else:
-        for line in text_lines:
-            print(line)
+# -- argument types: every number is finite, and positive where it must be -----------------------------
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
+    return value
 
 
-def _metrics_lines(record, folder) -> List[str]:
-    from .report import format_value
-    from .results import METRIC_LABELS
+def positive(text: str) -> float:
+    value = _number(text)
+    if value <= 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
+    return value
 
-    state = "complete" if record.complete else f"INCOMPLETE: {record.error}"
-    lines = [f"{record.scenario.name} [{record.solver}] {state}; {record.simulated_time:.2f} s simulated in "
-             f"{record.wall_time:.2f} s; results in {folder}"]
-    for key, (label, unit) in METRIC_LABELS.items():
-        lines.append(f"    {label:<20} {format_value(record.metrics.get(key), 6):>12} {unit}")
+
+def fraction(text: str) -> float:
+    value = _number(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be in (0, 1]")
+    return value
+
+
+def speed_fraction(text: str) -> float:
+    value = _number(text)
+    if not 0.05 <= value <= 1.5:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be in [0.05, 1.5] (a fraction of the max-power speed)")
+    return value
+
+
+def count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return value
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (and exit code 2) instead of usage text."""
+
+    def error(self, message):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# -- output -----------------------------------------------------------------------------------------
+def _print_json(value) -> None:
+    print(json.dumps(value, indent=2))
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def _metrics_lines(run, folder) -> List[str]:
+    from hdtc_physics.outputs import METRICS
+
+    from .core.tables import format_value
+
+    state = "complete" if run.complete else f"INCOMPLETE: {run.error}"
+    lines = [f"{run.name} [{run.solver}] {state}; {run.simulated_time:.2f} s simulated in "
+             f"{run.wall_time:.2f} s; results in {folder}"]
+    for quantity in METRICS:
+        lines.append(f"    {quantity.label:<20} {format_value(run.metrics.get(quantity.name), 6):>12} {quantity.unit}")
     return lines
 
 
+# -- commands ---------------------------------------------------------------------------------------
 def command_build(args) -> int:
-    from .fmu_build import BuildError, build_all, build_container
+    from . import api
 
-    try:
-        build_all(Path(args.out), validate=not args.no_validate, out=lambda m: print(m, file=sys.stderr))
-        if args.container:
-            print(f"built {build_container(Path(args.out))}", file=sys.stderr)
-    except BuildError as error:
-        print(f"hdtc build: FMU validation failed:\n{error}", file=sys.stderr)
-        return EXIT_BUILD
+    api.build(args.out, container=args.container, validate=not args.no_validate, log=_log)
     return EXIT_OK
 
 
-def _run_records(args, solver_function, solver_name) -> int:
-    from .results import write_outputs
+def _solve_all(args, solve, solver: str, **overrides) -> int:
+    from .studies.regression import load_unique
 
-    records, lines, failed = [], [], False
-    for scenario in _scenarios(args.scenario):
-        record = solver_function(scenario)
-        folder = Path(args.out) / scenario.name / solver_name
-        write_outputs(record, folder, plots=not args.no_plots)
-        records.append(record)
-        lines += _metrics_lines(record, folder)
-        failed |= not record.complete
-    _emit(args, records, lines)
+    scenarios = load_unique(args.scenario, **overrides)
+    entries, lines, failed = [], [], False
+    for scenario in scenarios:
+        run = solve(scenario)
+        folder = Path(args.out) / scenario.name / solver
+        run.save(folder, plots=not args.no_plots)
+        entries.append(run.summary())
+        lines += _metrics_lines(run, folder)
+        failed |= not run.complete
+    if args.json:
+        _print_json(entries)
+    else:
+        print("\n".join(lines))
     return EXIT_SIMULATION if failed else EXIT_OK
 
 
 def command_run(args) -> int:
-    from dataclasses import replace
+    from . import api
 
-    from .runs import cosimulate
-    from .scenario import SCHEMES, ScenarioError
-
-    if args.scheme and args.scheme not in SCHEMES:
-        raise ScenarioError(f"--scheme {args.scheme}: must be one of {', '.join(SCHEMES)}")
-
-    def run(scenario):
-        if args.scheme or args.step:
-            coupling = replace(scenario.coupling, scheme=args.scheme or scenario.coupling.scheme,
-                               communication_step=args.step or scenario.coupling.communication_step)
-            scenario = replace(scenario, coupling=coupling)
-        return cosimulate(scenario, progress=not (args.quiet or args.json))
-
-    return _run_records(args, run, "cosimulation")
+    overrides = {k: v for k, v in (("scheme", args.scheme), ("communication_step", args.step)) if v is not None}
+    progress = not (args.quiet or args.json)
+    return _solve_all(args, lambda s: api.cosimulate(s, progress=progress), "cosimulation", **overrides)
 
 
 def command_reference(args) -> int:
-    from .runs import solve
+    from . import api
 
-    return _run_records(args, solve, "reference")
+    return _solve_all(args, api.reference, "reference")
 
 
 def command_paper(args) -> int:
-    from .paper import comparison_json, comparison_markdown, comparison_text, output_folder, records, run_paper_cases
-    from .results import atomic_write, write_outputs
+    from . import api
+    from .core.files import atomic_write
+    from .studies.paper import comparison_json, comparison_markdown, comparison_text, output_folder, records
 
     quiet = args.quiet or args.json
-    results = run_paper_cases(progress=not quiet, out=None if quiet else (lambda m: print(m, file=sys.stderr)))
-    for record in records(results):
-        write_outputs(record, output_folder(Path(args.out), record), plots=not args.no_plots)
+    results = api.paper_cases(progress=not quiet, out=None if quiet else _log)
+    for run in records(results):
+        run.save(output_folder(Path(args.out), run), plots=not args.no_plots)
     if args.markdown:
         atomic_write(Path(args.markdown), (comparison_markdown(results) + "\n").encode())
     if args.json:
-        print(json.dumps(comparison_json(results), indent=2))
+        _print_json(comparison_json(results))
     else:
         print(comparison_text(results))
         print(f"results and plots in {Path(args.out).resolve()}")
-    incomplete = [r for r in records(results) if not r.complete]
+    incomplete = [run for run in records(results) if not run.complete]
     return EXIT_SIMULATION if incomplete else EXIT_OK
 
 
 def command_check(args) -> int:
-    from .checks import check_all
+    from . import api
+    from .studies.checks import check_json, check_text
 
-    problems = check_all([Path(p) for p in args.scenario] or None, out=print)
-    return min(problems, 100) if problems else EXIT_OK
+    results = api.check(args.scenario)
+    if args.json:
+        _print_json(check_json(results))
+    else:
+        print(check_text(results))
+    return EXIT_PROBLEMS if any(not r.ok for r in results) else EXIT_OK
 
 
 def command_regress(args) -> int:
-    from .regression import all_scenario_files, regress
+    from . import api
+    from .core.files import atomic_write
+    from .studies.regression import failures, junit_xml, regression_json, regression_table
 
-    files = [Path(p) for p in args.scenario] or all_scenario_files()
-    failures = regress(files, progress=not args.quiet)
-    return min(failures, 100)
+    checks = api.regress(args.scenario, progress=not (args.quiet or args.json))
+    if args.junit:
+        atomic_write(Path(args.junit), junit_xml(checks))
+    if args.json:
+        _print_json(regression_json(checks))
+    else:
+        print(regression_table(checks))
+    return EXIT_PROBLEMS if failures(checks) else EXIT_OK
 
 
 def command_regen(args) -> int:
-    from .regression import regenerate
+    from . import api
 
-    for path in args.scenario:
-        regenerate(Path(path).resolve())
-    return EXIT_OK
-
-
-def command_j643(args) -> int:
-    from hdtc_physics.data import format_j643_file, load_converter_characteristic
-
-    from .results import atomic_write
-
-    characteristic, _ = load_converter_characteristic(args.converter)
-    count = int(characteristic.valid_speed_ratio / args.speed_ratio_step + 1e-9)
-    ratios = [round(k * args.speed_ratio_step, 12) for k in range(count + 1)]
-    source = (f"generated from {Path(args.converter).name} by `hdtc j643` "
-              f"(D = {args.diameter:g} m, rho = {args.density:g} kg/m3)")
-    text = format_j643_file(characteristic, ratios, unit=args.unit, test_diameter=args.diameter,
-                            test_fluid_density=args.density, source=source)
-    atomic_write(Path(args.out), text.encode())
-    load_converter_characteristic(args.out)  # what was written must load
-    print(f"wrote {args.out} ({len(ratios)} rows)")
+    api.regen(args.scenario, out=print)
     return EXIT_OK
 
 
 def command_coupling_study(args) -> int:
-    from .docs import DOCS, regenerate
-    from .study import coupling_study, study_markdown, study_plot
+    from . import api
+    from .core.project import DOCS
+    from .docs import regenerate
+    from .studies.coupling_study import study_markdown, study_plot
 
     path = Path(args.scenario)
-    rows = coupling_study(path, steps=args.steps, repeats=args.repeats, out=lambda m: print(m, file=sys.stderr))
+    rows = api.coupling_study(path, steps=args.steps, repeats=args.repeats, out=_log)
     out = Path(args.out)
     study_plot(rows, out / "coupling_study.png", f"{path.stem}: error against step")
     table = study_markdown(rows)
@@ -174,40 +216,65 @@ def command_coupling_study(args) -> int:
 
 
 def command_export(args) -> int:
-    from .export import export
-    from .scenario import load_scenario
+    from . import api
 
-    for path in export(load_scenario(args.scenario), args.format, Path(args.out)):
+    for path in api.export(args.scenario, args.format, args.out):
         print(f"wrote {path}")
     return EXIT_OK
 
 
 def command_sweep(args) -> int:
-    from .sweep import load_sweep, run_sweep
-    from .sweep_plots import write_sweep_plots
+    from . import api
 
-    sweep = load_sweep(args.sweep)
-    out = Path(args.out)
-    rows = run_sweep(sweep, out, solver=args.solver, scheduler=args.scheduler, workers=args.workers,
-                     resume=args.resume, progress=not args.quiet)
-    failed = [r for r in rows if r["status"] != "ok"]
-    print(f"{len(rows)} point(s), {len(failed)} failed; table in {out / (sweep.name + '.parquet')} and .csv")
-    for row in failed[:10]:
-        print(f"  point {row['point']} failed: {row['error']}")
-    for path in write_sweep_plots(sweep, rows, out):
-        print(f"plot {path}")
+    frame = api.sweep(args.sweep, args.out, solver=args.solver, scheduler=args.scheduler, workers=args.workers,
+                      resume=args.resume, max_points=args.max_points, timeout=args.timeout,
+                      progress=not (args.quiet or args.json), plots=not args.no_plots)
+    attrs = frame.attrs
+    failed = frame[frame["status"] != "ok"]
+    if args.json:
+        _print_json({"name": attrs["name"], "points": attrs["points"], "failed": attrs["failed"],
+                     "files": attrs["files"],
+                     "failures": [{"point": int(r["point"]), "error": r["error"]} for _, r in failed.iterrows()]})
+    else:
+        print(f"{attrs['points']} point(s), {attrs['failed']} failed; table in {attrs['files']['parquet']} and "
+              f"{attrs['files']['table']}")
+        for _, row in failed.head(10).iterrows():
+            print(f"  point {int(row['point'])} failed: {row['error']}")
+        for path in attrs["files"].get("plots", []):
+            print(f"plot {path}")
+    if attrs["points"] and attrs["failed"] == attrs["points"]:
+        _log(f"hdtc sweep: error: every one of the {attrs['points']} point(s) failed (first: {failed.iloc[0]['error']})")
+        return EXIT_SIMULATION
     return EXIT_OK
 
 
 def command_match(args) -> int:
-    from hdtc_physics.data import load_powertrain
+    from . import api
+    from .studies.matching import match_json, match_report, matching_chart
 
-    from .matching import match, match_report, matching_chart
-
-    data = load_powertrain(args.data)
-    print(match_report(data, match(data, args.fraction, args.fuel), args.fuel))
+    data, points = api.match(args.data, args.fraction, args.fuel)
     chart = matching_chart(data, Path(args.out) / "matching_chart.png")
-    print(f"matching chart: {chart}")
+    if args.json:
+        _print_json({**match_json(data, points, args.fuel), "chart": str(chart)})
+    else:
+        print(match_report(data, points, args.fuel))
+        print(f"matching chart: {chart}")
+    return EXIT_OK
+
+
+def command_j643(args) -> int:
+    from . import api
+
+    rows = api.j643(args.converter, args.out, diameter=args.diameter, density=args.density, unit=args.unit,
+                    speed_ratio_step=args.speed_ratio_step)
+    print(f"wrote {args.out} ({rows} rows)")
+    return EXIT_OK
+
+
+def command_libcosim(args) -> int:
+    from . import api
+
+    print(f"wrote {api.libcosim(args.system, args.kind, args.step, args.stop, args.out)}")
     return EXIT_OK
 
 
@@ -218,124 +285,173 @@ def command_docs(args) -> int:
     return EXIT_OK
 
 
+# -- the parser -------------------------------------------------------------------------------------
 def parser() -> argparse.ArgumentParser:
-    main = argparse.ArgumentParser(prog="hdtc", description="Vehicle performance with a hydrodynamic torque "
-                                   "converter: FMU build, co-simulation, reference, regression.",
-                                   epilog=__doc__.split("\n\n", 1)[1])
-    sub = main.add_subparsers(dest="command", required=True)
+    from .core.project import PAPER_DATA, version
 
-    build = sub.add_parser("build", help="build and validate build/fmus/Engine.fmu and Vehicle.fmu")
-    from .fmu_build import BUILD_DIR
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of a failure (also HDTC_DEBUG=1)")
+    main = Parser(prog="hdtc", parents=[common], description="Vehicle performance with a hydrodynamic torque "
+                  "converter: FMU build, co-simulation, reference, regression, studies.",
+                  epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
+    main.add_argument("--version", action="version", version=f"hdtc-fmu {version()}")
+    sub = main.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
 
+    def command(name, function, help_text):
+        parser_ = sub.add_parser(name, parents=[common], help=help_text, description=help_text)
+        parser_.set_defaults(func=function)
+        return parser_
+
+    def outputs(parser_, plots=True):
+        parser_.add_argument("--out", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
+        if plots:
+            parser_.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
+        parser_.add_argument("--quiet", action="store_true", help="no progress output")
+        parser_.add_argument("--json", action="store_true", help="print only JSON on stdout")
+
+    from .fmu.build import BUILD_DIR
+
+    build = command("build", command_build, "build and validate build/fmus/Engine.fmu and Vehicle.fmu")
     build.add_argument("--out", default=str(BUILD_DIR), help="output folder (default: %(default)s)")
     build.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
     build.add_argument("--container", action="store_true",
                        help="also build Powertrain.fmu, both FMUs in one container FMU (fmucontainer)")
-    build.set_defaults(func=command_build)
 
-    def outputs(command, json_help=True):
-        command.add_argument("--out", default=str(DEFAULT_OUT), help="results folder (default: %(default)s)")
-        command.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
-        command.add_argument("--quiet", action="store_true", help="no progress bar")
-        if json_help:
-            command.add_argument("--json", action="store_true", help="print only JSON on stdout")
-
-    run = sub.add_parser("run", help="co-simulate scenarios through the FMUs")
-    run.add_argument("scenario", nargs="+")
-    run.add_argument("--scheme", help="override the coupling scheme")
-    run.add_argument("--step", type=float, help="override the communication step [s]")
+    run = command("run", command_run, "co-simulate scenarios through the FMUs")
+    run.add_argument("scenario", nargs="+", help="scenario files (TOML)")
+    run.add_argument("--scheme", choices=SCHEMES, help="override the coupling scheme (choices: %(choices)s)")
+    run.add_argument("--step", type=positive,
+                     help="override the communication step [s] (checked as the scenario's own step is)")
     outputs(run)
-    run.set_defaults(func=command_run)
 
-    reference = sub.add_parser("reference", help="solve scenarios with the monolithic reference only")
-    reference.add_argument("scenario", nargs="+")
+    reference = command("reference", command_reference, "solve scenarios with the monolithic reference only")
+    reference.add_argument("scenario", nargs="+", help="scenario files (TOML)")
     outputs(reference)
-    reference.set_defaults(func=command_reference)
 
-    paper = sub.add_parser("paper", help="the six paper cases: co-simulation, reference and the paper's Table 5")
+    paper = command("paper", command_paper, "the six paper cases: co-simulation, reference and the paper's Table 5")
     outputs(paper)
-    paper.add_argument("--markdown", help="also write the comparison table as Markdown to this file")
-    paper.set_defaults(func=command_paper)
+    paper.add_argument("--markdown", metavar="FILE", help="also write the comparison table as Markdown to FILE")
 
-    check = sub.add_parser("check", help="validate scenarios, data and FMUs without running")
-    check.add_argument("scenario", nargs="*", help="scenario files (default: all under scenarios/)")
-    check.set_defaults(func=command_check)
+    check = command("check", command_check, "validate scenarios, data and FMUs without running")
+    check.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
+    check.add_argument("--json", action="store_true", help="print the problems as JSON")
 
-    regress = sub.add_parser("regress", help="co-simulate scenarios and compare with their expected metrics")
-    regress.add_argument("scenario", nargs="*", help="scenario files (default: all under scenarios/)")
-    regress.add_argument("--quiet", action="store_true", help="no progress bar")
-    regress.set_defaults(func=command_regress)
+    regress = command("regress", command_regress, "co-simulate scenarios and compare with their expected metrics")
+    regress.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
+    regress.add_argument("--junit", metavar="FILE", help="also write a JUnit XML report (one test case per metric)")
+    regress.add_argument("--json", action="store_true", help="print the comparisons as JSON")
+    regress.add_argument("--quiet", action="store_true", help="no progress output")
 
-    regen = sub.add_parser("regen", help="regenerate a scenario's expected metrics with the monolithic reference")
-    regen.add_argument("scenario", nargs="+")
-    regen.set_defaults(func=command_regen)
+    regen = command("regen", command_regen, "regenerate scenarios' expected metrics with the monolithic reference")
+    regen.add_argument("scenario", nargs="+", help="scenario files to rewrite (only their [expected] tables change)")
 
-    study = sub.add_parser("coupling-study", help="metric error against communication step for each coupling scheme")
+    study = command("coupling-study", command_coupling_study,
+                    "metric error against communication step for each coupling scheme")
     study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
-    study.add_argument("--steps", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5])
-    study.add_argument("--repeats", type=int, default=3, help="runs per setting; the wall time is their median")
-    study.add_argument("--out", default="docs",
-                       help="folder for coupling_study.png (default docs: also updates the table in docs/coupling.md)")
-    study.set_defaults(func=command_coupling_study)
+    study.add_argument("--steps", type=positive, nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5],
+                       help="communication steps to try [s] (default: %(default)s)")
+    study.add_argument("--repeats", type=count, default=3, help="runs per setting; the wall time is their median")
+    study.add_argument("--out", default=DEFAULT_OUT,
+                       help="folder for coupling_study.png (default: %(default)s; docs also updates docs/coupling.md)")
 
-    export = sub.add_parser("export", help="write a scenario as an SSP or OSP system structure for other FMI tools")
-    export.add_argument("scenario")
-    export.add_argument("--format", required=True, choices=["ssp", "osp"])
+    export = command("export", command_export, "write a scenario as an SSP or OSP system structure for other FMI tools")
+    export.add_argument("scenario", help="scenario file (TOML)")
+    export.add_argument("--format", required=True, choices=["ssp", "osp"], help="system structure format")
     export.add_argument("--out", required=True, help="folder to write into")
-    export.set_defaults(func=command_export)
 
-    sweep = sub.add_parser("sweep", help="run a design-space sweep on Dask (docs/sweeps.md)")
+    sweep = command("sweep", command_sweep, "run a design-space sweep on Dask (docs/sweeps.md)")
     sweep.add_argument("sweep", help="sweep file (TOML)")
-    sweep.add_argument("--out", default="out/sweeps", help="folder for the result table and plots (default: %(default)s)")
-    sweep.add_argument("--solver", choices=["cosimulation", "reference"], default="cosimulation")
-    sweep.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a local cluster)")
-    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core)")
-    sweep.add_argument("--resume", action="store_true", help="keep the points already in the table, run the rest")
-    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
-    sweep.set_defaults(func=command_sweep)
+    sweep.add_argument("--solver", choices=["cosimulation", "reference"], default="cosimulation",
+                       help="how each point is solved (default: %(default)s)")
+    sweep.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
+                       "(default: a local cluster)")
+    sweep.add_argument("--timeout", type=positive, default=None,
+                       help="seconds to wait for the scheduler (default: 10)")
+    sweep.add_argument("--workers", type=count, help="worker processes of the local cluster (default: one per core)")
+    sweep.add_argument("--resume", action="store_true", help="keep the points already in the journal, run the rest")
+    sweep.add_argument("--max-points", type=count, help="allow a sweep of more points than the default limit (2000)")
+    outputs(sweep)
+    sweep.set_defaults(out="out/sweeps")
 
-    match = sub.add_parser("match", help="reducer ratio for a target stall speed (eq. 56) and the matching chart")
-    match.add_argument("--data", default=str(Path(__file__).resolve().parents[1] / "data" / "paper" / "powertrain.toml"))
-    match.add_argument("--fraction", type=float, nargs="+", default=[0.75, 0.8, 0.85],
-                       help="target stall speeds as fractions of the max-power speed (default: 0.75 0.8 0.85)")
-    match.add_argument("--fuel", type=float, default=1.0, help="fuel supply of the stall point (default 1)")
-    match.add_argument("--out", default="out", help="folder for matching_chart.png")
-    match.set_defaults(func=command_match)
+    match = command("match", command_match, "reducer ratio for a target stall speed (eq. 56) and the matching chart")
+    match.add_argument("--data", default=str(PAPER_DATA), help="hdtc-powertrain data file (default: the paper's)")
+    match.add_argument("--fraction", type=speed_fraction, nargs="+", default=[0.75, 0.8, 0.85],
+                       help="target stall speeds as fractions of the max-power speed (default: %(default)s)")
+    match.add_argument("--fuel", type=fraction, default=1.0, help="fuel supply of the stall point (default 1)")
+    match.add_argument("--out", default=DEFAULT_OUT, help="folder for matching_chart.png (default: %(default)s)")
+    match.add_argument("--json", action="store_true", help="print the matched ratios as JSON")
 
-    docs = sub.add_parser("docs", help="regenerate the generated blocks of docs/*.md (variable tables, paper table)")
+    docs = command("docs", command_docs, "regenerate the generated blocks of docs/*.md (variable tables, paper table)")
     docs.add_argument("--block", action="append", help="only this block (repeatable)")
-    docs.set_defaults(func=command_docs)
 
-    j643 = sub.add_parser("j643", help="write a lambda-form converter characteristic as SAE J643 test data")
+    j643 = command("j643", command_j643, "write a lambda-form converter characteristic as SAE J643 test data")
     j643.add_argument("converter", help="hdtc-converter file in lambda form")
-    j643.add_argument("--out", required=True, help="J643 file to write")
-    j643.add_argument("--unit", default="rpm/sqrt(N.m)", choices=["rpm/sqrt(N.m)", "rad/s/sqrt(N.m)"])
-    j643.add_argument("--diameter", type=float, required=True, help="active diameter D of the converter [m]")
-    j643.add_argument("--density", type=float, required=True, help="fluid density [kg/m3]")
-    j643.add_argument("--speed-ratio-step", type=float, default=0.05, help="spacing of the rows (default 0.05)")
-    j643.set_defaults(func=command_j643)
+    j643.add_argument("--out", required=True, help="J643 file to write (replaced only if the new one loads)")
+    j643.add_argument("--unit", default="rpm/sqrt(N.m)", choices=["rpm/sqrt(N.m)", "rad/s/sqrt(N.m)"],
+                      help="unit of the capacity factor K (default: %(default)s)")
+    j643.add_argument("--diameter", type=positive, required=True, help="active diameter D of the tested converter [m]")
+    j643.add_argument("--density", type=positive, required=True, help="fluid density of the test [kg/m3]")
+    j643.add_argument("--speed-ratio-step", type=fraction, default=0.05, help="spacing of the rows (default 0.05)")
+
+    libcosim = command("libcosim", command_libcosim, "run an exported system structure in libcosim (docs/interop.md)")
+    libcosim.add_argument("system", help="folder of an OspSystemStructure.xml, or a .ssd/.ssp file")
+    libcosim.add_argument("--kind", choices=["osp", "ssp"], required=True, help="system structure format")
+    libcosim.add_argument("--step", type=positive, required=True, help="communication step [s]")
+    libcosim.add_argument("--stop", type=positive, required=True, help="stop time [s]")
+    libcosim.add_argument("--out", required=True, help="CSV file for the vehicle's trace")
     return main
 
 
+def _one_line(text: str) -> str:
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 def main(argv=None) -> int:
-    from hdtc_physics.data import DataError
-    from hdtc_physics.parameters import ParameterError
+    from .core import interrupts
 
-    from .fmus import SimulationError
-    from .scenario import ScenarioError
-
-    arguments = parser().parse_args(argv)
+    interrupts.install()
+    debug = os.environ.get("HDTC_DEBUG", "") not in ("", "0")
+    command = "hdtc"
     try:
-        return arguments.func(arguments)
-    except (ScenarioError, DataError, ParameterError) as error:
-        print(f"hdtc {arguments.command}: error: {error}", file=sys.stderr)
-        return EXIT_INPUT
-    except SimulationError as error:
-        print(f"hdtc {arguments.command}: simulation error: {error}", file=sys.stderr)
-        return EXIT_SIMULATION
-    except KeyboardInterrupt:
-        print(f"hdtc {arguments.command}: interrupted", file=sys.stderr)
+        arguments = parser().parse_args(argv)
+        debug = debug or getattr(arguments, "debug", False)
+        command = f"hdtc {arguments.command}"
+        code = arguments.func(arguments)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # the reader went away (`| head`): say nothing more, and keep Python from complaining at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except KeyboardInterrupt:  # a SIGINT that reached Python before our handler (or through a library)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as error:
+        from hdtc_physics.data import DataError
+        from hdtc_physics.equilibrium import NoEquilibriumError
+        from hdtc_physics.parameters import ParameterError
+
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        if isinstance(error, interrupts.Interrupted):
+            print(f"{command}: {error}", file=sys.stderr)
+            return error.exit_code
+        if isinstance(error, HdtcError):
+            kind, code = ("simulation error" if error.exit_code == EXIT_SIMULATION else "error"), error.exit_code
+        elif isinstance(error, (DataError, ParameterError, NoEquilibriumError)):
+            kind, code = "error", EXIT_INPUT
+        elif isinstance(error, OSError):
+            kind, code, error = "error", EXIT_INPUT, describe_os_error(error)
+        elif isinstance(error, MemoryError):
+            kind, code, error = "error", EXIT_INPUT, "out of memory"
+        else:
+            kind, code = "internal error", EXIT_INTERNAL
+            error = f"{type(error).__name__}: {error} (a bug; rerun with --debug for the traceback and report it)"
+        print(f"{command}: {kind}: {_one_line(error)}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,12 +16,9 @@ from typing import Callable, Dict
 from hdtc_fmi.variables import ENGINE_VARIABLES, VEHICLE_VARIABLES, start_values
 from hdtc_physics.data import load_powertrain
 
-from .report import markdown_table
-from .results import atomic_write
-from .scenario import ROOT
-
-DOCS = ROOT / "docs"
-DEFAULT_DATA = ROOT / "data" / "paper" / "powertrain.toml"
+from .core.files import atomic_write
+from .core.project import DOCS, PAPER_DATA, ROOT
+from .core.tables import markdown_table
 _BLOCK = re.compile(r"(<!-- BEGIN GENERATED: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END GENERATED: (?P=name) -->)",
                     re.DOTALL)
 
@@ -34,8 +31,8 @@ def _format_start(value) -> str:
 
 def variable_table(variables) -> str:
     """name, causality, unit, start, description: the FMU's variables as registered."""
-    parameters = load_powertrain(DEFAULT_DATA).parameters
-    starts = start_values(variables, parameters, DEFAULT_DATA.parent)
+    parameters = load_powertrain(PAPER_DATA).parameters
+    starts = start_values(variables, parameters, PAPER_DATA.parent)
     rows = []
     for variable in variables:
         unit = variable.unit or "-"
@@ -49,7 +46,7 @@ def variable_table(variables) -> str:
 
 
 def paper_table() -> str:
-    from .paper import comparison_markdown, run_paper_cases
+    from .studies.paper import comparison_markdown, run_paper_cases
 
     return comparison_markdown(run_paper_cases())
 

@@ -24,7 +24,7 @@ def relative_error(got: float, expected: float) -> float:
 def built_fmus():
     """build/fmus/Engine.fmu and Vehicle.fmu, rebuilt first if missing or not built from the
     current sources (so no test runs against stale FMUs; `make test` builds them anyway)."""
-    from harness.fmu_build import BUILD_DIR, build_all, is_up_to_date
+    from hdtc.fmu.build import BUILD_DIR, build_all, is_up_to_date
 
     if not is_up_to_date(BUILD_DIR):
         build_all(BUILD_DIR, out=lambda message: None)
@@ -33,7 +33,7 @@ def built_fmus():
 
 def built_container():
     """build/fmus/Powertrain.fmu, rebuilt if missing or older than the FMUs it holds."""
-    from harness.fmu_build import BUILD_DIR, build_container
+    from hdtc.fmu.build import BUILD_DIR, build_container
 
     engine, vehicle = built_fmus()
     container = BUILD_DIR / "Powertrain.fmu"

@@ -11,7 +11,8 @@ import numpy as np
 from .assembly import initial_pump_speed
 from .metrics import compute_metrics
 from .powertrain import Powertrain
-from .reference import SERIES_COLUMNS, ReferenceResult, sample_row
+from .outputs import SERIES_NAMES
+from .reference import ReferenceResult, sample_row
 from .run import RunSettings
 from .stepping import advance_powertrain
 
@@ -40,7 +41,7 @@ def solve_fixed_step(model: Powertrain, settings: RunSettings, *, initial_mode: 
             pump_acceleration, acceleration = model.derivatives(pump_speed, vehicle_speed, *inputs)
             steady = settings.is_steady(k * step, acceleration, pump_acceleration)
             rows.append(sample_row(model, k * step, (pump_speed, vehicle_speed, distance), inputs))
-    series = {name: np.array([row[j] for row in rows]) for j, (name, _) in enumerate(SERIES_COLUMNS)}
+    series = {name: np.array([row[j] for row in rows]) for j, name in enumerate(SERIES_NAMES)}
     vehicle = model.vehicle_side
     metrics = compute_metrics(series, rolling_resistance_coefficient=vehicle.rolling_resistance_coefficient,
                               rotating_mass_coefficient=vehicle.rotating_mass_coefficient, gravity=vehicle.gravity)

@@ -16,19 +16,9 @@ from typing import Mapping, Sequence, Tuple
 
 import numpy as np
 
-METRIC_KEYS = (
-    "dynamic_factor_max",
-    "speed_at_dynamic_factor_max",
-    "max_speed",
-    "max_acceleration",
-    "max_acceleration_paper",
-    "max_grade_percent_paper",
-    "max_grade_percent_exact",
-)
-
+from .outputs import INPUT_COLUMNS
 
 PEAK_POINTS = 5  # samples around the largest one that define the interpolating polynomial
-INPUT_COLUMNS = ("fuel_supply", "road_grade", "brake_force")
 
 
 def input_breaks(series: Mapping[str, np.ndarray]) -> Tuple[int, ...]:

@@ -93,7 +93,7 @@ NON_NEGATIVE = dict(lower=0.0)
 
 PARAMETERS: Tuple[ParameterSpec, ...] = (
     # vehicle body and road
-    _spec("mass", "vehicle", "vehicle", "mass_kg", "kg", "Vehicle mass m", **POSITIVE),
+    _spec("mass", "vehicle", "vehicle", "mass_kg", "kg", "Vehicle mass m", lower=100.0, upper=100000.0),
     _spec("wheel_radius", "vehicle", "vehicle", "dynamic_wheel_radius_m", "m", "Dynamic wheel radius r_d", **POSITIVE),
     _spec("rolling_resistance_coefficient", "vehicle", "vehicle", "rolling_resistance_coefficient", "1",
           "Rolling resistance coefficient f", lower=0.0, upper=1.0),

@@ -15,19 +15,10 @@ from scipy.integrate import solve_ivp
 
 from .assembly import initial_pump_speed
 from .metrics import compute_metrics
+from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
 from .run import RunSettings
 
-SERIES_COLUMNS = (
-    ("time", "s"), ("fuel_supply", "1"), ("road_grade", "rad"), ("brake_force", "N"),
-    ("vehicle_speed", "m/s"), ("acceleration", "m/s2"), ("dynamic_factor", "1"),
-    ("tractive_force", "N"), ("aero_drag", "N"), ("distance", "m"),
-    ("turbine_speed", "rad/s"), ("turbine_torque", "N.m"), ("pump_speed", "rad/s"),
-    ("engine_speed", "rad/s"), ("engine_torque", "N.m"), ("pump_torque", "N.m"),
-    ("speed_ratio", "1"), ("torque_ratio", "1"), ("converter_efficiency", "1"),
-    ("pump_acceleration", "rad/s2"),
-)
-SERIES_UNITS = dict(SERIES_COLUMNS)
 STOP_SPEED = 1e-12  # m/s: how far v must pass through zero for the stop event (then v is set to 0)
 
 
@@ -63,7 +54,7 @@ def solve_reference(
     rtol: float = 1e-10,
     atol: float = 1e-9,
 ) -> ReferenceResult:
-    """Integrate one run; returns its series (columns of `SERIES_COLUMNS`) and metrics."""
+    """Integrate one run; returns its series (the columns of `outputs.SERIES_COLUMNS`) and metrics."""
     started = wallclock.perf_counter()
     vehicle = model.vehicle_side
     inputs = settings.inputs_at(0.0)
@@ -132,7 +123,7 @@ def solve_reference(
             steady = settings.is_steady(t_end, acceleration, pump_acceleration)
         t = t_end
     rows.append(sample_row(model, t, state, inputs))
-    series = {name: np.array([row[k] for row in rows]) for k, (name, _) in enumerate(SERIES_COLUMNS)}
+    series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(SERIES_NAMES)}
     metrics = compute_metrics(
         series,
         rolling_resistance_coefficient=vehicle.rolling_resistance_coefficient,

@@ -13,12 +13,18 @@ MISSING = object()  # "no default": the key is required
 
 
 def read_toml(path: Path, error: Type[Exception], what: str) -> dict:
-    """The parsed document; a missing file or a syntax error raises `error`."""
+    """The parsed document; a file that cannot be read or parsed raises `error` (one line)."""
     try:
         with open(path, "rb") as handle:
             return tomllib.load(handle)
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder, not a {what}") from None
+    except OSError as problem:
+        raise error(f"{path}: cannot read the {what}: {problem.strerror or problem}") from None
+    except UnicodeDecodeError as problem:
+        raise error(f"{path}: not a text file (invalid UTF-8 at byte {problem.start}); a {what} is TOML text") from None
     except tomllib.TOMLDecodeError as problem:
         raise error(f"{path}: not valid TOML: {problem}") from None
 

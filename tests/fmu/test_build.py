@@ -5,7 +5,7 @@ from xml.etree import ElementTree
 
 import pytest
 
-from harness.fmu_build import build_all, validation_problems
+from hdtc.fmu.build import build_all, validation_problems
 from hdtc_fmi.variables import FMU_VARIABLES
 
 

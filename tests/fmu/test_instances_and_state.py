@@ -4,7 +4,8 @@ import math
 import pytest
 from fmpy.fmi2 import fmi2FMUstate
 
-from harness.fmus import DISCARD_STATUS, FmuInstance, SimulationError
+from hdtc.cosim.fmus import DISCARD_STATUS, FmuInstance
+from hdtc.core.errors import SimulationError
 
 STEP = 0.05
 
@@ -115,7 +116,7 @@ def initialization_error(path, parameters):
 
 
 @pytest.mark.parametrize("model, parameters, words", [
-    ("Vehicle", {"mass": -1.0}, ["mass = -1: must be > 0 kg"]),
+    ("Vehicle", {"mass": -1.0}, ["mass = -1: must be in [100, 100000] kg"]),
     ("Vehicle", {"planetary_efficiency": 1.2}, ["planetary_efficiency = 1.2: must be in (0, 1]"]),
     ("Vehicle", {"rotating_mass": "double"}, ["rotating_mass = 'double'", '"physical"']),
     ("Engine", {"coupling_start_speed_ratio": 0.95},

@@ -9,7 +9,7 @@ import pytest
 
 from support import DATA, ROOT
 
-HDTC = [sys.executable, "-m", "harness"]
+HDTC = [sys.executable, "-m", "hdtc"]
 CASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 METRIC_KEYS = ["dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration",
                "max_acceleration_paper", "max_grade_percent_paper", "max_grade_percent_exact"]
@@ -29,16 +29,16 @@ def test_run_json_and_output_files(fmus, tmp_path):
     entries = json.loads(completed.stdout)  # stdout holds only JSON
     assert [e["scenario"] for e in entries] == ["fuel100_im1.5"]
     entry = entries[0]
-    assert (entry["fuel_supply"], entry["planetary_ratio"]) == (1.0, 1.5)
+    assert (entry["inputs"]["fuel_supply"], entry["planetary_ratio"]) == ([{"time": 0.0, "value": 1.0}], 1.5)
     assert all(isinstance(entry[key], float) for key in METRIC_KEYS)
     folder = tmp_path / "fuel100_im1.5" / "cosimulation"
     assert json.loads((folder / "metrics.json").read_text())["dynamic_factor_max"] == entry["dynamic_factor_max"]
-    assert (folder / "series.csv").read_text().splitlines()[1].startswith("s,1,rad,N,m/s")
+    assert (folder / "series.csv").read_text().splitlines()[0].startswith("time,fuel_supply,road_grade")
     assert all(png(folder / name) for name in ("dynamic_factor.png", "speed_acceleration.png", "engine_converter.png"))
     assert "# fuel100_im1.5 (cosimulation)" in (folder / "report.md").read_text()
 
 
-def test_reference_through_python_m_harness(tmp_path):
+def test_reference_through_python_m_hdtc(tmp_path):
     completed = hdtc("reference", CASE, "--out", tmp_path, "--json", "--no-plots")
     assert completed.returncode == 0, completed.stderr
     entry = json.loads(completed.stdout)[0]
@@ -106,7 +106,7 @@ def test_failing_fmu_gives_exit_code_3_and_incomplete_results(fmus, tmp_path):
 
 def test_regress_one_scenario(fmus):
     completed = hdtc("regress", CASE, "--quiet")
-    assert completed.returncode == 0, completed.stdout
+    assert completed.returncode == 0, completed.stdout + completed.stderr
     assert "0 failure(s)" in completed.stdout
 
 

@@ -1,10 +1,10 @@
 """Co-simulation through the FMUs against the monolithic reference, solved fresh, on the paper cases."""
 import pytest
 
-from harness.paper import PAPER_CASES, PAPER_FOLDER
-from harness.runs import cosimulate, solve
-from harness.scenario import load_scenario
-from hdtc_physics.metrics import METRIC_KEYS
+from hdtc.studies.paper import PAPER_CASES, PAPER_FOLDER
+from hdtc.results.runs import cosimulate, solve
+from hdtc.scenarios.scenario import load_scenario
+from hdtc_physics.outputs import METRIC_KEYS
 
 from support import relative_error
 

@@ -15,9 +15,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from harness.fmus import SimulationError
-from harness.master import run_cosimulation
-from harness.scenario import load_scenario
+from hdtc.core.errors import SimulationError
+from hdtc.cosim.master import run_cosimulation
+from hdtc.scenarios.scenario import load_scenario
 from hdtc_fmi.variables import ENGINE_VARIABLES, VEHICLE_VARIABLES
 
 from support import ROOT

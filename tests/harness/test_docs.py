@@ -1,8 +1,8 @@
 """The generated parts of the docs equal what their generators give now (they cannot drift)."""
 import pytest
 
-from harness.docs import DOCS, GENERATORS, generated_blocks
-from harness.paper import PAPER_CASES
+from hdtc.docs import DOCS, GENERATORS, generated_blocks
+from hdtc.studies.paper import PAPER_CASES
 
 from support import ROOT
 

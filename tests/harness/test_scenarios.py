@@ -3,10 +3,11 @@ import shutil
 
 import pytest
 
-from harness.fmus import FmuInstance
-from harness.master import connection_problems
-from harness.regression import all_scenario_files
-from harness.scenario import ScenarioError, load_scenario
+from hdtc.cosim.fmus import FmuInstance
+from hdtc.cosim.master import connection_problems
+from hdtc.studies.regression import scenario_files
+from hdtc.scenarios.scenario import load_scenario
+from hdtc.core.errors import ScenarioError
 
 from support import DATA, ROOT
 
@@ -31,7 +32,7 @@ fuel_supply = 0.5
 
 
 def test_every_repository_scenario_loads():
-    files = all_scenario_files()
+    files = scenario_files(ROOT / "scenarios")
     assert len(files) >= 10
     for path in files:
         scenario = load_scenario(path)
@@ -49,8 +50,28 @@ CASES = [
     ("[inputs]\nfuel_supply = 1.0", "[inputs]\nfuel_supply = 1.0\nfuel = 2", "[inputs] unknown key 'fuel'"),
     ("fuel_supply = 1.0\n\n[coupling]", 'fuel_supply = "full"\n\n[coupling]', "[inputs] fuel_supply = 'full': must be a number"),
     ("fuel_supply = 1.0\n\n[coupling]", "fuel_supply = 1.2\n\n[coupling]", "[inputs] fuel_supply = 1.2: must be <= 1"),
-    ("communication_step = 0.05", "communication_step = 0.0", "[coupling] communication_step = 0: must be > 0 s"),
-    ("communication_step = 0.05", "communication_step = -0.01", "[coupling] communication_step = -0.01: must be > 0 s"),
+    ("communication_step = 0.05", "communication_step = 0.0", "[coupling] communication_step = 0: must be >= 1e-05 s"),
+    ("communication_step = 0.05", "communication_step = -0.01", "[coupling] communication_step = -0.01: must be >= 1e-05 s"),
+    ("communication_step = 0.05", "communication_step = nan", "[coupling] communication_step = nan: must be finite"),
+    ("communication_step = 0.05", "communication_step = 1e-4",
+     "a run of max_time = 900 s at communication step 0.0001 s takes 9e+06 steps, more than the 2,000,000 allowed"),
+    ('name = "probe"', 'name = "../escape"', "[scenario] name = '../escape': must not be \".\" or contain \"..\""),
+    ('name = "probe"', 'name = "a/b"', "[scenario] name = 'a/b': may contain only letters, digits"),
+    ('name = "probe"', 'name = ""', "[scenario] name = '': must not be empty"),
+    ('name = "probe"', f'name = "{"x" * 101}"', "is 101 characters long: at most 100"),
+    ("fuel_supply = 1.0\n\n[coupling]", "fuel_supply = 1.0\nroad_grade_percent = 150.0\n\n[coupling]",
+     "[inputs] road_grade_percent = 150: must be <= 100 % (100 tan u, at most 45 degrees either way)"),
+    ("fuel_supply = 1.0\n\n[coupling]", "fuel_supply = 1.0\nbrake_force = 1e12\n\n[coupling]",
+     "[inputs] brake_force = 1e+12: must be <= 100000 N"),
+    ("[[events]]", "[initial]\nspeed = -5.0\n[[events]]", "[initial] speed = -5: must be >= 0 m/s"),
+    ("[[events]]", "[stop]\nmax_time = 5.0\n[[events]]",
+     "[events[0]] time = 10 s: must be before the end of the run, max_time = 5 s"),
+    ("[[events]]", "[stop]\nmax_time = 100.0\nmin_time = 200.0\n[[events]]", "[stop] min_time = 200: must be <= 100 s"),
+    ("[[events]]", "[stop]\nmax_time = 100.0\n[record]\ninterval = 200.0\n[[events]]",
+     "[record] interval = 200: must be <= 100 s (at most the run's max_time = 100 s)"),
+    ("fuel_supply = 0.5\n", "fuel_supply = 0.5\n[[events]]\ntime = 10.0\nbrake_force = 10.0\n",
+     "[events[1]] time = 10 s: events[0] is at the same time; give both changes in one event"),
+    ("[[events]]", "[stop]\nmax_time = 1e9\n[[events]]", "[stop] max_time = 1e+09: must be <= 36000 s"),
     ("communication_step = 0.05", 'communication_step = 0.05\nscheme = "magic"',
      "[coupling] scheme = 'magic': must be one of 'interface-jacobian', 'gauss-seidel', 'jacobi', 'iterative'"),
     ("time = 10.0", "time = 10.01", "[events[0]] time = 10.01 s is not on the communication grid of step 0.05 s"),
@@ -95,7 +116,7 @@ def test_bad_data_file_named_through_the_scenario(tmp_path):
     (folder / "powertrain.toml").write_text((folder / "powertrain.toml").read_text().replace(
         "mass_kg = 1200.0", "mass_kg = 0.0"))
     path = write(tmp_path, BASE.replace(str(DATA / "powertrain.toml"), str(folder / "powertrain.toml")))
-    with pytest.raises(ScenarioError, match=r"\[vehicle\] mass_kg = 0: must be > 0 kg"):
+    with pytest.raises(ScenarioError, match=r"\[vehicle\] mass_kg = 0: must be in \[100, 100000\] kg"):
         load_scenario(path)
 
 
@@ -117,10 +138,23 @@ def test_relative_paths_resolve_against_the_scenario_file():
 
 
 def test_extra_recorded_outputs_reach_the_series(fmus):
-    from harness.runs import cosimulate
+    from hdtc.results.runs import cosimulate
 
     scenario = load_scenario(ROOT / "scenarios" / "coast_down_overrun.toml")
-    series = cosimulate(scenario).series
+    series = cosimulate(scenario).data
     after_cut = series["time"] > 70.0  # the pump has run down to the turbine speed
     assert series["reducer_torque"][after_cut] == pytest.approx(-20.0 * 0.35 / 0.96), "motored engine in overrun"
     assert (series["speed_ratio"][after_cut] > 1.0).all()
+
+
+def test_overrides_get_the_checks_of_the_file_itself(tmp_path):
+    path = write(tmp_path, BASE)
+    scenario = load_scenario(path, planetary_ratio=1.0, fuel_supply=0.75, communication_step=0.1, name="other")
+    assert (scenario.model_parameters.planetary_ratio, scenario.run.fuel_supply) == (1.0, 0.75)
+    assert (scenario.coupling.communication_step, scenario.name, scenario.record_every) == (0.1, "other", 1)
+    with pytest.raises(ScenarioError, match=r"\[events\[0\]\] time = 10 s is not on the communication grid of step 0.3 s"):
+        load_scenario(path, communication_step=0.3)
+    with pytest.raises(ScenarioError, match=r"\[inputs\] fuel_supply = 2: must be <= 1"):
+        load_scenario(path, fuel_supply=2.0)
+    with pytest.raises(ScenarioError, match="unknown override 'fuel'; allowed: brake_force, communication_step"):
+        load_scenario(path, fuel=1.0)

@@ -8,8 +8,9 @@ import time
 
 import pytest
 
-from harness.sweep import load_sweep, point_key, read_journal, run_point, run_sweep
-from harness.scenario import ScenarioError
+from hdtc.studies.journal import read_journal
+from hdtc.studies.sweep import fieldnames, load_sweep, point_key, run_point, run_sweep
+from hdtc.core.errors import ScenarioError
 
 from support import ROOT
 
@@ -32,7 +33,7 @@ values = [0.75, 1.0]
 
 def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, GRID))
-    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False)
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False).rows
     assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
     assert len({r["worker"] for r in rows}) == 2, "both workers took points"
     for row, (index, point) in zip(rows, enumerate(sweep.points())):
@@ -48,7 +49,7 @@ def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
 
 def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, 'method = "list"\n[parameters.planetary_efficiency]\nvalues = [0.98, 1.2, 0.95]\n'))
-    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False)
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False).rows
     assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
     assert "planetary_efficiency = 1.2: must be in (0, 1]" in rows[1]["error"]
 
@@ -56,24 +57,27 @@ def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp
 def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_path):
     path = sweep_file(tmp_path, 'method = "grid"\n[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.44\ncount = 8\n')
     out = tmp_path / "out"
-    process = subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(path), "--out", str(out),
+    process = subprocess.Popen([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out),
                                 "--workers", "1", "--quiet"], cwd=ROOT, start_new_session=True,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    journal = out / "probe.csv"
+    journal = out / "probe.partial.csv"  # the journal of a sweep still running
+    fields = fieldnames(load_sweep(path))
     deadline = time.time() + 300
-    while time.time() < deadline and len(read_journal(journal)) < 3:
+    while time.time() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < 3):
         time.sleep(0.2)
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
-    before = read_journal(journal)
+    before = read_journal(journal, fields)
     assert 3 <= len(before) < 8, f"{len(before)} points were done when the sweep was killed"
+    assert not (out / "probe.csv").exists(), "no complete table before the sweep is complete"
     sweep = load_sweep(path)
-    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False)
+    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False).rows
     assert sorted(int(r["point"]) for r in rows) == list(range(8)), "every point exactly once"
-    after = read_journal(journal)
+    after = read_journal(out / "probe.csv", fields)
     assert after[:len(before)] == before, "the rows of the first run are kept as they were"
     resumed = {int(r["point"]) for r in after[len(before):]}
     assert resumed == set(range(8)) - {int(r["point"]) for r in before}, "only the missing points ran"
+    assert not journal.exists(), "the partial journal became the complete one"
 
 
 def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
@@ -94,6 +98,10 @@ def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
     ('method = "latin-hypercube"\n[parameters.mass]\nlower = 1.0\nupper = 2.0\n', "[sweep] missing key 'samples'"),
     ('method = "grid"\n[parameters.mass]\nstart = 1.0\nstop = 2.0\ncount = 1\n', "[parameters.mass] count = 1: must be an integer >= 2"),
     ('method = "random"\n[parameters.mass]\nvalues = [1.0]\n', "[sweep] method = 'random': must be one of"),
+    ('[parameters.mass]\nvalues = ["heavy"]\n', "[parameters.mass] values[0] = 'heavy': must be a number"),
+    ('[parameters.rotating_mass]\nvalues = [1.0]\n', "[parameters.rotating_mass] is not a sweepable parameter"),
+    ('[parameters.mass]\nstart = 1000.0\nstop = 2000.0\ncount = 3000\n',
+     "the sweep has 3,000 points, more than the 2,000 allowed; give --max-points 3000 to run it anyway"),
 ])
 def test_bad_sweep_files(tmp_path, body, message):
     with pytest.raises(ScenarioError) as caught:
@@ -102,7 +110,7 @@ def test_bad_sweep_files(tmp_path, body, message):
 
 
 def test_match_command_reproduces_eq56(tmp_path):
-    completed = subprocess.run([sys.executable, "-m", "harness", "match", "--fraction", "0.8", "--out", str(tmp_path)],
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "match", "--fraction", "0.8", "--out", str(tmp_path)],
                                capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert completed.returncode == 0, completed.stderr
     # eq. (56) by hand: i_r = (0.972 * 870 * 0.11^5 * n^2 / (M_full(n) * 0.96))^(1/3), n = 0.8 * 4977/60 rev/s
@@ -113,7 +121,7 @@ def test_match_command_reproduces_eq56(tmp_path):
 
 WORKER = r"""
 import json, sys
-from harness import sweep
+from hdtc.studies import sweep
 first = sweep.run_point(sys.argv[1], 0, {"reducer_ratio": 0.35}, "cosimulation")
 folder = str(sweep._WORKER_FMUS["folder"])
 second = sweep.run_point(sys.argv[1], 1, {"reducer_ratio": 0.35}, "cosimulation")
@@ -141,7 +149,7 @@ def test_a_worker_without_the_fmu_files_builds_its_own_once(fmus, tmp_path):
 def test_sweep_command_writes_table_and_plots(fmus, tmp_path):
     path = sweep_file(tmp_path, GRID.replace("values = [0.75, 1.0]", "values = [1.0]"))
     out = tmp_path / "out"
-    completed = subprocess.run([sys.executable, "-m", "harness", "sweep", str(path), "--out", str(out), "--workers", "2",
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--workers", "2",
                                 "--quiet"], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert completed.returncode == 0, completed.stderr
     assert "2 point(s), 0 failed" in completed.stdout

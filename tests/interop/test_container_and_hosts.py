@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import fmpy
-from harness.runs import cosimulate
-from harness.scenario import load_scenario
+from hdtc.results.runs import cosimulate
+from hdtc.scenarios.scenario import load_scenario
 from hdtc_physics.metrics import compute_metrics
 
 from support import ROOT, build_paper_model, built_container, relative_error

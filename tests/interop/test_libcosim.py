@@ -14,13 +14,15 @@ import pytest
 from fmpy.ssp.ssd import read_ssd, validate_tree
 from lxml import etree
 
-from harness.export import export, osp_document, relative_sources, ssd_document
-from harness.paper import PAPER_CASES, PAPER_FOLDER
-from harness.results import read_series_csv
-from harness.runs import cosimulate
-from harness.scenario import ScenarioError, load_scenario
+from hdtc.interop.export import export, osp_document, relative_sources, ssd_document
+from hdtc.studies.paper import PAPER_CASES, PAPER_FOLDER
+from hdtc.results.files import read_series_csv
+from hdtc.results.runs import cosimulate
+from hdtc.scenarios.scenario import load_scenario
+from hdtc.core.errors import ScenarioError
 from hdtc_physics.assembly import make_powertrain
-from hdtc_physics.metrics import METRIC_KEYS, compute_metrics
+from hdtc_physics.metrics import compute_metrics
+from hdtc_physics.outputs import METRIC_KEYS
 
 from support import ROOT, relative_error
 
@@ -37,7 +39,7 @@ def harness_jacobi(fmus):
 
 def libcosim(system, kind, stop, tmp_path):
     out = tmp_path / f"{kind}.csv"
-    completed = subprocess.run([sys.executable, "-m", "harness.libcosim_run", str(system), "--kind", kind,
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "libcosim", str(system), "--kind", kind,
                                 "--step", str(STEP), "--stop", str(stop), "--out", str(out)],
                                capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert completed.returncode == 0, completed.stderr
@@ -50,7 +52,7 @@ def test_libcosim_matches_the_harness_jacobi_run(harness_jacobi, tmp_path, kind)
     files = export(scenario, kind, tmp_path / "system")
     system = files[0].parent if kind == "osp" else files[1]  # the folder, or the zipped .ssp
     trace = libcosim(system, kind, record.simulated_time, tmp_path)
-    ours = record.series
+    ours = record.data
     assert np.allclose(trace["time"], ours["time"][1:len(trace["time"]) + 1], rtol=0, atol=1e-9)
     speed = ours["vehicle_speed"][1:len(trace["time"]) + 1]
     speed_error = np.max(np.abs(trace["vehicle_speed"] - speed) / np.maximum(speed, 1.0))

@@ -35,8 +35,8 @@ def data_copy(tmp_path):
 
 POWERTRAIN_CASES = [
     # (old text, new text, words the message must contain)
-    ("mass_kg = 1200.0", "mass_kg = -1200.0", ["[vehicle] mass_kg", "-1200", "must be > 0 kg"]),
-    ("mass_kg = 1200.0", "mass_kg = 0.0", ["[vehicle] mass_kg", "must be > 0 kg"]),
+    ("mass_kg = 1200.0", "mass_kg = -1200.0", ["[vehicle] mass_kg", "-1200", "must be in [100, 100000] kg"]),
+    ("mass_kg = 1200.0", "mass_kg = 1e9", ["[vehicle] mass_kg", "must be in [100, 100000] kg"]),
     ("mass_kg = 1200.0", 'mass_kg = "heavy"', ["[vehicle] mass_kg", "'heavy'", "must be a number"]),
     ("mass_kg = 1200.0", "mass_kg = nan", ["[vehicle] mass_kg", "nan", "finite"]),
     ("mass_kg = 1200.0", "mass_kg = inf", ["[vehicle] mass_kg", "inf", "finite"]),

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hdtc_physics.equilibrium import steady_state
-from hdtc_physics.metrics import METRIC_KEYS
+from hdtc_physics.outputs import METRIC_KEYS
 from hdtc_physics.reference import solve_reference
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.stepping import advance_powertrain

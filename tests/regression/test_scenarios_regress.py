@@ -1,18 +1,21 @@
 """CI scenario regression: `hdtc regress` over every scenario, and the regeneration's file handling."""
 import tomllib
 
-from harness.regression import all_scenario_files, expected_block, regress, replace_expected
-from harness.scenario import load_scenario
+from hdtc.scenarios.scenario import load_scenario
+from hdtc.studies.regression import (expected_block, failures, load_unique, regress, regression_table,
+                                     replace_expected, scenario_files)
+
+from support import ROOT
 
 
 def test_every_scenario_matches_its_expected_metrics(fmus):
-    lines = []
-    failures = regress(all_scenario_files(), out=lines.append)
-    assert failures == 0, "\n".join(lines)
+    checks = regress(load_unique(scenario_files(ROOT / "scenarios")))
+    assert failures(checks) == 0, regression_table(checks)
+    assert len({c.scenario for c in checks}) >= 10
 
 
 def test_regeneration_rewrites_only_the_expected_tables():
-    source = all_scenario_files()[0]
+    source = scenario_files(ROOT / "scenarios")[0]
     scenario = load_scenario(source)
     metrics = {key: value * 2 for key, value in scenario.expected.metrics.items()}
     text = replace_expected(source.read_text(), expected_block(scenario, metrics, "test"))

@@ -16,7 +16,6 @@ Steps for each FMU:
 5. validate with ``fmpy validate`` and ``fmutool -check``: every problem is listed and the build
    fails if there is any.
 """
-import argparse
 import hashlib
 import re
 import shutil
@@ -32,7 +31,9 @@ from xml.etree import ElementTree
 
 from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES, UNITS
 
-ROOT = Path(__file__).resolve().parents[1]
+from ..core.errors import BuildError
+from ..core.project import ROOT, version
+
 FMU_SOURCES = ROOT / "fmu_src"
 DEFAULT_DATA = ROOT / "data" / "paper"
 BUILD_DIR = ROOT / "build" / "fmus"
@@ -41,13 +42,9 @@ DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_tabl
               "converter_lambda.toml", "converter_j643.toml")
 FIXED_TIMESTAMP = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c2a52-3b55-4f0e-9a4c-8d3e2b7a91c0")
-PROJECT_VERSION = "0.1.0"
+PROJECT_VERSION = version()
 MODELS = ("Engine", "Vehicle")
 STAMP_NAME = ".build-inputs"  # digest of the inputs of the last successful build
-
-
-class BuildError(RuntimeError):
-    """The build or the validation of an FMU failed; the message lists every problem."""
 
 
 def _source_files(folder: Path) -> List[Path]:
@@ -194,7 +191,12 @@ def validation_problems(fmu: Path) -> List[str]:
     """Problems reported by fmpy's validator and by fmutool -check (FMI XSD and semantic rules)."""
     from fmpy.validation import validate_fmu
 
-    problems = [f"fmpy validate: {p}" for p in validate_fmu(str(fmu))]
+    if not Path(fmu).is_file():
+        return [f"{fmu}: no such FMU file"]
+    try:
+        problems = [f"fmpy validate: {p}" for p in validate_fmu(str(fmu))]
+    except Exception as error:  # fmpy and zipfile raise bare or their own exceptions for broken files
+        return [f"not a valid FMU: {type(error).__name__}: {error}"]
     fmutool = Path(sys.executable).with_name("fmutool")
     completed = subprocess.run([str(fmutool), "-input", str(fmu), "-check"], capture_output=True, text=True)
     for line in (completed.stdout + completed.stderr).splitlines():
@@ -205,12 +207,51 @@ def validation_problems(fmu: Path) -> List[str]:
     return problems
 
 
+def expected_guid(model: str, digest: str = None) -> str:
+    """The GUID `hdtc build` gives `model` built from the current sources (or from `digest`)."""
+    return str(uuid.uuid5(GUID_NAMESPACE, f"{model}:{digest or source_digest()}"))
+
+
+def conformance_problems(fmu: Path, model: str) -> List[str]:
+    """How an FMU file differs from what `hdtc build` writes for `model` from these sources: its
+    GUID, duplicate value references, the names and causalities of the variable table."""
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError) as error:
+        return [f"not a readable FMU: {error}"]
+    problems = []
+    guid = (root.get("guid") or "").strip("{}")
+    wanted = expected_guid(model)
+    if guid != wanted:
+        problems.append(f"GUID {guid or '(none)'} is not the one `hdtc build` gives {model} from these sources "
+                        f"({wanted}): rebuild with `hdtc build`")
+    variables = root.find("ModelVariables")
+    found = [(v.get("name"), v.get("causality") or "local", v.get("valueReference"),
+              next((child.tag for child in v), "?")) for v in (variables if variables is not None else [])]
+    seen = {}
+    for name, _, reference, kind in found:
+        if (kind, reference) in seen:
+            problems.append(f"value reference {reference} ({kind}) is used by both {seen[(kind, reference)]!r} "
+                            f"and {name!r}")
+        seen[(kind, reference)] = name
+    table = {v.name: v.causality for v in FMU_VARIABLES[model]}
+    present = {name: causality for name, causality, _, _ in found}
+    for name, causality in table.items():
+        if name not in present:
+            problems.append(f"variable {name!r} ({causality}) is missing")
+        elif present[name] != causality:
+            problems.append(f"variable {name!r} has causality {present[name]!r}, the variable table {causality!r}")
+    problems += [f"variable {name!r} is not in the {model} variable table" for name in present if name not in table]
+    return problems
+
+
 # -- the build --------------------------------------------------------------------------------------
 def build_fmu(model: str, destination: Path, digest: str) -> Path:
     from pythonfmu import FmuBuilder
 
     destination.mkdir(parents=True, exist_ok=True)
-    guid = str(uuid.uuid5(GUID_NAMESPACE, f"{model}:{digest}"))
+    guid = expected_guid(model, digest)
     with tempfile.TemporaryDirectory(prefix=f"hdtc_{model}_") as folder:
         folder = Path(folder)
         staging = folder / "staging"
@@ -276,19 +317,3 @@ def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP)
     container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
     container.make_fmu("Powertrain.fmu", step_size=step, sequential=True)
     return destination / "Powertrain.fmu"
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="build_fmu.py", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder (default: build/fmus)")
-    parser.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
-    parser.add_argument("--container", action="store_true", help="also build Powertrain.fmu (both FMUs in one)")
-    arguments = parser.parse_args(argv)
-    try:
-        build_all(arguments.out, validate=not arguments.no_validate)
-        if arguments.container:
-            print(f"built {build_container(arguments.out)}")
-    except BuildError as error:
-        print(f"build_fmu: FMU validation failed:\n{error}", file=sys.stderr)
-        return 1
-    return 0

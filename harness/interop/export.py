@@ -20,9 +20,10 @@ from xml.etree import ElementTree
 
 from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, ENGINE_VARIABLES, VEHICLE_VARIABLES
 
-from .fmu_build import DATA_FILES, DEFAULT_DATA, FIXED_TIMESTAMP, PROJECT_VERSION
-from .master import CONNECTIONS, fmu_parameters
-from .scenario import Scenario, ScenarioError
+from ..fmu.build import DATA_FILES, DEFAULT_DATA, FIXED_TIMESTAMP, PROJECT_VERSION
+from ..cosim.master import CONNECTIONS, fmu_parameters
+from ..core.errors import ScenarioError
+from ..scenarios.scenario import Scenario
 
 OSP_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -144,7 +145,7 @@ def relative_sources(scenario: Scenario, folder: Path) -> Dict[str, str]:
 
 def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
     """Write the system structure of `scenario` in `folder`; returns the files written."""
-    from .results import atomic_write
+    from ..core.files import atomic_write
 
     if form not in FORMATS:
         raise ScenarioError(f"--format {form}: must be one of {', '.join(FORMATS)}")

@@ -15,7 +15,6 @@ Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k
 * ``iterative``: the step is repeated from saved FMU states (fmi2Get/SetFMUstate) with the
   torque and speed ramps of the previous pass, until the turbine torque at t_k+1 settles.
 """
-import math
 import sys
 import time as wallclock
 from dataclasses import dataclass
@@ -25,17 +24,18 @@ import numpy as np
 
 from hdtc_physics.assembly import make_vehicle_side, side_parameters
 from hdtc_physics.metrics import compute_metrics
-from hdtc_physics.reference import SERIES_COLUMNS
+from hdtc_physics.outputs import INPUT_COLUMNS
 
-from .fmus import FmuInstance, SimulationError
-from .scenario import Scenario
+from ..core import interrupts
+from ..core.errors import FmuFileError, SimulationError
+from ..scenarios.scenario import Scenario
+from .fmus import FmuInstance
 
 VEHICLE_RECORD = ("vehicle_speed", "acceleration", "dynamic_factor", "tractive_force", "aero_drag",
                   "distance", "turbine_speed")
 ENGINE_RECORD = ("turbine_torque", "pump_speed", "engine_speed", "engine_torque", "pump_torque",
                  "speed_ratio", "torque_ratio", "converter_efficiency", "pump_acceleration")
-INPUT_COLUMNS = ("fuel_supply", "road_grade", "brake_force")
-COLUMNS = ("time",) + INPUT_COLUMNS + VEHICLE_RECORD + ENGINE_RECORD
+COLUMNS = ("time",) + INPUT_COLUMNS + VEHICLE_RECORD + ENGINE_RECORD  # = outputs.SERIES_NAMES (a test checks)
 ACCELERATION_COLUMN = VEHICLE_RECORD.index("acceleration")
 # The exchanged variables: (from FMU, output) → (to FMU, input), and the inputs the master drives.
 CONNECTIONS = (
@@ -140,13 +140,14 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     steps = 0
     steady = False
     iterations = 0
+    problems = connection_problems(engine, vehicle)
+    if problems:
+        raise FmuFileError(f"{scenario.path}: the FMUs do not fit the master's connections: {'; '.join(problems)}")
     bar = _Progress(progress, scenario.run.max_time, scenario.name)
     try:
-        problems = connection_problems(engine, vehicle)
-        if problems:
-            raise SimulationError("master", 0.0, "connection check", 3, problems)
-        master = Master(scenario, engine, vehicle, rows)
-        steps, steady, iterations = master.run(bar, step_callback)
+        with interrupts.deferred():  # a signal stops the run at the next communication point
+            master = Master(scenario, engine, vehicle, rows)
+            steps, steady, iterations = master.run(bar, step_callback)
     except SimulationError as failure:
         error = str(failure)
     finally:
@@ -264,6 +265,7 @@ class Master:
             if step_callback is not None:
                 step_callback(t_next)
             bar.update(t_next)
+            interrupts.check()
             if steady:
                 break
         return k, steady, iterations

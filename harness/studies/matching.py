@@ -57,7 +57,7 @@ def match(data: PowertrainData, fractions: Sequence[float], fuel_supply: float =
 
 
 def match_report(data: PowertrainData, points: List[MatchPoint], fuel_supply: float) -> str:
-    from .report import text_table
+    from ..core.tables import text_table
 
     powertrain = make_powertrain(data)
     side = powertrain.engine_side
@@ -83,13 +83,13 @@ def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=
     """The engine–converter matching chart as a PNG (torques at the pump shaft against pump speed)."""
     import numpy as np
 
-    from .plots import plt, save_figure
+    from ..results.plots import new_figure, save_figure
 
     side = make_powertrain(data).engine_side
     reducer, converter = side.reducer, side.converter
     top = max_power_point(side.engine.full_load).speed
     pump_speeds = np.linspace(0.0, 1.15 * top / reducer.ratio, 400)
-    figure, axis = plt.subplots(figsize=(8, 5.5))
+    figure, axis = new_figure(size=(8, 5.5))
     for fuel in fuels:
         torque = [reducer.pump_side_torque(side.engine.torque(reducer.engine_speed(w), fuel), reducer.engine_speed(w))
                   for w in pump_speeds]
@@ -109,3 +109,18 @@ def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=
     axis.grid(True, alpha=0.3)
     axis.legend(loc="upper left", fontsize=8)
     return save_figure(figure, path)
+
+
+def match_json(data: PowertrainData, points: List[MatchPoint], fuel_supply: float) -> dict:
+    """The matched reducer ratios (SI), and the data set's own stall point."""
+    side = make_powertrain(data).engine_side
+    stall = pump_equilibrium_speed(side, 0.0, fuel_supply)
+    top = max_power_point(side.engine.full_load)
+    return {
+        "data": str(data.path), "fuel_supply": fuel_supply,
+        "max_power_speed": top.speed, "max_power": top.power,
+        "reducer_ratio": side.reducer.ratio, "stall_engine_speed": side.reducer.engine_speed(stall),
+        "matched": [{"fraction": p.fraction, "reducer_ratio": p.reducer_ratio,
+                     "stall_engine_speed": p.stall_engine_speed, "stall_engine_torque": p.stall_engine_torque,
+                     "stall_turbine_torque": p.stall_turbine_torque} for p in points],
+    }

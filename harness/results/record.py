@@ -17,7 +17,7 @@ from typing import Dict, Mapping, Optional
 import numpy as np
 
 from hdtc_fmi.variables import FMU_VARIABLES
-from hdtc_physics.metrics import METRIC_KEYS
+from hdtc_physics.outputs import METRIC_KEYS
 from hdtc_physics.reference import SERIES_UNITS
 
 from .scenario import Scenario

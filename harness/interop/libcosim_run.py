@@ -1,6 +1,6 @@
-"""Run an exported system structure with libcosim (libcosimpy) and write its trace as CSV.
+"""Run an exported system structure with libcosim (libcosimpy): `hdtc libcosim` (docs/interop.md).
 
-    python -m harness.libcosim_run SYSTEM --kind osp|ssp --step H --stop T --out trace.csv
+    hdtc libcosim SYSTEM --kind osp|ssp --step H --stop T --out trace.csv
 
 SYSTEM is the folder of an OspSystemStructure.xml (kind osp) or a SystemStructure.ssd or .ssp
 (kind ssp). The trace holds the vehicle's outputs at every step. libcosim loads and unloads the
@@ -10,8 +10,6 @@ libcosim's fixed-step algorithm samples a step's outputs before it passes the co
 outputs with direct feedthrough on a connected input (dynamic_factor, acceleration,
 tractive_force) are one step behind the vehicle's state in its trace (docs/interop.md).
 """
-import argparse
-import sys
 from pathlib import Path
 
 VEHICLE_TRACE = ("vehicle_speed", "turbine_speed", "dynamic_factor", "acceleration", "tractive_force")
@@ -44,24 +42,3 @@ def run(system: Path, kind: str, step: float, stop: float, names=VEHICLE_TRACE) 
         trace["time"] = [t * 1e-9 for t in times]
         trace[name] = list(values)
     return trace
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("system", type=Path)
-    parser.add_argument("--kind", choices=["osp", "ssp"], required=True)
-    parser.add_argument("--step", type=float, required=True)
-    parser.add_argument("--stop", type=float, required=True)
-    parser.add_argument("--out", type=Path, required=True)
-    arguments = parser.parse_args(argv)
-    import numpy as np
-
-    from .results import atomic_write, series_csv
-
-    trace = run(arguments.system, arguments.kind, arguments.step, arguments.stop)
-    atomic_write(arguments.out, series_csv({k: np.asarray(v) for k, v in trace.items()}))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

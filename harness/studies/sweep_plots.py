@@ -6,8 +6,9 @@ import math
 from pathlib import Path
 from typing import List
 
-from .results import METRIC_LABELS
-from .scenario import load_scenario
+from hdtc_physics.outputs import QUANTITIES
+
+from ..scenarios.scenario import load_scenario
 from .sweep import Sweep, typed
 
 PLOTTED = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed")
@@ -23,7 +24,7 @@ def design_point(sweep: Sweep) -> dict:
 def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
     import numpy as np
 
-    from .plots import plt, save_figure
+    from ..results.plots import new_figure, save_figure
 
     rows = [typed(r) for r in rows if r["status"] == "ok"]
     if not rows:
@@ -34,7 +35,7 @@ def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
     if len(names) == 2 and sweep.method == "grid":
         x_name, y_name = names
         xs, ys = sorted({r[x_name] for r in rows}), sorted({r[y_name] for r in rows})
-        figure, axes = plt.subplots(1, len(PLOTTED), figsize=(5 * len(PLOTTED), 4.2))
+        figure, axes = new_figure(1, len(PLOTTED), size=(5 * len(PLOTTED), 4.2))
         for axis, key in zip(axes, PLOTTED):
             grid = np.full((len(ys), len(xs)), math.nan)
             for r in rows:
@@ -42,14 +43,14 @@ def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
             image = axis.pcolormesh(xs, ys, grid, shading="nearest", cmap="viridis")
             figure.colorbar(image, ax=axis)
             axis.plot([design[x_name]], [design[y_name]], "r*", markersize=14, label="design point")
-            label, unit = METRIC_LABELS[key]
+            label, unit = QUANTITIES[key].label, QUANTITIES[key].unit
             axis.set_title(f"{label} [{unit}]")
             axis.set_xlabel(x_name)
             axis.set_ylabel(y_name)
             axis.legend(loc="upper right", fontsize=8)
         written.append(save_figure(figure, out / f"{sweep.name}_map.png", dpi=100))
     for x_name in names:
-        figure, axes = plt.subplots(1, len(PLOTTED), figsize=(5 * len(PLOTTED), 4))
+        figure, axes = new_figure(1, len(PLOTTED), size=(5 * len(PLOTTED), 4))
         others = [n for n in names if n != x_name]
         for axis, key in zip(axes, PLOTTED):
             groups = {}
@@ -61,7 +62,7 @@ def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
                 tag = ", ".join(f"{n} = {v:.4g}" for n, v in zip(others, group))
                 axis.plot(*zip(*values), "o-" if line else "o", markersize=4, label=tag or None)
             axis.axvline(design[x_name], color="red", linestyle=":", label="design point")
-            label, unit = METRIC_LABELS[key]
+            label, unit = QUANTITIES[key].label, QUANTITIES[key].unit
             axis.set_xlabel(x_name)
             axis.set_ylabel(f"{label} [{unit}]")
             axis.grid(True, alpha=0.3)

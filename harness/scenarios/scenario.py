@@ -1,14 +1,19 @@
 """Scenario files: what to run, how to couple, when to stop, and what to expect (docs/scenarios.md).
 
 A scenario is validated completely when it is loaded, before time 0: unknown keys, wrong types,
-values out of range, event times off the communication grid, missing files. Every problem is a
-`ScenarioError` naming the file, the key and what is allowed. Checks that need the FMUs
-(variables, causality, units) are in `harness.fmus.check_connections`.
+values out of their plausible ranges, times that do not fit the run (events after its end or on
+one instant, off the communication grid, too many steps), unsafe names, missing files. Every
+problem is a `ScenarioError` naming the file, the key and what is allowed. Overrides (the
+Python API's keywords, the command line's `--step` and `--scheme`) are applied to the file's
+tables before the checks, so they get exactly the checks the file's own values get. Checks
+that need the FMUs (variables, causality, units) are in `cosim.master.connection_problems`.
 """
+import copy
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
+from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.data import (
     DataError,
     PowertrainData,
@@ -16,23 +21,28 @@ from hdtc_physics.data import (
     load_full_load_curve,
     load_powertrain,
 )
-from hdtc_physics.assembly import make_powertrain
-from hdtc_physics.metrics import METRIC_KEYS
+from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
 from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_FMU_FOLDER = ROOT / "build" / "fmus"
+from ..core.errors import ScenarioError
+from ..core.files import safe_name_problem
+from ..fmu.build import BUILD_DIR
+
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
 DEFAULT_SCHEME = "interface-jacobian"
 DEFAULT_COMMUNICATION_STEP = 0.05  # s; the coupling study (docs/coupling.md) behind this choice
 DEFAULT_RELATIVE_TOLERANCE = 1e-3
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be run; the message names file, key and what is allowed."""
+# Plausible ranges (docs/scenarios.md): beyond them a run would "complete" with absurd results.
+GRADE_PERCENT_RANGE = (-100.0, 100.0)   # ±45°
+INITIAL_SPEED_RANGE = (0.0, 100.0)      # m/s (360 km/h)
+BRAKE_FORCE_RANGE = (0.0, 1.0e5)        # N
+MAX_TIME_LIMIT = 36000.0                # s (10 h of simulated time)
+MAX_STEPS = 2_000_000                   # communication steps of one run
+SMALLEST_STEP = 1e-5                    # s
+LARGEST_STEP = 10.0                     # s
 
 
 @dataclass(frozen=True)
@@ -68,6 +78,7 @@ class Scenario:
     expected: Optional[Expected]
     record_variables: Tuple[Tuple[str, str], ...] = ()  # extra FMU outputs to record: (role, name)
     paper: Dict[str, float] = field(default_factory=dict)
+    overrides: Dict[str, object] = field(default_factory=dict)  # as given to `load_scenario`
 
     @property
     def model_parameters(self):
@@ -96,24 +107,64 @@ def _table(path: Path, name: str, table) -> StrictTable:
 
 
 TABLES = ("scenario", "parameters", "initial", "inputs", "events", "coupling", "stop", "record", "expected", "paper")
+# Overrides that are not model parameters: keyword → (table, key) of the scenario file.
+OVERRIDE_KEYS = {
+    "name": ("scenario", "name"),
+    "initial_mode": ("initial", "mode"),
+    "idle_speed_rpm": ("initial", "idle_speed_rpm"),
+    "initial_speed": ("initial", "speed"),
+    "fuel_supply": ("inputs", "fuel_supply"),
+    "road_grade_percent": ("inputs", "road_grade_percent"),
+    "brake_force": ("inputs", "brake_force"),
+    "scheme": ("coupling", "scheme"),
+    "communication_step": ("coupling", "communication_step"),
+    "max_time": ("stop", "max_time"),
+}
 
 
-def load_scenario(path, require_fmus: bool = True) -> Scenario:
-    """Load and check a scenario file; `require_fmus=False` lets the FMU files be missing (a sweep
-    worker that builds its own)."""
+def overridable() -> Tuple[str, ...]:
+    """The keywords `load_scenario` accepts as overrides."""
+    parameters = (n for n, s in PARAMETERS_BY_NAME.items() if s.section != "initial_state")
+    return tuple(sorted(OVERRIDE_KEYS)) + tuple(sorted(parameters))
+
+
+def _apply_overrides(path: Path, document: dict, overrides: dict) -> dict:
+    document = copy.deepcopy(document)
+    for keyword, value in overrides.items():
+        if keyword in OVERRIDE_KEYS:
+            table, key = OVERRIDE_KEYS[keyword]
+        elif keyword in PARAMETERS_BY_NAME and PARAMETERS_BY_NAME[keyword].section != "initial_state":
+            table, key = "parameters", keyword
+        else:
+            raise ScenarioError(f"{path}: unknown override {keyword!r}; allowed: {', '.join(overridable())}")
+        target = document.setdefault(table, {})
+        if not isinstance(target, dict):
+            raise ScenarioError(f"{path}: [{table}] must be a table")
+        target[key] = value
+    return document
+
+
+def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
+    """Load and check a scenario file, with `overrides` (see `overridable()`) applied to its
+    values first; `require_fmus=False` lets the FMU files be missing (a sweep worker that builds
+    its own)."""
     path = Path(path).resolve()
     document = read_toml(path, ScenarioError, "scenario file")
     unknown = sorted(set(document) - set(TABLES))
     if unknown:
         raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}")
+    if overrides:
+        document = _apply_overrides(path, document, overrides)
 
     head = _table(path, "scenario", document.get("scenario", {}))
     name = head.text("name")
+    problem = safe_name_problem(name)
+    if problem:
+        head.fail("name", f"= {name!r}: {problem} (it names the results folder)")
     description = head.text("description", "")
     data_file = _existing_file(path, head, "data", required=True)
-    engine_fmu = _existing_file(path, head, "engine_fmu", DEFAULT_FMU_FOLDER / "Engine.fmu", must_exist=require_fmus)
-    vehicle_fmu = _existing_file(path, head, "vehicle_fmu", DEFAULT_FMU_FOLDER / "Vehicle.fmu",
-                                 must_exist=require_fmus)
+    engine_fmu = _existing_file(path, head, "engine_fmu", BUILD_DIR / "Engine.fmu", must_exist=require_fmus)
+    vehicle_fmu = _existing_file(path, head, "vehicle_fmu", BUILD_DIR / "Vehicle.fmu", must_exist=require_fmus)
     head.finish()
     try:
         data = load_powertrain(data_file)
@@ -128,7 +179,8 @@ def load_scenario(path, require_fmus: bool = True) -> Scenario:
     idle = initial.number("idle_speed_rpm", None, lower=0.0, lower_open=True, unit="rpm")
     if idle is not None:
         parameters["idle_speed"] = idle * RAD_S_PER_RPM
-    initial_speed = initial.number("speed", 0.0, unit="m/s")
+    low, high = INITIAL_SPEED_RANGE
+    initial_speed = initial.number("speed", 0.0, lower=low, upper=high, unit="m/s")
     initial.finish()
     try:
         data.parameters.replaced(parameters, f"{path}: [parameters]")
@@ -136,16 +188,17 @@ def load_scenario(path, require_fmus: bool = True) -> Scenario:
         raise ScenarioError(str(error)) from None
 
     coupling = _coupling(path, document.get("coupling", {}))
-    step = coupling.communication_step
     inputs = _table(path, "inputs", document.get("inputs", {}))
     fuel = inputs.number("fuel_supply", lower=0.0, upper=1.0)
-    grade = inputs.number("road_grade_percent", 0.0, unit="%")
-    brake = inputs.number("brake_force", 0.0, lower=0.0, unit="N")
+    grade = _grade(inputs, 0.0)
+    brake = _brake(inputs, 0.0)
     inputs.finish()
-    events = _events(path, document.get("events", []), step)
+    events = _events(path, document.get("events", []))
 
     stop = _table(path, "stop", document.get("stop", {}))
-    max_time = stop.number("max_time", 900.0, lower=0.0, lower_open=True, unit="s")
+    max_time = stop.number("max_time", 900.0, lower=0.0, lower_open=True, upper=MAX_TIME_LIMIT, unit="s")
+    min_time = stop.number("min_time", None, lower=0.0, upper=max_time, unit="s",
+                           what=f"at most max_time = {max_time:g} s")
     settings = RunSettings(
         fuel_supply=fuel, grade_angle=grade_percent_to_angle(grade), brake_force=brake, events=events,
         initial_speed=initial_speed, max_time=max_time,
@@ -153,29 +206,65 @@ def load_scenario(path, require_fmus: bool = True) -> Scenario:
         steady_acceleration=stop.number("steady_acceleration", 1e-4, lower=0.0, lower_open=True, unit="m/s2"),
         steady_pump_acceleration=stop.number("steady_pump_acceleration", 1e-2, lower=0.0, lower_open=True,
                                              unit="rad/s2"),
-        min_time=stop.number("min_time", None, lower=0.0, unit="s"),
+        min_time=min_time,
     )
     stop.finish()
-    _on_grid(path, "stop", "max_time", max_time, step)
 
     record = _table(path, "record", document.get("record", {}))
-    interval = record.number("interval", step, lower=0.0, lower_open=True, unit="s")
+    interval = record.number("interval", None, lower=0.0, lower_open=True, upper=max_time, unit="s",
+                             what=f"at most the run's max_time = {max_time:g} s")
     extra = _record_variables(record, record.get("variables", []))
     record.finish()
-    _on_grid(path, "record", "interval", interval, step)
+    interval = coupling.communication_step if interval is None else interval
+    record_every = check_timing(path, settings, coupling.communication_step, interval)
 
     expected = _expected(path, document.get("expected")) if "expected" in document else None
     paper = _paper(path, document.get("paper", {}))
     scenario = Scenario(path=path, name=name, description=description, data=data, engine_fmu=engine_fmu,
                         vehicle_fmu=vehicle_fmu, parameters=parameters, initial_speed=initial_speed,
                         run=replace(settings, output_interval=interval), coupling=coupling,
-                        record_every=int(round(interval / step)), expected=expected, paper=paper,
-                        record_variables=extra)
+                        record_every=record_every, expected=expected, paper=paper,
+                        record_variables=extra, overrides=dict(overrides))
     try:  # the combination must make a model: curve files load, i_c within the converter data, ...
         make_powertrain(scenario.model_data)
     except (DataError, ParameterError) as error:
         raise ScenarioError(f"{path}: {error}") from None
     return scenario
+
+
+def check_timing(path: Path, settings: RunSettings, step: float, interval: float) -> int:
+    """Every time of the run on the communication grid of `step`, within the run, and the run
+    not longer than MAX_STEPS steps; returns the steps per recorded sample."""
+    steps = settings.max_time / step
+    if steps > MAX_STEPS:
+        raise ScenarioError(
+            f"{path}: a run of max_time = {settings.max_time:g} s at communication step {step:g} s takes "
+            f"{steps:.3g} steps, more than the {MAX_STEPS:,} allowed: use a larger step or a shorter run")
+    _on_grid(path, "stop", "max_time", settings.max_time, step)
+    _on_grid(path, "record", "interval", interval, step)
+    seen = {}
+    for k, event in enumerate(settings.events):
+        where = f"events[{k}]"
+        if event.time >= settings.max_time:
+            raise ScenarioError(f"{path}: [{where}] time = {event.time:g} s: must be before the end of the run, "
+                                f"max_time = {settings.max_time:g} s")
+        if event.time in seen:
+            raise ScenarioError(f"{path}: [{where}] time = {event.time:g} s: events[{seen[event.time]}] is at the "
+                                "same time; give both changes in one event")
+        seen[event.time] = k
+        _on_grid(path, where, "time", event.time, step)
+    return int(round(interval / step))
+
+
+def _grade(table: StrictTable, default):
+    low, high = GRADE_PERCENT_RANGE
+    return table.number("road_grade_percent", default, lower=low, upper=high, unit="%",
+                        what="100 tan u, at most 45 degrees either way")
+
+
+def _brake(table: StrictTable, default):
+    low, high = BRAKE_FORCE_RANGE
+    return table.number("brake_force", default, lower=low, upper=high, unit="N")
 
 
 def _existing_file(path: Path, table: StrictTable, key: str, default: Path = None, required=False,
@@ -184,7 +273,8 @@ def _existing_file(path: Path, table: StrictTable, key: str, default: Path = Non
     target = default if value is None else (path.parent / value).resolve()
     if must_exist and not target.is_file():
         hint = " (build them with `hdtc build`)" if key.endswith("_fmu") else ""
-        raise ScenarioError(f"{path}: [scenario] {key}: no such file {target}{hint}")
+        what = "is not a file" if target.exists() else "no such file"
+        raise ScenarioError(f"{path}: [scenario] {key}: {what} {target}{hint}")
     return target
 
 
@@ -212,17 +302,18 @@ def _parameters(path: Path, table) -> dict:
 def _coupling(path: Path, table) -> Coupling:
     reader = _table(path, "coupling", table)
     scheme = reader.text("scheme", DEFAULT_SCHEME, choices=SCHEMES)
-    step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=0.0, lower_open=True, unit="s")
+    step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=SMALLEST_STEP,
+                         upper=LARGEST_STEP, unit="s")
     iterations = reader.get("max_iterations", Coupling.max_iterations)
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        reader.fail("max_iterations", f"= {iterations!r}: must be an integer >= 1")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or not 1 <= iterations <= 100:
+        reader.fail("max_iterations", f"= {iterations!r}: must be an integer in [1, 100]")
     coupling = Coupling(
         scheme=scheme, communication_step=step, max_iterations=iterations,
-        tolerance=reader.number("tolerance", Coupling.tolerance, lower=0.0, lower_open=True),
-        engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=0.0,
-                                         lower_open=True, unit="s"),
-        vehicle_max_substep=reader.number("vehicle_max_substep", Coupling.vehicle_max_substep, lower=0.0,
-                                          lower_open=True, unit="s"),
+        tolerance=reader.number("tolerance", Coupling.tolerance, lower=0.0, lower_open=True, upper=1.0),
+        engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=SMALLEST_STEP,
+                                         upper=LARGEST_STEP, unit="s"),
+        vehicle_max_substep=reader.number("vehicle_max_substep", Coupling.vehicle_max_substep, lower=SMALLEST_STEP,
+                                          upper=LARGEST_STEP, unit="s"),
     )
     reader.finish()
     return coupling
@@ -230,18 +321,17 @@ def _coupling(path: Path, table) -> Coupling:
 
 def _on_grid(path: Path, table: str, key: str, value: float, step: float):
     count = value / step
-    if abs(count - round(count)) > 1e-9 * max(1.0, count):
+    if abs(count - round(count)) > 1e-9 * max(1.0, count) or round(count) < 1:
+        suggestion = max(round(count), 1) * step
         raise ScenarioError(
             f"{path}: [{table}] {key} = {value:g} s is not on the communication grid of step {step:g} s "
-            f"(must be a multiple, e.g. {round(count) * step:g} s)"
+            f"(must be a multiple, e.g. {suggestion:g} s)"
         )
 
 
-def _record_variables(reader: _table, names) -> Tuple[Tuple[str, str], ...]:
+def _record_variables(reader: StrictTable, names) -> Tuple[Tuple[str, str], ...]:
     """Extra outputs to record, as "engine.<output>" or "vehicle.<output>"."""
     from hdtc_fmi.variables import FMU_VARIABLES
-
-    from .master import COLUMNS
 
     if not isinstance(names, list):
         reader.fail("variables", f"= {names!r}: must be an array of names like \"engine.reducer_torque\"")
@@ -251,28 +341,27 @@ def _record_variables(reader: _table, names) -> Tuple[Tuple[str, str], ...]:
     for name in names:
         role, _, variable = name.partition(".") if isinstance(name, str) else ("", "", "")
         if role not in outputs or variable not in outputs[role]:
-            known = ", ".join(f"{r}.{v}" for r in outputs for v in sorted(outputs[r]) if v not in COLUMNS)
+            known = ", ".join(f"{r}.{v}" for r in outputs for v in sorted(outputs[r]) if v not in SERIES_NAMES)
             reader.fail("variables", f"entry {name!r} is not an FMU output; allowed: {known}")
-        if variable in COLUMNS or (role, variable) in result:
+        if variable in SERIES_NAMES or (role, variable) in result:
             reader.fail("variables", f"entry {name!r} is recorded already")
         result.append((role, variable))
     return tuple(result)
 
 
-def _events(path: Path, events, step: float) -> Tuple[Event, ...]:
+def _events(path: Path, events) -> Tuple[Event, ...]:
     if not isinstance(events, list):
         raise ScenarioError(f"{path}: [[events]] must be an array of tables")
     result = []
     for k, table in enumerate(events):
         reader = _table(path, f"events[{k}]", table)
-        time = reader.number("time", lower=0.0, lower_open=True, unit="s")
-        _on_grid(path, f"events[{k}]", "time", time, step)
-        grade = reader.number("road_grade_percent", None, unit="%")
+        time = reader.number("time", lower=0.0, lower_open=True, upper=MAX_TIME_LIMIT, unit="s")
+        grade = _grade(reader, None)
         event = Event(
             time=time,
             fuel_supply=reader.number("fuel_supply", None, lower=0.0, upper=1.0),
             grade_angle=None if grade is None else grade_percent_to_angle(grade),
-            brake_force=reader.number("brake_force", None, lower=0.0, unit="N"),
+            brake_force=_brake(reader, None),
         )
         reader.finish()
         if event.fuel_supply is None and event.grade_angle is None and event.brake_force is None:
@@ -285,7 +374,7 @@ def _events(path: Path, events, step: float) -> Tuple[Event, ...]:
 def _expected(path: Path, table) -> Expected:
     reader = _table(path, "expected", table)
     source = reader.text("source")
-    default = reader.number("relative_tolerance", DEFAULT_RELATIVE_TOLERANCE, lower=0.0, lower_open=True)
+    default = reader.number("relative_tolerance", DEFAULT_RELATIVE_TOLERANCE, lower=0.0, lower_open=True, upper=1.0)
     metrics_table = _table(path, "expected.metrics", reader.get("metrics"))
     metrics = {}
     for key in list(metrics_table.table):
@@ -296,8 +385,8 @@ def _expected(path: Path, table) -> Expected:
     tolerances = {key: default for key in metrics}
     for key in list(tolerance_table.table):
         if key not in metrics:
-            tolerance_table.fail(key, f"has no expected value in [expected.metrics]")
-        tolerances[key] = tolerance_table.number(key, lower=0.0, lower_open=True)
+            tolerance_table.fail(key, "has no expected value in [expected.metrics]")
+        tolerances[key] = tolerance_table.number(key, lower=0.0, lower_open=True, upper=1.0)
     reader.finish()
     return Expected(source, metrics, tolerances)
 

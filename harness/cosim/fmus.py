@@ -3,9 +3,15 @@
 `FmuInstance` wraps `fmpy.fmi2.FMU2Slave`: it keeps the FMU's log messages (so an error names
 what the FMU said), checks every status, and offers `RealPort`s, value-reference groups with
 preallocated ctypes buffers, so a get or set in the master loop costs one C call.
+
+Log messages reach the instance that logged them: fmpy's logging proxy (which formats printf
+arguments) keeps a single logger for the whole process, so every instance registers the same
+dispatcher, and each passes its own id as the FMI `componentEnvironment`, which the FMU hands
+back with every message.
 """
 import atexit
 import ctypes
+import itertools
 import shutil
 from collections import deque
 from pathlib import Path
@@ -23,14 +29,18 @@ from fmpy.fmi2 import (
     fmi2True,
     fmi2ValueReference,
 )
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 
-STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+from ..core.errors import FmuFileError, SimulationError
+
 DISCARD_STATUS = 2
 FATAL_STATUS = 4
+WARNING_STATUS = 1
 # One extraction per FMU file and process. The binaries stay loaded for the life of the process:
 # unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
 _EXTRACTED: Dict[tuple, str] = {}
+_INSTANCES: Dict[int, "FmuInstance"] = {}  # componentEnvironment id → the instance, for the logger
+_IDS = itertools.count(1)
 
 
 def extracted_folder(path: Path) -> str:
@@ -40,23 +50,21 @@ def extracted_folder(path: Path) -> str:
     if key not in _EXTRACTED:
         _EXTRACTED[key] = extract(str(path))
         if len(_EXTRACTED) == 1:
-            atexit.register(_remove_extracted)
+            atexit.register(remove_extracted)
     return _EXTRACTED[key]
 
 
-def _remove_extracted():
+def remove_extracted():
+    """Delete the unpacked FMU folders (at exit, and on SIGINT/SIGTERM through the unwinding)."""
     for folder in _EXTRACTED.values():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-class SimulationError(RuntimeError):
-    """An FMU call failed during a run; names the FMU, the time and what the FMU logged."""
-
-    def __init__(self, fmu: str, time: float, call: str, status: int, messages: Sequence[str]):
-        self.fmu, self.time, self.call, self.status = fmu, time, call, status
-        self.messages = list(messages)
-        logged = "; ".join(self.messages[-3:]) or "no message logged"
-        super().__init__(f"{fmu}: {call} at t = {time:.6g} s returned {STATUS_NAMES[status]}: {logged}")
+@fmi2CallbackLoggerTYPE
+def _dispatch_log(environment, _instance_name, status, _category, message):
+    instance = _INSTANCES.get(environment or 0)
+    if instance is not None:
+        instance.note(status, message.decode("utf-8", "replace") if message else "")
 
 
 class RealPort:
@@ -75,7 +83,7 @@ class RealPort:
     def read(self):
         """The current values (the buffer itself: copy what you keep)."""
         status = self._get(self.instance.component, self.references, self.count, self.values)
-        if status > 1:
+        if status > WARNING_STATUS:
             self.instance.fail("fmi2GetReal", status)
         return self.values
 
@@ -84,8 +92,27 @@ class RealPort:
         for k, value in enumerate(values):
             buffer[k] = value
         status = self._set(self.instance.component, self.references, self.count, buffer)
-        if status > 1:
+        if status > WARNING_STATUS:
             self.instance.fail("fmi2SetReal", status)
+
+
+def _load(path: Path, instance_name: str):
+    """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one."""
+    if not path.is_file():
+        raise FmuFileError(f"{path}: no such FMU file")
+    try:
+        description = read_model_description(str(path), validate=False)
+        if description.coSimulation is None:
+            raise FmuFileError(f"{path}: not a co-simulation FMU")
+        folder = extracted_folder(path)
+        slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
+                          modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
+    except FmuFileError:
+        raise
+    except Exception as error:  # fmpy raises bare Exceptions, zipfile and lxml their own
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise FmuFileError(f"{path}: not a usable FMU ({type(error).__name__}: {reason})") from None
+    return description, folder, slave
 
 
 class FmuInstance:
@@ -94,34 +121,31 @@ class FmuInstance:
     def __init__(self, path: Path, instance_name: str, keep_messages: int = 200):
         self.path = Path(path)
         self.name = instance_name
-        self.description = read_model_description(str(self.path), validate=False)
+        self.description, self.folder, self.slave = _load(self.path, instance_name)
         self.variables = {v.name: v for v in self.description.modelVariables}
-        self.folder = extracted_folder(self.path)
         self.messages: deque = deque(maxlen=keep_messages)
         self.warnings: List[str] = []
         self.time = 0.0
-        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self.id = next(_IDS)
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = self._logger
+        self._callbacks.logger = _dispatch_log
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.componentEnvironment = self.id
         try:
             from fmpy.logging import addLoggerProxy
 
             addLoggerProxy(ctypes.byref(self._callbacks))
         except (ImportError, OSError):  # pragma: no cover - the proxy only formats printf arguments
             pass
-        self.slave = FMU2Slave(guid=self.description.guid, unzipDirectory=self.folder,
-                               modelIdentifier=self.description.coSimulation.modelIdentifier,
-                               instanceName=instance_name)
         self.component = None
         self.fatal = False
         self._do_step = self.slave._functions["fmi2DoStep"]
 
-    def _log(self, _environment, _instance, status, category, message):
-        text = message.decode("utf-8", "replace") if message else ""
+    def note(self, status: int, text: str):
+        """A message the FMU logged."""
         self.messages.append(text)
-        if status == 1:
+        if status == WARNING_STATUS:
             self.warnings.append(text)
 
     # -- variables -------------------------------------------------------------------------------
@@ -143,8 +167,8 @@ class FmuInstance:
                     self.slave.setString([variable.valueReference], [str(value)])
                 else:
                     self.slave.setReal([variable.valueReference], [float(value)])
-            except Exception as error:
-                self.fail(call, getattr(error, "status", 3), detail=f"{name} = {value!r}")
+            except FMICallException as error:
+                self.fail(call, error.status, detail=f"{name} = {value!r}")
 
     def get_real(self, name: str) -> float:
         return self.port([name]).read()[0]
@@ -161,13 +185,17 @@ class FmuInstance:
     def _checked(self, call: str, function, *args):
         try:
             function(*args)
-        except Exception as error:
-            self.fail(call, getattr(error, "status", 4))
+        except FMICallException as error:
+            self.fail(call, error.status)
 
     def instantiate(self, parameters: Dict[str, object], start_time: float = 0.0):
         """Instantiate, set `parameters` and enter initialization mode."""
+        _INSTANCES[self.id] = self
         # logging on: without it pythonfmu does not pass the FMU's messages (errors included) to the logger
-        self._checked("fmi2Instantiate", self.slave.instantiate, False, self._callbacks, True)
+        try:
+            self.slave.instantiate(False, self._callbacks, True)
+        except Exception:  # fmpy raises a bare Exception when fmi2Instantiate returns NULL
+            self.fail("fmi2Instantiate", 3, detail="the FMU returned no instance")
         self.component = self.slave.component
         self.set_values(parameters)
         self._checked("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time)
@@ -179,27 +207,27 @@ class FmuInstance:
 
     def do_step(self, time: float, step: float):
         status = self._do_step(self.component, time, step, fmi2True)
-        if status > 1:
+        if status > WARNING_STATUS:
             self.time = time
             self.fail("fmi2DoStep", status)
 
     def get_state(self):
         state = fmi2FMUstate()
         status = self.slave._functions["fmi2GetFMUstate"](self.component, ctypes.byref(state))
-        if status > 1:
+        if status > WARNING_STATUS:
             self.fail("fmi2GetFMUstate", status)
         return state
 
     def set_state(self, state):
         status = self.slave._functions["fmi2SetFMUstate"](self.component, state)
-        if status > 1:
+        if status > WARNING_STATUS:
             self.fail("fmi2SetFMUstate", status)
 
     def free_state(self, state):
         self.slave._functions["fmi2FreeFMUstate"](self.component, ctypes.byref(state))
 
     def close(self):
-        """Terminate and free the instance (the library stays loaded, see `extracted_folder`).
+        """Terminate and free the instance, once (the library stays loaded, see `extracted_folder`).
 
         An instance that returned fmi2Fatal is left alone: pythonfmu 0.7.0 has already released
         its Python objects when it reported the exception, and freeing the instance would
@@ -209,7 +237,8 @@ class FmuInstance:
         if self.component is not None:
             try:
                 self.slave.terminate()
-            except Exception:  # an instance that failed cannot always terminate
+            except FMICallException:  # an instance that failed cannot always terminate
                 pass
             self.slave.fmi2FreeInstance(self.component)
             self.component = None
+        _INSTANCES.pop(self.id, None)

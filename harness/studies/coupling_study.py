@@ -6,15 +6,14 @@ the machine is shared). Writes a Markdown table and a PNG of error against step 
 wall time, so a user can pick settings.
 """
 import statistics
-from dataclasses import replace
 from pathlib import Path
 from typing import List, Sequence
 
-from hdtc_physics.metrics import METRIC_KEYS
+from hdtc_physics.outputs import METRIC_KEYS
 
-from .report import markdown_table
-from .runs import cosimulate, solve
-from .scenario import SCHEMES, load_scenario
+from ..core.tables import markdown_table
+from ..results.runs import cosimulate, solve
+from ..scenarios.scenario import SCHEMES, load_scenario
 
 DEFAULT_STEPS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 STUDY_METRICS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration")
@@ -28,8 +27,8 @@ def coupling_study(scenario_path: Path, steps: Sequence[float] = DEFAULT_STEPS, 
     rows = []
     for scheme in schemes:
         for step in steps:
-            variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step),
-                              run=replace(scenario.run, max_time=round(scenario.run.max_time / step) * step))
+            variant = load_scenario(scenario_path, scheme=scheme, communication_step=step,
+                                    max_time=round(scenario.run.max_time / step) * step)
             records = [cosimulate(variant) for _ in range(repeats)]
             record = records[0]
             errors = {key: abs(record.metrics[key] - reference[key]) / abs(reference[key]) for key in METRIC_KEYS}
@@ -49,9 +48,9 @@ def study_markdown(rows: List[dict]) -> str:
 
 
 def study_plot(rows: List[dict], path: Path, title: str) -> Path:
-    from .plots import plt, save_figure
+    from ..results.plots import new_figure, save_figure
 
-    figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
+    figure, (left, right) = new_figure(1, 2, size=(11, 4.5))
     for scheme in dict.fromkeys(r["scheme"] for r in rows):
         mine = [r for r in rows if r["scheme"] == scheme]
         errors = [max(r["max_error"], 1e-12) for r in mine]

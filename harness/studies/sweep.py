@@ -9,17 +9,17 @@ A sweep file names a base scenario and the parameters to vary:
     samples = 20                    # latin-hypercube only
     seed = 1                        # latin-hypercube only
 
-    [parameters.reducer_ratio]      # any model parameter, or fuel_supply
+    [parameters.reducer_ratio]      # any numeric model parameter, or fuel_supply
     values = [0.30, 0.35, 0.40]     # grid/list; or start, stop, count (grid); lower, upper (LHS)
 
-Points run as Dask tasks, on a local cluster of one worker process per core or on an existing
-cluster (`scheduler`). Each worker process extracts (or, where the FMU files are missing, builds)
-the FMUs once and reuses them for all its points. Every finished point is appended at once to
-``<out>/<name>.csv`` (the journal), so a sweep that was stopped resumes with the missing points
-only; ``<name>.parquet`` holds the whole table when the sweep ends. A point that fails (an invalid
-parameter, an FMU error) is recorded with its message; the others go on.
+Everything is checked when the file loads: the base scenario, the names and types of the values,
+the number of points (at most `DEFAULT_MAX_POINTS` unless allowed). Points run as Dask tasks on
+a local cluster of one worker process per core or on an existing scheduler; each worker process
+extracts (or, where the FMU files are missing, builds) the FMUs once and reuses them. Every
+finished point goes to the journal at once (`journal.Journal`), so a stopped sweep resumes with
+the missing points only; a point that fails (an invalid value, an FMU error) is recorded with
+its message and the others go on.
 """
-import csv
 import hashlib
 import itertools
 import json
@@ -30,17 +30,28 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-from hdtc_physics.metrics import METRIC_KEYS
-from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
+from hdtc_physics.outputs import METRIC_KEYS
+from hdtc_physics.parameters import PARAMETERS_BY_NAME
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 
-from .scenario import Scenario, ScenarioError, load_scenario
+from ..core import interrupts
+from ..core.errors import HdtcError, ScenarioError
+from ..core.files import atomic_write, safe_name_problem
+from ..scenarios.scenario import Scenario, load_scenario
+from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
+from .journal import Journal
 
 METHODS = ("grid", "list", "latin-hypercube")
 SOLVERS = ("cosimulation", "reference")
 INPUT_PARAMETERS = ("fuel_supply",)  # run inputs that can be swept besides the model parameters
+DEFAULT_MAX_POINTS = 2000
 RESULT_FIELDS = ("point", "key", "status", "error") + METRIC_KEYS + (
     "simulated_time", "wall_time", "steady_state_reached", "worker", "finished_at")
+
+
+def sweepable() -> List[str]:
+    return sorted(n for n, s in PARAMETERS_BY_NAME.items()
+                  if not s.is_text and s.section != "initial_state") + list(INPUT_PARAMETERS)
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,14 @@ class Sweep:
     samples: int
     seed: int
 
+    @property
+    def size(self) -> int:
+        if self.method == "grid":
+            return math.prod(len(v) for v in self.parameters.values())
+        if self.method == "list":
+            return len(next(iter(self.parameters.values())))
+        return self.samples
+
     def points(self) -> List[Dict[str, float]]:
         """The points of the sweep, in a fixed order."""
         names = list(self.parameters)
@@ -61,6 +80,17 @@ class Sweep:
         if self.method == "list":
             return [dict(zip(names, values)) for values in zip(*self.parameters.values())]
         return latin_hypercube(self.parameters, self.samples, self.seed)
+
+    def digest(self, solver: str) -> str:
+        """What the results depend on: the definition, the solver, the base scenario and data files."""
+        scenario = load_scenario(self.scenario_path, require_fmus=False)
+        content = {"method": self.method, "parameters": {k: list(v) for k, v in self.parameters.items()},
+                   "samples": self.samples, "seed": self.seed, "solver": solver}
+        digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode())
+        for path in (self.scenario_path, scenario.data.path, scenario.data.parameters.full_load_curve_file,
+                     scenario.data.parameters.converter_file):
+            digest.update(Path(path).read_bytes())
+        return digest.hexdigest()
 
 
 def latin_hypercube(bounds: Dict[str, tuple], samples: int, seed: int) -> List[Dict[str, float]]:
@@ -83,7 +113,14 @@ def _table(path, name, table) -> StrictTable:
     return StrictTable(path, name, table, ScenarioError)
 
 
-def load_sweep(path) -> Sweep:
+def _integer(head: StrictTable, key: str, lowest: int, required: bool) -> int:
+    value = head.get(key, MISSING if required else lowest)
+    if isinstance(value, bool) or not isinstance(value, int) or not lowest <= value <= 10**9:
+        head.fail(key, f"= {value!r}: must be an integer >= {lowest}")
+    return value
+
+
+def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     path = Path(path).resolve()
     document = read_toml(path, ScenarioError, "sweep file")
     unknown = sorted(set(document) - {"sweep", "parameters"})
@@ -91,29 +128,33 @@ def load_sweep(path) -> Sweep:
         raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: sweep, parameters")
     head = _table(path, "sweep", document.get("sweep", {}))
     name = head.text("name")
+    problem = safe_name_problem(name)
+    if problem:
+        head.fail("name", f"= {name!r}: {problem} (it names the result files)")
     scenario_path = (path.parent / head.text("scenario")).resolve()
     method = head.text("method", "grid", choices=METHODS)
     lhs = method == "latin-hypercube"
-    samples = head.get("samples", MISSING if lhs else 0)
-    seed = head.get("seed", MISSING if lhs else 0)
-    for key, value in (("samples", samples), ("seed", seed)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < (1 if key == "samples" and lhs else 0):
-            head.fail(key, f"= {value!r}: must be an integer >= {1 if key == 'samples' else 0}")
+    samples = _integer(head, "samples", 1 if lhs else 0, required=lhs)
+    seed = _integer(head, "seed", 0, required=lhs)
     head.finish()
-    load_scenario(scenario_path)  # the base must be valid on its own
+    load_scenario(scenario_path, require_fmus=False)  # the base must be valid on its own
     tables = document.get("parameters", {})
     if not isinstance(tables, dict) or not tables:
         raise ScenarioError(f"{path}: [parameters] must name at least one parameter to vary")
     parameters = {}
     for parameter, table in tables.items():
-        if parameter not in PARAMETERS_BY_NAME and parameter not in INPUT_PARAMETERS:
-            allowed = ", ".join(sorted(n for n, s in PARAMETERS_BY_NAME.items() if not s.is_text) + list(INPUT_PARAMETERS))
-            raise ScenarioError(f"{path}: [parameters.{parameter}] is not a sweepable parameter; allowed: {allowed}")
+        if parameter not in sweepable():
+            raise ScenarioError(f"{path}: [parameters.{parameter}] is not a sweepable parameter; "
+                                f"allowed: {', '.join(sweepable())}")
         parameters[parameter] = _parameter_values(_table(path, f"parameters.{parameter}", table), method)
     if method == "list" and len({len(v) for v in parameters.values()}) > 1:
         raise ScenarioError(f"{path}: method = \"list\" zips the parameters: their value lists must have one length, "
                             f"got {', '.join(f'{k}: {len(v)}' for k, v in parameters.items())}")
-    return Sweep(path, name, scenario_path, method, parameters, samples, seed)
+    sweep = Sweep(path, name, scenario_path, method, parameters, samples, seed)
+    if sweep.size > max_points:
+        raise ScenarioError(f"{path}: the sweep has {sweep.size:,} points, more than the {max_points:,} allowed; "
+                            f"give --max-points {sweep.size} to run it anyway")
+    return sweep
 
 
 def _parameter_values(table: StrictTable, method: str) -> tuple:
@@ -127,47 +168,30 @@ def _parameter_values(table: StrictTable, method: str) -> tuple:
         values = table.numbers("values", "the values to run")
     else:
         start, stop = table.number("start"), table.number("stop")
-        count = table.get("count", what="the number of values from start to stop")
-        if isinstance(count, bool) or not isinstance(count, int) or count < 2:
-            table.fail("count", f"= {count!r}: must be an integer >= 2")
+        count = _integer(table, "count", 2, required=True)
         values = tuple(start + (stop - start) * k / (count - 1) for k in range(count))
     table.finish()
     return values
-
-
-def scenario_for(base: Scenario, point: Dict[str, float]) -> Scenario:
-    """The base scenario with a point's values; an invalid value raises ParameterError/ScenarioError."""
-    parameters = dict(base.parameters)
-    run = base.run
-    for name, value in point.items():
-        if name == "fuel_supply":
-            if not 0.0 <= value <= 1.0:
-                raise ParameterError(f"fuel_supply = {value:g}: must be in [0, 1]")
-            run = replace(run, fuel_supply=value)
-        else:
-            parameters[name] = PARAMETERS_BY_NAME[name].check(value, name)
-    variant = replace(base, parameters=parameters, run=run)
-    from hdtc_physics.assembly import make_powertrain
-
-    make_powertrain(variant.model_data)  # invalid combinations (i_c beyond the data, ...) fail here
-    return variant
 
 
 # -- on the workers --------------------------------------------------------------------------------
 _WORKER_FMUS: Dict[str, Path] = {}
 
 
-def _worker_fmus(scenario: Scenario) -> Scenario:
+def worker_fmus(scenario: Scenario) -> Scenario:
     """The scenario with FMU files this worker can open: as named, or, where they are missing
     (a worker on another machine), built once per worker process into a folder of its own."""
     if scenario.engine_fmu.is_file() and scenario.vehicle_fmu.is_file():
         return scenario
     if "folder" not in _WORKER_FMUS:
+        import atexit
+        import shutil
         import tempfile
 
-        from .fmu_build import build_all
+        from ..fmu.build import build_all
 
         folder = Path(tempfile.mkdtemp(prefix="hdtc_worker_fmus_"))
+        atexit.register(shutil.rmtree, folder, True)
         build_all(folder, out=lambda message: None)
         _WORKER_FMUS["folder"] = folder
     folder = _WORKER_FMUS["folder"]
@@ -176,20 +200,20 @@ def _worker_fmus(scenario: Scenario) -> Scenario:
 
 def run_point(scenario_path: str, index: int, point: Dict[str, float], solver: str) -> dict:
     """One point, as a result row; failures become rows with status "failed" and the message."""
-    from .runs import cosimulate, solve
+    from ..results.runs import cosimulate, solve
 
     started = time.perf_counter()
     row = {"point": index, "key": point_key(point), **point, "worker": os.getpid()}
     try:
-        scenario = scenario_for(load_scenario(scenario_path, require_fmus=False), point)
-        record = cosimulate(_worker_fmus(scenario)) if solver == "cosimulation" else solve(scenario)
-        if not record.complete:
-            raise RuntimeError(record.error)
-        row.update(status="ok", error="", simulated_time=record.simulated_time,
-                   steady_state_reached=record.steady_state_reached,
-                   **{key: record.metrics[key] for key in METRIC_KEYS})
-    except (ParameterError, ScenarioError, ValueError, RuntimeError) as error:
-        row.update(status="failed", error=str(error))
+        scenario = load_scenario(scenario_path, require_fmus=False, **point)
+        run = cosimulate(worker_fmus(scenario)) if solver == "cosimulation" else solve(scenario)
+        if not run.complete:
+            raise ScenarioError(run.error)
+        row.update(status="ok", error="", simulated_time=run.simulated_time,
+                   steady_state_reached=run.steady_state_reached,
+                   **{key: run.metrics[key] for key in METRIC_KEYS})
+    except (HdtcError, ValueError, ArithmeticError) as error:  # the physics raises ValueErrors
+        row.update(status="failed", error=" ".join(str(error).split()))
     row["wall_time"] = time.perf_counter() - started
     return row
 
@@ -199,65 +223,66 @@ def fieldnames(sweep: Sweep) -> List[str]:
     return ["point", "key", *sweep.parameters, *RESULT_FIELDS[2:]]
 
 
-def read_journal(path: Path) -> List[dict]:
-    """Rows of a journal; a last line cut off by an interruption is dropped (and rewritten away)."""
-    if not path.is_file():
-        return []
-    text = path.read_text()
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-        path.write_text(text)
-    return list(csv.DictReader(text.splitlines()))
+@dataclass
+class SweepResult:
+    sweep: Sweep
+    rows: List[dict]
+    table: Path      # the complete journal (CSV)
+    parquet: Path
+
+    @property
+    def failed(self) -> List[dict]:
+        return [r for r in self.rows if r["status"] != "ok"]
 
 
 def run_sweep(sweep: Sweep, out: Path, *, solver: str = "cosimulation", scheduler: Optional[str] = None,
-              workers: Optional[int] = None, resume: bool = False, progress: bool = True) -> List[dict]:
-    """Run the sweep's missing points on Dask; returns all result rows (done before and now)."""
-    from distributed import Client, LocalCluster, as_completed
+              workers: Optional[int] = None, resume: bool = False, progress: bool = True,
+              timeout: float = DEFAULT_TIMEOUT) -> SweepResult:
+    """Run the sweep's missing points on Dask; returns all result rows (done before and now).
 
-    out.mkdir(parents=True, exist_ok=True)
-    journal = out / f"{sweep.name}.csv"
+    Nothing in `out` changes before the cluster is reached; the previous results are replaced
+    only when this sweep has finished."""
+    from distributed import as_completed
+
+    if scheduler:
+        check_address(scheduler)
+    out = Path(out)
+    names = fieldnames(sweep)
+    journal = Journal(out, sweep.name, names, sweep.digest(solver))
     points = sweep.points()
-    done = read_journal(journal) if resume else []
-    if not resume and journal.exists():
-        journal.unlink()
+    done = journal.rows_to_resume() if resume else []
     finished = {(int(r["point"]), r["key"]) for r in done}
     missing = [(k, p) for k, p in enumerate(points) if (k, point_key(p)) not in finished]
-    names = fieldnames(sweep)
-    rows = list(done)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-    bar = _progress(progress, len(points), len(points) - len(missing))
-    try:
-        futures = [client.submit(run_point, str(sweep.scenario_path), k, p, solver, pure=False) for k, p in missing]
-        with open(journal, "a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=names, extrasaction="ignore")
-            if handle.tell() == 0:
-                writer.writeheader()
-            failed = sum(r["status"] == "failed" for r in done)
+    rows = [r for r in done if (int(r["point"]), r["key"]) in {(k, point_key(p)) for k, p in enumerate(points)}]
+    with dask_client(scheduler, workers, timeout) as client:
+        journal.start(rows)
+        bar = _progress(progress, len(points), len(points) - len(missing))
+        futures = []
+        try:
+            futures = [client.submit(run_point, str(sweep.scenario_path), k, p, solver, pure=False)
+                       for k, p in missing]
+            failed = sum(r["status"] != "ok" for r in rows)
             for future in as_completed(futures):
                 row = {**future.result(), "finished_at": time.time()}  # UNIX time the client got it
-                writer.writerow(row)
-                handle.flush()
+                journal.append(row)
                 rows.append(row)
-                failed += row["status"] == "failed"
+                failed += row["status"] != "ok"
                 if bar is not None:
                     bar.set_postfix(failed=failed)
                     bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
+                interrupts.check()
+        finally:
+            if bar is not None:
+                bar.close()
+            journal.close()
+            for future in futures:
+                future.cancel()
     rows.sort(key=lambda r: int(r["point"]))
-    write_parquet(out / f"{sweep.name}.parquet", rows, names)
-    return rows
+    parquet = out / f"{sweep.name}.parquet"
+    atomic_write(parquet, parquet_bytes(rows, names))
+    table = journal.finish({"points": len(rows), "failed": sum(r["status"] != "ok" for r in rows),
+                            "solver": solver, "sweep_file": str(sweep.path)})
+    return SweepResult(sweep, rows, table, parquet)
 
 
 def _progress(enabled: bool, total: int, initial: int):
@@ -285,11 +310,13 @@ def typed(row: dict) -> dict:
     return result
 
 
-def write_parquet(path: Path, rows: Sequence[dict], names: Sequence[str]) -> None:
+def parquet_bytes(rows: Sequence[dict], names: Sequence[str]) -> bytes:
+    import io
+
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pylist([{name: typed(row).get(name) for name in names} for row in rows])
-    temporary = path.with_suffix(".parquet.tmp")
-    pq.write_table(table, temporary)
-    os.replace(temporary, path)
+    sink = io.BytesIO()
+    pq.write_table(table, sink)
+    return sink.getvalue()

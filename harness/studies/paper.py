@@ -2,12 +2,13 @@
 from pathlib import Path
 from typing import List
 
-from .report import format_value, markdown_table, text_table
-from .results import RunRecord
-from .runs import cosimulate, solve
-from .scenario import ROOT, Scenario, load_scenario
+from ..core.project import SCENARIOS
+from ..core.tables import format_value, markdown_table, text_table
+from ..results.run import Run
+from ..results.runs import cosimulate, solve
+from ..scenarios.scenario import Scenario, load_scenario
 
-PAPER_FOLDER = ROOT / "scenarios" / "paper"
+PAPER_FOLDER = SCENARIOS / "paper"
 # Table 5's row order, then the case the paper leaves out.
 PAPER_CASES = ("fuel100_im1", "fuel50_im1", "fuel100_im1.5", "fuel75_im1.5", "fuel50_im1.5", "fuel75_im1")
 TABLE5_COLUMNS = (
@@ -95,7 +96,7 @@ def comparison_json(results) -> list:
         summary = cosim.summary()
         entries.append({
             "scenario": scenario.name,
-            "fuel_supply": summary["fuel_supply"],
+            "fuel_supply": scenario.run.fuel_supply,
             "planetary_ratio": summary["planetary_ratio"],
             "cosim": cosim.summary(),
             "reference": reference.summary(),
@@ -104,9 +105,30 @@ def comparison_json(results) -> list:
     return entries
 
 
-def records(results) -> List[RunRecord]:
+def records(results) -> List[Run]:
     return [record for _, cosim, reference in results for record in (cosim, reference)]
 
 
-def output_folder(base: Path, record: RunRecord) -> Path:
+def output_folder(base: Path, record: Run) -> Path:
     return base / record.scenario.name / record.solver
+
+
+def comparison_frame(results):
+    """The comparison as a pandas DataFrame: one row per case and metric (SI), the paper's value,
+    the reference's, the co-simulation's and their relative deviations."""
+    import pandas
+
+    from hdtc_physics.outputs import QUANTITIES
+
+    rows = []
+    for scenario, cosim, reference in results:
+        for key, _ in TABLE5_COLUMNS:
+            ref, co, printed = reference.metrics.get(key), cosim.metrics.get(key), scenario.paper.get(key)
+            rows.append({
+                "case": scenario.name, "fuel_supply": scenario.run.fuel_supply,
+                "planetary_ratio": scenario.model_parameters.planetary_ratio, "metric": key,
+                "unit": QUANTITIES[key].unit, "paper": printed, "reference": ref, "cosimulation": co,
+                "cosim_vs_reference": (co - ref) / abs(ref) if ref else None,
+                "reference_vs_paper": (ref - printed) / abs(printed) if printed else None,
+            })
+    return pandas.DataFrame(rows)

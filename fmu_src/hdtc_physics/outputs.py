@@ -1,0 +1,59 @@
+"""What a run reports, whichever way it is solved: its series columns and its metrics (pure data).
+
+Every column and metric has one SI unit and one description here; the results files, the
+report, the Python API (`Run.series.attrs`) and the docs take them from this table.
+"""
+from typing import NamedTuple, Tuple
+
+
+class Quantity(NamedTuple):
+    name: str
+    unit: str  # SI ("1" dimensionless)
+    description: str
+    label: str = ""  # short label for tables and plots (default: the name)
+
+
+SERIES_COLUMNS: Tuple[Quantity, ...] = (
+    Quantity("time", "s", "Simulated time"),
+    Quantity("fuel_supply", "1", "Fuel supply phi in force (input)"),
+    Quantity("road_grade", "rad", "Road grade angle u in force (input)"),
+    Quantity("brake_force", "N", "Brake force in force (input)"),
+    Quantity("vehicle_speed", "m/s", "Vehicle speed v"),
+    Quantity("acceleration", "m/s2", "Vehicle acceleration dv/dt"),
+    Quantity("dynamic_factor", "1", "Dynamic factor D = (F_o - R_v)/(m g) (eq. 57)"),
+    Quantity("tractive_force", "N", "Tractive force at the wheels F_o (eq. 13)"),
+    Quantity("aero_drag", "N", "Aerodynamic drag R_v = K*A v|v|"),
+    Quantity("distance", "m", "Distance travelled"),
+    Quantity("turbine_speed", "rad/s", "Turbine speed omega_T"),
+    Quantity("turbine_torque", "N.m", "Turbine torque M_T = k M_p (eq. 12)"),
+    Quantity("pump_speed", "rad/s", "Pump speed omega_p"),
+    Quantity("engine_speed", "rad/s", "Engine speed omega_e = i_r omega_p"),
+    Quantity("engine_torque", "N.m", "Engine torque M_e at the fuel supply in force"),
+    Quantity("pump_torque", "N.m", "Pump load torque M_p (eq. 4)"),
+    Quantity("speed_ratio", "1", "Converter speed ratio i = omega_T/omega_p"),
+    Quantity("torque_ratio", "1", "Converter torque ratio k"),
+    Quantity("converter_efficiency", "1", "Converter efficiency k*i (1/i in overrun)"),
+    Quantity("pump_acceleration", "rad/s2", "Pump acceleration d(omega_p)/dt (eq. 16)"),
+)
+SERIES_NAMES: Tuple[str, ...] = tuple(q.name for q in SERIES_COLUMNS)
+INPUT_COLUMNS: Tuple[str, ...] = ("fuel_supply", "road_grade", "brake_force")
+
+METRICS: Tuple[Quantity, ...] = (
+    Quantity("dynamic_factor_max", "1", "Largest dynamic factor D_max along the run", "D_max"),
+    Quantity("speed_at_dynamic_factor_max", "m/s", "Vehicle speed where D_max occurs", "V_Dmax"),
+    Quantity("max_speed", "m/s", "Largest speed of the run (the steady top speed of an acceleration run)", "v_max"),
+    Quantity("max_acceleration", "m/s2", "Largest acceleration dv/dt along the run", "j_max"),
+    Quantity("max_acceleration_paper", "m/s2", "The paper's derived form (D_max - f) g / delta_m",
+             "j_max (paper form)"),
+    Quantity("max_grade_percent_paper", "%", "The paper's derived form u_max = 100 (D_max - f)",
+             "u_max (paper form)"),
+    Quantity("max_grade_percent_exact", "%", "Grade 100 tan u held at D_max: sin u + f cos u = D_max",
+             "u_max (exact)"),
+)
+METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in METRICS)
+# Diagnostics reported beside the metrics (not compared by regressions).
+DIAGNOSTICS: Tuple[Quantity, ...] = (
+    Quantity("time_at_dynamic_factor_max", "s", "Time at which D_max occurs", "t(D_max)"),
+    Quantity("final_speed", "m/s", "Vehicle speed at the end of the run", "v_end"),
+)
+QUANTITIES = {q.name: q for q in SERIES_COLUMNS + METRICS + DIAGNOSTICS}

@@ -1,0 +1,75 @@
+"""The failures every command can end with, and the exit code each one means (README, "Exit codes").
+
+Each class is one kind of expected failure; the command line prints its message as one line on
+stderr and exits with its code. The physics package's `DataError` and `ParameterError` (bad
+data files and parameter values) are bad input too.
+"""
+import os
+from typing import Sequence
+
+EXIT_OK = 0
+EXIT_PROBLEMS = 1      # check/regress found problems (their number, at most 100)
+EXIT_INPUT = 2         # bad input: a file, a value, an argument, a path or an address that cannot be used
+EXIT_SIMULATION = 3    # a simulation stopped on an FMU error (its results are written, marked incomplete)
+EXIT_BUILD = 4         # an FMU could not be built, validated or loaded (not a usable FMU file)
+EXIT_INTERNAL = 5      # a bug: an error nobody expected (`--debug` shows the traceback)
+EXIT_BROKEN_PIPE = 141  # the reader of stdout went away (`hdtc ... --json | head`): 128 + SIGPIPE
+
+
+class HdtcError(Exception):
+    """An expected failure with its exit code; the message is one line for the user."""
+
+    exit_code = EXIT_INPUT
+
+
+class InputError(HdtcError):
+    """Bad input: a file, a value or an argument that cannot be used (the message says which)."""
+
+
+class ScenarioError(InputError):
+    """A scenario or sweep file that cannot be run; the message names file, key and what is allowed."""
+
+
+class OutputError(InputError):
+    """Results cannot be written where the user asked (permission, read-only, disk full, ...)."""
+
+
+class ClusterError(InputError):
+    """The Dask scheduler named by `--scheduler` cannot be used."""
+
+
+class FmuFileError(HdtcError):
+    """A file that is not a usable FMU (not a zip, broken modelDescription.xml, no binary, ...)."""
+
+    exit_code = EXIT_BUILD
+
+
+class BuildError(HdtcError):
+    """The build or the validation of an FMU failed; the message lists every problem."""
+
+    exit_code = EXIT_BUILD
+
+
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class SimulationError(HdtcError):
+    """An FMU call failed during a run; names the FMU, the time and what the FMU logged."""
+
+    exit_code = EXIT_SIMULATION
+
+    def __init__(self, fmu: str, time: float, call: str, status: int, messages: Sequence[str]):
+        self.fmu, self.time, self.call, self.status = fmu, time, call, status
+        self.messages = list(messages)
+        logged = "; ".join(self.messages[-3:]) or "no message logged"
+        super().__init__(f"{fmu}: {call} at t = {time:.6g} s returned {STATUS_NAMES[status]}: {logged}")
+
+
+def describe_os_error(error: OSError) -> str:
+    """'<path>: <reason>' for an OS error, in words a user can act on."""
+    reason = error.strerror or str(error)
+    name = error.filename
+    if name is None:
+        return reason
+    target = f" -> {error.filename2}" if error.filename2 is not None else ""
+    return f"{os.fsdecode(name)}{target}: {reason}"

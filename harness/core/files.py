@@ -1,0 +1,154 @@
+"""Writing results so that they are whole or absent, with ordinary permissions.
+
+* `atomic_write`: one file, through a temporary file in the same folder and a rename;
+* `folder_transaction`: a whole results folder, built beside its target (marked incomplete
+  while it is written) and exchanged with the target in one step when it is complete, so a
+  crash, a full disk or a signal leaves the previous results or a folder that says it is
+  incomplete, never a mix of old and new files;
+* `safe_name`: the names that become file or folder names.
+
+Files and folders get the permissions the user's umask gives (tempfile's 0600/0700 are widened
+accordingly). OS errors become one `OutputError` naming the path.
+"""
+import ctypes
+import ctypes.util
+import os
+import re
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+from .errors import OutputError, describe_os_error
+
+INCOMPLETE_MARKER = "INCOMPLETE"
+PARTIAL_INFIX = ".partial-"
+SAFE_NAME = re.compile(r"[A-Za-z0-9._-]{1,100}")
+MAX_NAME_LENGTH = 100
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    return 0o666 & ~_umask()
+
+
+def folder_mode() -> int:
+    return 0o777 & ~_umask()
+
+
+def safe_name_problem(name: str) -> str:
+    """'' if `name` may become a file or folder name, else what is wrong with it."""
+    if not isinstance(name, str) or not name:
+        return "must not be empty"
+    if len(name) > MAX_NAME_LENGTH:
+        return f"is {len(name)} characters long: at most {MAX_NAME_LENGTH}"
+    if ".." in name or name == ".":
+        return 'must not be "." or contain ".."'
+    if not SAFE_NAME.fullmatch(name):
+        return "may contain only letters, digits, '.', '_' and '-' (no spaces or path separators)"
+    return ""
+
+
+def make_folder(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OutputError(f"cannot create folder {describe_os_error(error)}") from None
+    return path
+
+
+def atomic_write(path: Path, data: bytes) -> Path:
+    """Write `data` to `path` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    make_folder(path.parent)
+    temporary = None
+    try:
+        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:80]}.", suffix=".tmp")
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+        os.chmod(temporary, file_mode())
+        os.replace(temporary, path)
+        temporary = None
+    except OSError as error:
+        raise OutputError(f"cannot write {path}: {error.strerror or error}") from None
+    finally:
+        if temporary is not None and os.path.exists(temporary):
+            os.unlink(temporary)
+    return path
+
+
+_RENAME_EXCHANGE = 2  # renameat2 flag (Linux ≥ 3.15, glibc ≥ 2.28)
+_AT_FDCWD = -100
+
+
+def _exchange(first: Path, second: Path) -> bool:
+    """Swap two paths in one atomic step where the system can (Linux renameat2); False otherwise."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint)
+    result = renameat2(_AT_FDCWD, os.fsencode(first), _AT_FDCWD, os.fsencode(second), _RENAME_EXCHANGE)
+    return result == 0
+
+
+def _remove_stale_partials(target: Path) -> None:
+    """Remove what earlier, killed runs left while building `target` (their process is gone)."""
+    for partial in target.parent.glob(f".{target.name}{PARTIAL_INFIX}*"):
+        marker = partial / INCOMPLETE_MARKER
+        try:
+            pid = int(marker.read_text().split()[-1])
+            os.kill(pid, 0)
+            continue  # still being written by a live process
+        except (OSError, ValueError, IndexError):
+            shutil.rmtree(partial, ignore_errors=True)
+
+
+def _put_in_place(staging: Path, target: Path) -> None:
+    if not target.exists():
+        os.rename(staging, target)
+        return
+    if not target.is_dir() or target.is_symlink():
+        raise OutputError(f"cannot write results to {target}: it exists and is not a folder")
+    if _exchange(staging, target):  # staging now holds the previous results
+        shutil.rmtree(staging, ignore_errors=True)
+        return
+    previous = target.with_name(f".{target.name}.previous-{os.getpid()}")
+    os.rename(target, previous)
+    os.rename(staging, target)
+    shutil.rmtree(previous, ignore_errors=True)
+
+
+@contextmanager
+def folder_transaction(target: Path) -> Iterator[Path]:
+    """Yield an empty folder beside `target` to write a complete result into; when the block
+    ends normally it replaces `target` (and whatever was there) in one step. On any failure the
+    new folder is removed and `target` stays as it was."""
+    target = Path(target)
+    make_folder(target.parent)
+    _remove_stale_partials(target)
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_INFIX}", dir=target.parent))
+        os.chmod(staging, folder_mode())
+        (staging / INCOMPLETE_MARKER).write_text(
+            f"Results being written by process {os.getpid()}: incomplete until this file is gone.\n"
+            f"pid {os.getpid()}\n")
+    except OSError as error:
+        raise OutputError(f"cannot write results to {target}: {error.strerror or error}") from None
+    try:
+        yield staging
+        os.unlink(staging / INCOMPLETE_MARKER)
+        _put_in_place(staging, target)
+    except OSError as error:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise OutputError(f"cannot write results to {target}: {describe_os_error(error)}") from None
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise

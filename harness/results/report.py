@@ -1,0 +1,69 @@
+"""The Markdown report of one run (report.md); paths in it are relative to the results folder."""
+import os
+from pathlib import Path
+from typing import Dict
+
+from hdtc_physics.outputs import METRICS
+
+from ..core.tables import format_value, markdown_table
+
+
+def _relative(path: Path, folder: Path) -> str:
+    return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
+
+
+def _inputs_line(run) -> str:
+    from .run import input_schedule
+
+    parts = []
+    for name, entries in input_schedule(run.scenario).items():
+        if len(entries) == 1 and entries[0]["value"] == 0.0 and name != "fuel_supply":
+            continue
+        parts.append(f"{name} " + ", ".join(f"{e['value']:g} from {e['time']:g} s" for e in entries))
+    return "; ".join(parts)
+
+
+def run_report(run, images: Dict[str, str], folder: Path) -> str:
+    """report.md of `run`, to be written in `folder`; `images` maps plot kinds to file names."""
+    scenario = run.scenario
+    summary = run.summary()
+    lines = [f"# {scenario.name} ({run.solver})", ""]
+    if scenario.description:
+        lines += [scenario.description, ""]
+    if not run.complete:
+        lines += ["**INCOMPLETE RUN**: the simulation stopped on an error; the results below cover the "
+                  f"run up to t = {run.simulated_time:.6g} s.", "", f"Error: `{run.error}`", ""]
+    overrides = ", ".join(f"{k} = {v}" for k, v in scenario.parameters.items()) or "none"
+    settings = [
+        f"- scenario file: `{_relative(scenario.path, folder)}`",
+        f"- data: `{_relative(scenario.data.path, folder)}`; overrides: {overrides}",
+        f"- inputs (SI): {_inputs_line(run)}; planetary ratio {summary['planetary_ratio']:g}",
+    ]
+    if run.solver == "cosimulation":
+        settings.append(f"- coupling: {scenario.coupling.scheme}, communication step "
+                        f"{scenario.coupling.communication_step:g} s, {run.communication_steps} steps")
+    settings.append(f"- simulated {run.simulated_time:.2f} s in {run.wall_time:.2f} s wall time; "
+                    f"steady state {'reached' if run.steady_state_reached else 'not reached'}")
+    lines += settings + ["", "## Metrics", ""]
+    expected = scenario.expected.metrics if scenario.expected else {}
+    header = ["metric", "unit", "value"] + (["expected", "error"] if expected else []) + (
+        ["paper"] if scenario.paper else [])
+    rows = []
+    for quantity in METRICS:
+        value = run.metrics.get(quantity.name)
+        row = [quantity.label, quantity.unit, format_value(value, 6)]
+        if expected:
+            target = expected.get(quantity.name)
+            error = (value - target) / abs(target) if (target and value is not None) else None
+            row += [format_value(target, 6), "-" if error is None else f"{error:+.2e}"]
+        if scenario.paper:
+            row.append(format_value(scenario.paper.get(quantity.name), 4))
+        rows.append(row)
+    lines += [markdown_table(header, rows), ""]
+    lines += ["Series: `series.csv` (SI; units and descriptions in `series_columns.csv`), `series.parquet`; "
+              "everything above as data in `metrics.json`.", ""]
+    if run.warnings:
+        lines += ["## FMU warnings", ""] + [f"- {w}" for w in run.warnings[:20]] + [""]
+    if images:
+        lines += ["## Plots", ""] + [f"![{kind}]({name})" for kind, name in images.items()] + [""]
+    return "\n".join(lines)

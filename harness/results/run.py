@@ -1,0 +1,199 @@
+"""`Run`: what one run produced, whichever way it was solved, as the Python API hands it out.
+
+`Run.data` holds the series as NumPy columns (SI); `Run.series` is the same as a pandas
+DataFrame (built on first use, units and descriptions in `.attrs`); `Run.metrics` a dict of
+the metrics (units: `hdtc_physics.outputs`). `summary()` is the content of metrics.json.
+"""
+import hashlib
+import math
+import platform
+import zipfile
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Dict, Optional
+from xml.etree import ElementTree
+
+import numpy as np
+
+from hdtc_physics.outputs import DIAGNOSTICS, METRIC_KEYS, QUANTITIES
+
+from ..scenarios.scenario import Scenario
+
+PACKAGES = ("hdtc-fmu", "fmpy", "pythonfmu")
+INPUT_NAMES = (("fuel_supply", "fuel_supply", "1"), ("road_grade", "grade_angle", "rad"),
+               ("brake_force", "brake_force", "N"))
+
+
+def json_number(value):
+    """A finite float, or None (JSON has no NaN or infinity)."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def column_info(name: str) -> dict:
+    """Unit and description of a series column (also the extra FMU outputs a scenario records)."""
+    from hdtc_fmi.variables import FMU_VARIABLES
+
+    quantity = QUANTITIES.get(name)
+    if quantity is not None:
+        return {"unit": quantity.unit, "description": quantity.description}
+    for table in FMU_VARIABLES.values():
+        for variable in table:
+            if variable.name == name:
+                return {"unit": variable.unit, "description": variable.description}
+    return {"unit": "", "description": ""}
+
+
+def versions() -> Dict[str, str]:
+    found = {"python": platform.python_version()}
+    for package in PACKAGES:
+        try:
+            found[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[package] = None
+    return found
+
+
+def file_digest(path: Path) -> Optional[str]:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def fmu_identity(path: Path) -> dict:
+    """The FMU file's path, GUID and SHA-256: which FMU produced a result."""
+    guid = None
+    try:
+        with zipfile.ZipFile(path) as archive:
+            guid = ElementTree.fromstring(archive.read("modelDescription.xml")).get("guid")
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
+        pass
+    return {"path": str(path), "guid": guid, "sha256": file_digest(path)}
+
+
+def input_schedule(scenario: Scenario) -> Dict[str, list]:
+    """Each input as given over time: [{time, value}, ...] from t = 0, one entry per change (SI)."""
+    settings = scenario.run
+    schedule = {}
+    for name, attribute, _ in INPUT_NAMES:
+        entries = [{"time": 0.0, "value": getattr(settings, attribute)}]
+        for event in settings.sorted_events:
+            value = getattr(event, attribute)
+            if value is not None and value != entries[-1]["value"]:
+                entries.append({"time": event.time, "value": value})
+        schedule[name] = entries
+    return schedule
+
+
+@dataclass
+class Run:
+    """One run of a scenario: its series, metrics and how it went."""
+
+    scenario: Scenario
+    solver: str  # "cosimulation" or "reference"
+    data: Dict[str, np.ndarray]
+    metrics: dict
+    steady_state_reached: bool
+    complete: bool
+    error: Optional[str]
+    simulated_time: float
+    communication_steps: Optional[int]
+    wall_time: float
+    warnings: tuple = ()
+    _frame: object = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
+    @property
+    def series(self):
+        """The series as a pandas DataFrame (SI; `.attrs["units"]`, `.attrs["descriptions"]`)."""
+        if self._frame is None:
+            import pandas
+
+            frame = pandas.DataFrame({name: np.asarray(values) for name, values in self.data.items()})
+            info = {name: column_info(name) for name in frame.columns}
+            frame.attrs["units"] = {name: entry["unit"] for name, entry in info.items()}
+            frame.attrs["descriptions"] = {name: entry["description"] for name, entry in info.items()}
+            frame.attrs["scenario"], frame.attrs["solver"] = self.name, self.solver
+            self._frame = frame
+        return self._frame
+
+    def columns(self) -> Dict[str, dict]:
+        return {name: column_info(name) for name in self.data}
+
+    def summary(self) -> dict:
+        """The metrics.json content (SI; units of every metric under "units")."""
+        scenario = self.scenario
+        cosimulated = self.solver == "cosimulation"
+        summary = {"scenario": scenario.name, "planetary_ratio": scenario.model_parameters.planetary_ratio}
+        for key in METRIC_KEYS:
+            summary[key] = json_number(self.metrics.get(key))
+        for quantity in DIAGNOSTICS:
+            summary[quantity.name] = json_number(self.metrics.get(quantity.name))
+        summary["units"] = {key: QUANTITIES[key].unit for key in METRIC_KEYS + tuple(q.name for q in DIAGNOSTICS)}
+        summary.update(
+            solver=self.solver,
+            complete=self.complete,
+            error=self.error,
+            steady_state_reached=self.steady_state_reached,
+            simulated_time=self.simulated_time,
+            communication_steps=self.communication_steps,
+            wall_time=self.wall_time,
+            coupling_scheme=scenario.coupling.scheme if cosimulated else None,
+            communication_step=scenario.coupling.communication_step if cosimulated else None,
+            inputs=input_schedule(scenario),
+            warnings=list(self.warnings),
+        )
+        return summary
+
+    def provenance(self) -> dict:
+        """Where the run came from: versions, the scenario file, the FMU files (GUID and digest)."""
+        scenario = self.scenario
+        fmus = None
+        if self.solver == "cosimulation":
+            fmus = {"engine": fmu_identity(scenario.engine_fmu), "vehicle": fmu_identity(scenario.vehicle_fmu)}
+        return {
+            "versions": versions(),
+            "scenario_file": {"path": str(scenario.path), "sha256": file_digest(scenario.path),
+                              "overrides": {k: v for k, v in scenario.overrides.items()}},
+            "data_file": {"path": str(scenario.data.path), "sha256": file_digest(scenario.data.path)},
+            "fmus": fmus,
+        }
+
+    # -- plots (matplotlib is imported when one is drawn) -------------------------------------------
+    def _plot(self, kind: str, ax):
+        from . import plots
+
+        return getattr(plots, f"{kind}_axes")(self, ax)
+
+    def plot_dynamic_factor(self, ax=None):
+        """D against v, as the paper's Figs. 8–9, with D_max marked; returns the axes."""
+        return self._plot("dynamic_factor", ax)
+
+    def plot_speed(self, ax=None):
+        """Vehicle speed against time."""
+        return self._plot("speed", ax)
+
+    def plot_acceleration(self, ax=None):
+        """Acceleration dv/dt against time."""
+        return self._plot("acceleration", ax)
+
+    def plot_engine(self, ax=None):
+        """Engine and pump speed [rpm] against time."""
+        return self._plot("engine", ax)
+
+    def plot_converter(self, ax=None):
+        """Converter speed ratio and efficiency against time."""
+        return self._plot("converter", ax)
+
+    def save(self, folder, plots: bool = True) -> Dict[str, Path]:
+        """Write the results folder (series, metrics.json, report, plots) as one unit."""
+        from .files import write_run
+
+        return write_run(self, Path(folder), plots=plots)

@@ -1,0 +1,76 @@
+"""`hdtc check`: validate scenarios, their data and their FMUs without running anything.
+
+For each scenario file: it loads (every check of the scenario and its data files); its FMU files
+pass fmpy's validator and fmutool -check, are what `hdtc build` writes for these sources (GUID,
+value references, the variable table's names and causalities), and have the variables the
+master's connections need. Each problem is one line; the command exits with their number.
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Sequence
+
+from ..core.errors import FmuFileError, ScenarioError
+from ..cosim.fmus import FmuInstance
+from ..cosim.master import connection_problems
+from ..fmu.build import conformance_problems, validation_problems
+from ..scenarios.scenario import load_scenario
+
+MODELS = {"engine_fmu": "Engine", "vehicle_fmu": "Vehicle"}
+
+
+@dataclass
+class FileCheck:
+    path: Path
+    problems: List[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _fmu_problems(path: Path, model: str) -> List[str]:
+    try:
+        return validation_problems(path) + conformance_problems(path, model)
+    except FmuFileError as error:
+        return [str(error)]
+
+
+def check_files(files: Sequence[Path]) -> List[FileCheck]:
+    """One `FileCheck` per scenario file."""
+    results = []
+    fmu_cache: Dict[tuple, List[str]] = {}
+    for path in files:
+        result = FileCheck(Path(path))
+        results.append(result)
+        try:
+            scenario = load_scenario(path)
+        except ScenarioError as error:
+            result.problems.append(str(error))
+            continue
+        for key, model in MODELS.items():
+            fmu = getattr(scenario, key)
+            if (fmu, model) not in fmu_cache:
+                fmu_cache[(fmu, model)] = _fmu_problems(fmu, model)
+            result.problems += [f"{fmu.name}: {p}" for p in fmu_cache[(fmu, model)]]
+        try:
+            engine = FmuInstance(scenario.engine_fmu, "check-engine")
+            vehicle = FmuInstance(scenario.vehicle_fmu, "check-vehicle")
+        except FmuFileError as error:
+            result.problems.append(str(error))
+            continue
+        result.problems += connection_problems(engine, vehicle)
+    return results
+
+
+def check_text(results: Sequence[FileCheck]) -> str:
+    lines = []
+    for result in results:
+        lines += [f"FAIL {result.path}: {p}" for p in result.problems] or [f"ok   {result.path}"]
+    total = sum(len(r.problems) for r in results)
+    lines.append(f"{len(results)} scenario(s) checked, {total} problem(s)")
+    return "\n".join(lines)
+
+
+def check_json(results: Sequence[FileCheck]) -> dict:
+    return {"files": [{"path": str(r.path), "ok": r.ok, "problems": r.problems} for r in results],
+            "problems": sum(len(r.problems) for r in results)}

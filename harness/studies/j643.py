@@ -1,0 +1,47 @@
+"""`hdtc j643`: a λ-form converter characteristic written as SAE J643 test data.
+
+Everything is checked before anything is written, and the new file replaces an existing one
+only after it has been written beside it and loaded back as a valid converter file.
+"""
+import math
+import tempfile
+from pathlib import Path
+
+from hdtc_physics.converter import CAPACITY_FACTOR_UNITS
+from hdtc_physics.data import DataError, format_j643_file, load_converter_characteristic
+
+from ..core.errors import InputError, OutputError
+from ..core.files import atomic_write, make_folder
+
+
+def write_j643(converter: Path, out: Path, *, diameter: float, density: float, unit: str,
+               speed_ratio_step: float) -> int:
+    """Write `out`; returns the number of rows."""
+    for name, value in (("--diameter", diameter), ("--density", density), ("--speed-ratio-step", speed_ratio_step)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise InputError(f"{name} {value!r}: must be a finite number > 0")
+    if unit not in CAPACITY_FACTOR_UNITS:
+        raise InputError(f"--unit {unit!r}: must be one of {', '.join(CAPACITY_FACTOR_UNITS)}")
+    if out.is_dir():
+        raise OutputError(f"--out {out}: is a folder; give the name of the file to write")
+    characteristic, _ = load_converter_characteristic(converter)
+    count = int(characteristic.valid_speed_ratio / speed_ratio_step + 1e-9)
+    if count < 1:
+        raise InputError(f"--speed-ratio-step {speed_ratio_step:g}: larger than the data's range of speed ratios "
+                         f"(0 to {characteristic.valid_speed_ratio:g}); at least two rows are needed")
+    ratios = [round(k * speed_ratio_step, 12) for k in range(count + 1)]
+    source = (f"generated from {converter.name} by `hdtc j643` "
+              f"(D = {diameter:g} m, rho = {density:g} kg/m3)")
+    text = format_j643_file(characteristic, ratios, unit=unit, test_diameter=diameter,
+                            test_fluid_density=density, source=source)
+    make_folder(out.parent)
+    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name[:80]}.") as scratch:
+        candidate = Path(scratch) / out.name
+        candidate.write_text(text)
+        try:
+            load_converter_characteristic(candidate)  # what is written must load
+        except DataError as error:
+            raise InputError(f"the J643 data for these arguments would not load ({error}); {out} is unchanged") \
+                from None
+    atomic_write(out, text.encode())
+    return len(ratios)

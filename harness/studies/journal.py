@@ -1,0 +1,119 @@
+"""The journal of a study (sweep or optimisation): one CSV row per finished point, resumable.
+
+While a study runs its rows go to ``<name>.partial.csv``, each appended and flushed as it
+arrives, beside ``<name>.partial.json`` (the digest of what the study is: its definition and
+base scenario). When the study ends, the partial journal becomes ``<name>.csv`` (replacing the
+previous study's, which stays untouched until then). `--resume` continues the partial journal
+(or, if there is none, starts from the complete one), but only if its digest matches: rows of
+another definition are never mixed in. A corrupt journal is an error naming its line; only a
+last line cut off by an interruption (no newline at its end) is dropped.
+"""
+import csv
+import io
+import json
+import os
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+from ..core.errors import ScenarioError
+from ..core.files import atomic_write, file_mode, make_folder
+
+PARTIAL = ".partial"
+
+
+class Journal:
+    """Rows of one study in `folder`, named `name`, whose definition has digest `digest`."""
+
+    def __init__(self, folder: Path, name: str, fields: Sequence[str], digest: str):
+        self.folder, self.name, self.fields, self.digest = Path(folder), name, list(fields), digest
+        self.complete = self.folder / f"{name}.csv"
+        self.partial = self.folder / f"{name}{PARTIAL}.csv"
+        self.partial_meta = self.folder / f"{name}{PARTIAL}.json"
+        self.complete_meta = self.folder / f"{name}.json"
+        self._handle = None
+        self._writer = None
+
+    # -- reading -------------------------------------------------------------------------------------
+    def _stored_digest(self, meta: Path) -> Optional[str]:
+        try:
+            return json.loads(meta.read_text()).get("digest")
+        except (OSError, ValueError, AttributeError):
+            return None
+
+    def rows_to_resume(self) -> List[dict]:
+        """The rows a resumed study keeps (after checking that they belong to this definition)."""
+        for journal, meta in ((self.partial, self.partial_meta), (self.complete, self.complete_meta)):
+            if journal.is_file():
+                stored = self._stored_digest(meta)
+                if stored != self.digest:
+                    raise ScenarioError(
+                        f"{journal}: --resume: this journal belongs to "
+                        f"{'another definition or base scenario' if stored else 'an unknown study (no ' + meta.name + ')'}"
+                        f"; the study changed since it was written. Run without --resume to start again, "
+                        f"or use another --out")
+                return read_journal(journal, self.fields)
+        return []
+
+    # -- writing -------------------------------------------------------------------------------------
+    def start(self, rows: Sequence[dict]) -> None:
+        """Open the partial journal holding `rows` (those resumed) for appending."""
+        make_folder(self.folder)
+        atomic_write(self.partial_meta, (json.dumps({"digest": self.digest, "name": self.name}) + "\n").encode())
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=self.fields, extrasaction="ignore", lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write(self.partial, buffer.getvalue().encode())
+        self._handle = open(self.partial, "a", newline="")
+        self._writer = csv.DictWriter(self._handle, fieldnames=self.fields, extrasaction="ignore",
+                                      lineterminator="\n")
+
+    def append(self, row: dict) -> None:
+        self._writer.writerow(row)
+        self._handle.flush()
+
+    def close(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
+    def finish(self, summary: Dict[str, object]) -> Path:
+        """The study is done: its journal becomes the complete one, with `summary` beside it."""
+        self.close()
+        os.chmod(self.partial, file_mode())
+        atomic_write(self.complete_meta, (json.dumps({"digest": self.digest, "name": self.name, **summary},
+                                                     indent=2) + "\n").encode())
+        os.replace(self.partial, self.complete)
+        self.partial_meta.unlink(missing_ok=True)
+        return self.complete
+
+
+def read_journal(path: Path, fields: Sequence[str]) -> List[dict]:
+    """The rows of a journal. A last line without its newline (cut off by an interruption) is
+    dropped; anything else that does not parse is an error naming the line."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"{path}: cannot read the journal: {error}") from None
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    lines = text.splitlines()
+    if not lines:
+        return []
+    header = next(csv.reader([lines[0]]))
+    if header != list(fields):
+        raise ScenarioError(f"{path}: line 1: the columns {', '.join(header)} are not this study's "
+                            f"({', '.join(fields)})")
+    rows = []
+    for number, values in enumerate(csv.reader(lines[1:]), start=2):
+        if len(values) != len(fields):
+            raise ScenarioError(f"{path}: line {number}: {len(values)} fields, the journal has {len(fields)} "
+                                "columns (the journal is corrupt: run without --resume to start again)")
+        row = dict(zip(fields, values))
+        try:
+            int(row["point"])
+        except ValueError:
+            raise ScenarioError(f"{path}: line {number}: point = {row['point']!r} is not a point number "
+                                "(the journal is corrupt)") from None
+        rows.append(row)
+    return rows
