@@ -118,6 +118,7 @@ def build(out: Optional[PathLike] = None, *, container: bool = False, validate: 
     built = build_all(folder, validate=validate, out=log)
     if container:
         built.append(build_container(folder))
+        log(f"built {built[-1]} (Engine and Vehicle in one container FMU)")
     return built
 
 

@@ -64,14 +64,29 @@ def speed_fraction(text: str) -> float:
     return value
 
 
-def count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
-    return value
+def within(low: float, high: float, unit: str = ""):
+    """A finite number in [low, high]."""
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be in [{low:g}, {high:g}]{' ' + unit if unit else ''}")
+        return value
+
+    return parse
+
+
+def count(highest: int):
+    """A whole number in [1, highest]."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if not 1 <= value <= highest:
+            raise argparse.ArgumentTypeError(f"{text!r}: must be in [1, {highest}]")
+        return value
+
+    return parse
 
 
 class Parser(argparse.ArgumentParser):
@@ -82,8 +97,19 @@ class Parser(argparse.ArgumentParser):
 
 
 # -- output -----------------------------------------------------------------------------------------
+def _finite(value):
+    """JSON has no NaN or infinity: those become null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
 def _print_json(value) -> None:
-    print(json.dumps(value, indent=2))
+    print(json.dumps(_finite(value), indent=2, allow_nan=False))
 
 
 def _log(message: str) -> None:
@@ -112,13 +138,14 @@ def command_build(args) -> int:
 
 
 def _solve_all(args, solve, solver: str, **overrides) -> int:
+    from .core.files import inside
     from .studies.regression import load_unique
 
     scenarios = load_unique(args.scenario, **overrides)
+    folders = [inside(Path(args.out), scenario.name, solver) for scenario in scenarios]
     entries, lines, failed = [], [], False
-    for scenario in scenarios:
+    for scenario, folder in zip(scenarios, folders):
         run = solve(scenario)
-        folder = Path(args.out) / scenario.name / solver
         run.save(folder, plots=not args.no_plots)
         entries.append(run.summary())
         lines += _metrics_lines(run, folder)
@@ -146,13 +173,13 @@ def command_reference(args) -> int:
 
 def command_paper(args) -> int:
     from . import api
-    from .core.files import atomic_write
-    from .studies.paper import comparison_json, comparison_markdown, comparison_text, output_folder, records
+    from .core.files import atomic_write, inside
+    from .studies.paper import comparison_json, comparison_markdown, comparison_text, records
 
     quiet = args.quiet or args.json
     results = api.paper_cases(progress=not quiet, out=None if quiet else _log)
     for run in records(results):
-        run.save(output_folder(Path(args.out), run), plots=not args.no_plots)
+        run.save(inside(Path(args.out), run.name, run.solver), plots=not args.no_plots)
     if args.markdown:
         atomic_write(Path(args.markdown), (comparison_markdown(results) + "\n").encode())
     if args.json:
@@ -349,9 +376,9 @@ def parser() -> argparse.ArgumentParser:
     study = command("coupling-study", command_coupling_study,
                     "metric error against communication step for each coupling scheme")
     study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
-    study.add_argument("--steps", type=positive, nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5],
+    study.add_argument("--steps", type=within(1e-4, 10.0, "s"), nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5],
                        help="communication steps to try [s] (default: %(default)s)")
-    study.add_argument("--repeats", type=count, default=3, help="runs per setting; the wall time is their median")
+    study.add_argument("--repeats", type=count(100), default=3, help="runs per setting; the wall time is their median")
     study.add_argument("--out", default=DEFAULT_OUT,
                        help="folder for coupling_study.png (default: %(default)s; docs also updates docs/coupling.md)")
 
@@ -366,11 +393,12 @@ def parser() -> argparse.ArgumentParser:
                        help="how each point is solved (default: %(default)s)")
     sweep.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
                        "(default: a local cluster)")
-    sweep.add_argument("--timeout", type=positive, default=None,
+    sweep.add_argument("--timeout", type=within(0.1, 3600.0, "s"), default=None,
                        help="seconds to wait for the scheduler (default: 10)")
-    sweep.add_argument("--workers", type=count, help="worker processes of the local cluster (default: one per core)")
+    sweep.add_argument("--workers", type=count(256), help="worker processes of the local cluster (default: one per core)")
     sweep.add_argument("--resume", action="store_true", help="keep the points already in the journal, run the rest")
-    sweep.add_argument("--max-points", type=count, help="allow a sweep of more points than the default limit (2000)")
+    sweep.add_argument("--max-points", type=count(10**7),
+                       help="allow a sweep of more points than the default limit (2000)")
     outputs(sweep)
     sweep.set_defaults(out="out/sweeps")
 
@@ -390,15 +418,20 @@ def parser() -> argparse.ArgumentParser:
     j643.add_argument("--out", required=True, help="J643 file to write (replaced only if the new one loads)")
     j643.add_argument("--unit", default="rpm/sqrt(N.m)", choices=["rpm/sqrt(N.m)", "rad/s/sqrt(N.m)"],
                       help="unit of the capacity factor K (default: %(default)s)")
-    j643.add_argument("--diameter", type=positive, required=True, help="active diameter D of the tested converter [m]")
-    j643.add_argument("--density", type=positive, required=True, help="fluid density of the test [kg/m3]")
-    j643.add_argument("--speed-ratio-step", type=fraction, default=0.05, help="spacing of the rows (default 0.05)")
+    from .studies.j643 import DENSITY_RANGE, DIAMETER_RANGE, STEP_RANGE
+
+    j643.add_argument("--diameter", type=within(*DIAMETER_RANGE, "m"), required=True,
+                      help="active diameter D of the tested converter [m], %g to %g" % DIAMETER_RANGE)
+    j643.add_argument("--density", type=within(*DENSITY_RANGE, "kg/m3"), required=True,
+                      help="fluid density of the test [kg/m3], %g to %g" % DENSITY_RANGE)
+    j643.add_argument("--speed-ratio-step", type=within(*STEP_RANGE), default=0.05,
+                      help="spacing of the rows, %g to %g (default 0.05)" % STEP_RANGE)
 
     libcosim = command("libcosim", command_libcosim, "run an exported system structure in libcosim (docs/interop.md)")
     libcosim.add_argument("system", help="folder of an OspSystemStructure.xml, or a .ssd/.ssp file")
     libcosim.add_argument("--kind", choices=["osp", "ssp"], required=True, help="system structure format")
-    libcosim.add_argument("--step", type=positive, required=True, help="communication step [s]")
-    libcosim.add_argument("--stop", type=positive, required=True, help="stop time [s]")
+    libcosim.add_argument("--step", type=within(1e-4, 10.0, "s"), required=True, help="communication step [s]")
+    libcosim.add_argument("--stop", type=within(1e-3, 36000.0, "s"), required=True, help="stop time [s]")
     libcosim.add_argument("--out", required=True, help="CSV file for the vehicle's trace")
     return main
 

@@ -5,13 +5,20 @@ enter/exit initialization mode → repeatedly (set inputs → do_step → get ou
 Outputs are computed from the state and the current inputs when first read after a change, so
 an output with direct feedthrough (turbine torque on turbine speed) follows a new input at once.
 
-Errors, with what pythonfmu 0.7.0 makes of them:
+Errors, with what pythonfmu 0.7.0 makes of them (it can return only OK, Discard or Fatal, and an
+exception is always fmi2Fatal and leaves the instance unusable, see docs/fmus.md):
 
 * a bad parameter or data file raises in exit_initialization_mode after logging the reason with
-  status Error (variable, value, allowed range); pythonfmu returns fmi2Fatal for any exception;
+  status Error (variable, value, allowed range): fmi2Fatal;
+* a get or set the FMU cannot honour (an unknown value reference, a set of an output, a fixed
+  parameter after initialization) never raises: it is logged with status Error, the set is
+  ignored (a get returns NaN, "" or 0), and the next `do_step` returns False (fmi2Discard) naming
+  it, so the instance stays usable and a master that checks the step learns of it;
 * a step that cannot be taken (non-finite or out-of-range input, a communication point that does
-  not continue the last step) is logged and `do_step` returns False: fmi2Discard. The instance
-  stays usable: set valid inputs, or restore a saved state, and step again.
+  not continue the last step, arithmetic that fails) is logged and `do_step` returns False:
+  fmi2Discard. The instance stays usable: set valid inputs, or restore a saved state, and step again.
+
+Log messages are FMI format strings: a "%" in a message is written "%%".
 """
 import ctypes
 import math
@@ -19,7 +26,7 @@ import sys
 from pathlib import Path
 from typing import Dict, Optional
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from hdtc_physics.data import DataError, load_powertrain
@@ -78,6 +85,7 @@ class HdtcSlave(Fmi2Slave):
         self.time = 0.0
         self.initialized = False
         self._outputs: Optional[Dict[str, float]] = None
+        self._refused: Optional[str] = None  # a call refused since the last step (see `refuse`)
         for variable in self.VARIABLES:
             self.register_variable(self._fmi_variable(variable))
         # value reference → (kind, name) of the Real variables, for the fast get_real; outputs that
@@ -111,14 +119,72 @@ class HdtcSlave(Fmi2Slave):
     def _set(self, name: str, value):
         is_parameter = name in self._parameter_names
         if is_parameter and self.initialized:  # refused before it changes anything
-            self.log(f"{name}: a fixed parameter cannot change after initialization", Fmi2Status.error)
-            raise ParameterError(f"{name} is fixed after initialization")
+            self.refuse(f"{name}: a fixed parameter cannot change after initialization (set {value!r} ignored)")
+            return
         setattr(self, name, value)
         self._outputs = None
         if not self.initialized:  # before the first step the initial state follows the inputs
             self._state_outputs = None
         if is_parameter:
             self.model = None
+
+    # -- calls the FMU cannot honour ---------------------------------------------------------------
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category=None, debug=None):
+        """Queue a message for the host's logger; "%" escaped, as the message is a format string."""
+        super().log(msg.replace("%", "%%"), status, category)
+
+    def refuse(self, message: str) -> None:
+        """A call that cannot be honoured: logged with status Error now, reported by the next
+        do_step as fmi2Discard (raising would make pythonfmu return fmi2Fatal and drop the instance)."""
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+        if self._refused is None:
+            self._refused = message
+
+    def _variable(self, vr: int, kind, action: str):
+        variable = self.vars.get(vr)
+        if variable is None:
+            self.refuse(f"{action}: no variable has value reference {vr}")
+        elif not isinstance(variable, kind):
+            self.refuse(f"{action}: {variable.name} (value reference {vr}) is not of type {kind.__name__}")
+        elif action == "set" and variable.causality == Fmi2Causality.output:
+            self.refuse(f"set: {variable.name} is an output; outputs cannot be set")
+        else:
+            return variable
+        return None
+
+    def _get_values(self, kind, vrs, empty):
+        values = []
+        for vr in vrs:
+            variable = self._variable(vr, kind, "get")
+            values.append(empty if variable is None else type(empty)(variable.getter()))
+        return values
+
+    def _set_values(self, kind, vrs, values):
+        for vr, value in zip(vrs, values):
+            variable = self._variable(vr, kind, "set")
+            if variable is not None:
+                variable.setter(value)
+
+    def get_integer(self, vrs):
+        return self._get_values(Integer, vrs, 0)
+
+    def get_boolean(self, vrs):
+        return self._get_values(Boolean, vrs, False)
+
+    def get_string(self, vrs):
+        return self._get_values(String, vrs, "")
+
+    def set_real(self, vrs, values):
+        self._set_values(Real, vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set_values(Integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set_values(Boolean, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set_values(String, vrs, values)
 
     # -- FMI life cycle -------------------------------------------------------------------------
     def exit_initialization_mode(self):
@@ -158,6 +224,9 @@ class HdtcSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
+            if self._refused is not None:
+                refused, self._refused = self._refused, None
+                raise StepRejected(f"an earlier call was refused: {refused}")
             if not self.initialized:
                 raise StepRejected("do_step before initialization")
             if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
@@ -170,7 +239,7 @@ class HdtcSlave(Fmi2Slave):
             for name in self._input_names:
                 self.check_input(name, getattr(self, name))
             self.advance(step_size)
-        except StepRejected as reason:
+        except (StepRejected, ArithmeticError, ValueError) as reason:  # StepRejected is a ValueError
             self.log(f"{self.instance_name} at t = {current_time:.16g} s: {reason}", Fmi2Status.error)
             return False
         self.time = current_time + step_size
@@ -188,9 +257,8 @@ class HdtcSlave(Fmi2Slave):
         """Like pythonfmu's, but the outputs are computed once for the whole request, and outputs of
         the state alone without the rest when only those are asked for."""
         reals = self._reals
-        for vr in vrs:
-            if vr not in reals:
-                raise TypeError(f"Variable with valueReference={vr} is not of type Real!")
+        if any(vr not in reals for vr in vrs):
+            return self._get_values(Real, vrs, math.nan)
         kinds = [reals[vr] for vr in vrs]
         if all(kind == "state" for kind, _ in kinds):
             if self._state_outputs is None:

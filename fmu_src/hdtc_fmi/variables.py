@@ -66,9 +66,9 @@ def _max_substep(side: str, start: float) -> FmuVariable:
 RPM = "rpm"
 KMH = "km/h"
 
-# Alone, the Engine FMU starts at idle so that its default run is a stall test (the harness
-# sets the scenario's initial mode, "stall" in the paper data set).
-ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine", starts={"initial_mode": "idle"}) + (
+# Alone, the Engine FMU starts at the data set's initial mode, "stall": with its default turbine speed
+# 0 it is a stall test (start it at "idle" to watch the pump run up to the stall speed).
+ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     _max_substep("engine", 0.01),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",

@@ -10,11 +10,18 @@ from pathlib import Path
 from typing import Optional, Sequence, Tuple, Type
 
 MISSING = object()  # "no default": the key is required
+MAX_FILE_SIZE = 16 * 1024 * 1024  # bytes: a data or scenario file is a few kB
 
 
-def read_toml(path: Path, error: Type[Exception], what: str) -> dict:
+def read_toml(path, error: Type[Exception], what: str) -> dict:
     """The parsed document; a file that cannot be read or parsed raises `error` (one line)."""
+    path = Path(path)
     try:
+        if path.exists() and not path.is_dir() and not path.is_file():
+            raise error(f"{path}: not a regular file (a device, pipe or socket), not a {what}")
+        if path.is_file() and path.stat().st_size > MAX_FILE_SIZE:
+            raise error(f"{path}: {path.stat().st_size:,} bytes, too large for a {what} "
+                        f"(at most {MAX_FILE_SIZE:,})")
         with open(path, "rb") as handle:
             return tomllib.load(handle)
     except FileNotFoundError:

@@ -55,6 +55,16 @@ def safe_name_problem(name: str) -> str:
     return ""
 
 
+def inside(root: Path, *parts: str) -> Path:
+    """`root`/`parts`, refused where it would lead out of `root` (through a symbolic link):
+    nothing is written outside the folder the user named."""
+    root = Path(root)
+    target = root.joinpath(*parts)
+    if not target.resolve().is_relative_to(root.resolve()):
+        raise OutputError(f"{target}: leads outside {root} (a symbolic link?); nothing is written outside it")
+    return target
+
+
 def make_folder(path: Path) -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)

@@ -4,10 +4,12 @@
 what the FMU said), checks every status, and offers `RealPort`s, value-reference groups with
 preallocated ctypes buffers, so a get or set in the master loop costs one C call.
 
-Log messages reach the instance that logged them: fmpy's logging proxy (which formats printf
-arguments) keeps a single logger for the whole process, so every instance registers the same
-dispatcher, and each passes its own id as the FMI `componentEnvironment`, which the FMU hands
-back with every message.
+Log messages reach the instance that logged them: every instance registers the same logger,
+with its own id as the FMI `componentEnvironment`, which the FMU hands back with every message.
+fmpy's logging proxy (which formats printf arguments) is not used: it keeps a single logger per
+process, and pythonfmu passes its messages as format strings without arguments, so a "%s" in a
+message (a path, say) would crash it. A message is shown as printf would with no arguments
+("%%" as "%").
 """
 import atexit
 import ctypes
@@ -64,7 +66,7 @@ def remove_extracted():
 def _dispatch_log(environment, _instance_name, status, _category, message):
     instance = _INSTANCES.get(environment or 0)
     if instance is not None:
-        instance.note(status, message.decode("utf-8", "replace") if message else "")
+        instance.note(status, message.decode("utf-8", "replace").replace("%%", "%") if message else "")
 
 
 class RealPort:
@@ -132,12 +134,6 @@ class FmuInstance:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks.componentEnvironment = self.id
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self._callbacks))
-        except (ImportError, OSError):  # pragma: no cover - the proxy only formats printf arguments
-            pass
         self.component = None
         self.fatal = False
         self._do_step = self.slave._functions["fmi2DoStep"]

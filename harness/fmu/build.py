@@ -17,6 +17,7 @@ Steps for each FMU:
    fails if there is any.
 """
 import hashlib
+import logging
 import re
 import shutil
 import subprocess
@@ -296,24 +297,49 @@ def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = MODELS,
 
 CONTAINER_STEP = 0.001  # s: the container steps its FMUs at this fixed rate (docs/interop.md)
 CONTAINER_INPUTS = (("fuel_supply", "Engine"), ("road_grade", "Vehicle"), ("brake_force", "Vehicle"))
+# The power bond, and the rate of the turbine torque from the pump's own acceleration, which the
+# Vehicle carries over each step (halves the coupling error for 3 % more time). The interface
+# Jacobian is left out: without the turbine-speed ramp, which a container cannot form, it makes
+# the coupling worse (docs/interop.md).
+CONTAINER_LINKS = (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
+                   ("Engine", "turbine_torque", "Vehicle", "turbine_torque"),
+                   ("Engine", "turbine_torque_rate", "Vehicle", "turbine_torque_rate"))
+UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration")
+
+
+class _ExpectedContainerMessages(logging.Filter):
+    """The toolbox's build messages this design expects: the inputs left at their start value 0
+    (UNLINKED_INPUTS) and the loop of the power bond (the Vehicle's initial state does not depend
+    on the Engine's torque, and the first step uses the Engine's initial torque)."""
+
+    def filter(self, record):
+        message = record.getMessage()
+        if message.startswith("Loop of links through the embedded FMU 'Vehicle.fmu'"):
+            return False
+        return not any(f"Input 'Port {name}' is not connected" in message for name in UNLINKED_INPUTS)
 
 
 def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP) -> Path:
     """build/fmus/Powertrain.fmu: both FMUs in one FMU made with fmucontainer (FMU Manipulation
     Toolbox), Gauss–Seidel order (Vehicle, then Engine) at a fixed internal step. Inputs
     fuel_supply, road_grade and brake_force; every output of both FMUs; their parameters as
-    "engine.<name>" and "vehicle.<name>"; the engine starts at stall, as the paper's runs."""
+    "engine.<name>" and "vehicle.<name>", with the Engine's own defaults (a stall start)."""
     from fmu_manipulation_toolbox.container import FMUContainer
 
-    container = FMUContainer("Powertrain", destination, fmi_version=2)
-    for model in ("Vehicle", "Engine"):  # the order is the stepping order in sequential mode
-        container.get_fmu(f"{model}.fmu")
-    for name, model in CONTAINER_INPUTS:
-        container.add_input(name, f"{model}.fmu", name)
-    for source_role, source, target_role, target in (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
-                                                     ("Engine", "turbine_torque", "Vehicle", "turbine_torque")):
-        container.add_link(f"{source_role}.fmu", source, f"{target_role}.fmu", target)
-    container.add_start_value("Engine.fmu", "initial_mode", "stall")
-    container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
-    container.make_fmu("Powertrain.fmu", step_size=step, sequential=True)
+    toolbox = logging.getLogger("fmu_manipulation_toolbox")
+    expected = _ExpectedContainerMessages()
+    toolbox.addFilter(expected)
+    try:
+        container = FMUContainer("Powertrain", destination, fmi_version=2)
+        for model in ("Vehicle", "Engine"):  # the order is the stepping order in sequential mode
+            container.get_fmu(f"{model}.fmu")
+        for name, model in CONTAINER_INPUTS:
+            container.add_input(name, f"{model}.fmu", name)
+        for source_role, source, target_role, target in CONTAINER_LINKS:
+            container.add_link(f"{source_role}.fmu", source, f"{target_role}.fmu", target)
+            container.add_output(f"{source_role}.fmu", source, source)  # a linked output stays an output
+        container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
+        container.make_fmu("Powertrain.fmu", step_size=step, sequential=True)
+    finally:
+        toolbox.removeFilter(expected)
     return destination / "Powertrain.fmu"

@@ -25,7 +25,11 @@ def solve(scenario: Scenario, **options) -> Run:
     from hdtc_physics.reference import solve_reference
 
     model, parameters = reference_model(scenario)
-    result = solve_reference(model, scenario.run, initial_mode=parameters.initial_mode,
-                             idle_speed=parameters.idle_speed, **options)
+    try:
+        result = solve_reference(model, scenario.run, initial_mode=parameters.initial_mode,
+                                 idle_speed=parameters.idle_speed, **options)
+    except (ArithmeticError, ValueError) as error:  # the model has no solution there (overflow, NaN, ...)
+        return Run(scenario, "reference", {}, {}, False, False, f"the reference solver failed: {error}", 0.0,
+                   None, 0.0)
     return Run(scenario, "reference", result.series, result.metrics, result.steady_state_reached,
                True, None, result.end_time, None, result.wall_time)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
-from hdtc_physics.assembly import make_powertrain
+from hdtc_physics.assembly import initial_pump_speed, make_powertrain
 from hdtc_physics.data import (
     DataError,
     PowertrainData,
@@ -21,6 +21,7 @@ from hdtc_physics.data import (
     load_full_load_curve,
     load_powertrain,
 )
+from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
 from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.run import Event, RunSettings
@@ -225,10 +226,15 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
                         run=replace(settings, output_interval=interval), coupling=coupling,
                         record_every=record_every, expected=expected, paper=paper,
                         record_variables=extra, overrides=dict(overrides))
-    try:  # the combination must make a model: curve files load, i_c within the converter data, ...
-        make_powertrain(scenario.model_data)
+    try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
+        model = make_powertrain(scenario.model_data)  # with an initial state
+        values = scenario.model_parameters
+        initial_pump_speed(model.engine_side, values.initial_mode, values.idle_speed, fuel,
+                           model.vehicle_side.driveline.turbine_speed(initial_speed))
     except (DataError, ParameterError) as error:
         raise ScenarioError(f"{path}: {error}") from None
+    except (NoEquilibriumError, ArithmeticError) as error:
+        raise ScenarioError(f"{path}: no initial state for [initial] mode = {values.initial_mode!r}: {error}") from None
     return scenario
 
 

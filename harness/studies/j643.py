@@ -14,12 +14,18 @@ from ..core.errors import InputError, OutputError
 from ..core.files import atomic_write, make_folder
 
 
+DIAMETER_RANGE = (0.01, 5.0)        # m
+DENSITY_RANGE = (100.0, 30000.0)    # kg/m3
+STEP_RANGE = (1e-3, 1.0)            # spacing of the speed ratios
+
+
 def write_j643(converter: Path, out: Path, *, diameter: float, density: float, unit: str,
                speed_ratio_step: float) -> int:
     """Write `out`; returns the number of rows."""
-    for name, value in (("--diameter", diameter), ("--density", density), ("--speed-ratio-step", speed_ratio_step)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise InputError(f"{name} {value!r}: must be a finite number > 0")
+    for name, value, (low, high) in (("--diameter", diameter, DIAMETER_RANGE), ("--density", density, DENSITY_RANGE),
+                                     ("--speed-ratio-step", speed_ratio_step, STEP_RANGE)):
+        if not (math.isfinite(value) and low <= value <= high):
+            raise InputError(f"{name} {value!r}: must be in [{low:g}, {high:g}]")
     if unit not in CAPACITY_FACTOR_UNITS:
         raise InputError(f"--unit {unit!r}: must be one of {', '.join(CAPACITY_FACTOR_UNITS)}")
     if out.is_dir():

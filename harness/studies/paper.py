@@ -109,10 +109,6 @@ def records(results) -> List[Run]:
     return [record for _, cosim, reference in results for record in (cosim, reference)]
 
 
-def output_folder(base: Path, record: Run) -> Path:
-    return base / record.scenario.name / record.solver
-
-
 def comparison_frame(results):
     """The comparison as a pandas DataFrame: one row per case and metric (SI), the paper's value,
     the reference's, the co-simulation's and their relative deviations."""

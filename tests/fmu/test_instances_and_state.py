@@ -190,3 +190,79 @@ def test_outputs_follow_inputs_at_once_and_state_outputs_do_not_depend_on_them(f
     assert engine.get_real("turbine_torque") != torque_before
     assert engine.get_real("pump_speed") == pump_before
     engine.close()
+
+
+def raw_call(instance, function, references, values=None):
+    """Call fmi2GetReal/fmi2SetReal with raw value references; returns (status, values)."""
+    import ctypes
+
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+    count = len(references)
+    refs = (fmi2ValueReference * count)(*references)
+    buffer = (fmi2Real * count)(*(values or [0.0] * count))
+    status = instance.slave._functions[function](instance.component, refs, count, buffer)
+    return status, list(buffer)
+
+
+@pytest.mark.parametrize("call, references, message", [
+    ("fmi2GetReal", [9999], "get: no variable has value reference 9999"),
+    ("fmi2SetReal", [9999], "set: no variable has value reference 9999"),
+    ("fmi2SetReal", ["vehicle_speed"], "set: vehicle_speed is an output; outputs cannot be set"),
+])
+def test_a_call_the_fmu_cannot_honour_is_refused_and_the_instance_stays_usable(fmus, call, references, message):
+    """pythonfmu 0.7.0 cannot return fmi2Error (an exception is fmi2Fatal and leaves the instance
+    unusable): the call is logged with status Error and ignored, and the next step is discarded
+    with the reason; the steps after it work (docs/fmus.md)."""
+    vehicle = vehicle_run(fmus[1], "refuse", 70.0)
+    vehicle.do_step(0.0, STEP)
+    speed = vehicle.get_real("vehicle_speed")
+    references = [vehicle.value_reference(r) if isinstance(r, str) else r for r in references]
+    status, values = raw_call(vehicle, call, references, [123.0])
+    assert status == 0, "OK: pythonfmu has no fmi2Error for Python code"
+    if call == "fmi2GetReal":
+        assert math.isnan(values[0])
+    assert any(message in m for m in vehicle.messages), list(vehicle.messages)
+    assert vehicle.get_real("vehicle_speed") == speed, "the set was ignored"
+    vehicle.time = STEP
+    with pytest.raises(SimulationError) as caught:
+        vehicle.do_step(STEP, STEP)
+    assert caught.value.status == DISCARD_STATUS and "an earlier call was refused" in str(caught.value)
+    for k in range(1, 5):  # usable afterwards
+        vehicle.do_step(k * STEP, STEP)
+    assert vehicle.get_real("vehicle_speed") > speed
+    vehicle.close()
+
+
+def test_a_fixed_parameter_set_after_initialization_is_refused(fmus):
+    vehicle = vehicle_run(fmus[1], "fixed", 70.0)
+    vehicle.set_values({"mass": 2000.0})
+    assert any("mass: a fixed parameter cannot change after initialization" in m for m in vehicle.messages)
+    assert vehicle.get_real("mass") == 1200.0
+    with pytest.raises(SimulationError, match="an earlier call was refused"):
+        vehicle.do_step(0.0, STEP)
+    vehicle.do_step(0.0, STEP)
+    vehicle.close()
+
+
+def test_log_messages_reach_the_instance_that_logged_them(fmus, tmp_path):
+    """Two instances: the one created first fails, and its message is its own (fmpy's logging
+    proxy keeps one logger per process; the harness dispatches on componentEnvironment)."""
+    first = engine_instance(fmus[0], "first")
+    second = engine_instance(fmus[0], "second")
+    first.set_values({"fuel_supply": 1.5})
+    with pytest.raises(SimulationError) as caught:
+        first.do_step(0.0, STEP)
+    assert "input fuel_supply = 1.5" in str(caught.value)
+    assert not any("fuel_supply" in m for m in second.messages)
+    for instance in (first, second):
+        instance.close()
+
+
+def test_percent_signs_in_messages_arrive_intact(fmus, tmp_path):
+    """FMU log messages are printf format strings: the FMUs escape "%"; a path with "%s" in it
+    neither garbles the message nor crashes the host."""
+    odd = tmp_path / "100%s %n%d"
+    odd.mkdir()
+    error = initialization_error(fmus[0], {"converter_file": str(odd / "converter.toml")})
+    assert f"{odd}/converter.toml: no such data file" in " ".join(error.messages)

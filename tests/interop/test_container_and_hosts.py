@@ -7,6 +7,7 @@ import subprocess
 import sys
 import sysconfig
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 import fmpy
-from hdtc.results.runs import cosimulate
+from hdtc.results.runs import solve
 from hdtc.scenarios.scenario import load_scenario
 from hdtc_physics.metrics import compute_metrics
 
@@ -29,23 +30,74 @@ def read_csv(path):
     return {name: np.array([float(row[name]) for row in rows]) for name in rows[0]}
 
 
-def test_container_fmu_matches_the_harness(fmus, tmp_path):
-    """Powertrain.fmu (defaults: the paper data, i_m = 1, full fuel, stall start) through
-    `fmpy simulate`; its metrics within 0.1 % of the harness's fuel100_im1 run. The container
-    steps its FMUs Gauss–Seidel at 1 ms: D_max comes out 0.07 % high (docs/interop.md)."""
-    container = built_container()
-    output = tmp_path / "powertrain.csv"
-    completed = subprocess.run([FMPY, "simulate", str(container), "--output-interval", "0.05", "--stop-time", "240",
-                                "--output-file", str(output)], capture_output=True, text=True, timeout=900)
+PAPER_CASES = ("fuel100_im1", "fuel50_im1", "fuel75_im1", "fuel100_im1.5", "fuel75_im1.5", "fuel50_im1.5")
+
+
+def container_metrics(container, case, folder):
+    """The metrics of `fmpy simulate Powertrain.fmu` for a paper case, run to the reference's end."""
+    scenario = load_scenario(ROOT / "scenarios" / "paper" / f"{case}.toml")
+    reference = solve(scenario)
+    stop = np.ceil(reference.simulated_time / 0.05) * 0.05
+    output = folder / f"{case}.csv"
+    completed = subprocess.run([FMPY, "simulate", str(container), "--output-interval", "0.05", "--stop-time", str(stop),
+                                "--start-values", "vehicle.planetary_ratio", str(scenario.model_parameters.planetary_ratio),
+                                "fuel_supply", str(scenario.run.fuel_supply), "--output-file", str(output)],
+                               capture_output=True, text=True, timeout=900)
     assert completed.returncode == 0, completed.stderr
-    series = read_csv(output)
-    model, _ = build_paper_model(1.0)
-    side = model.vehicle_side
-    metrics = compute_metrics(series, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
+    side = build_paper_model(scenario.model_parameters.planetary_ratio)[0].vehicle_side
+    metrics = compute_metrics(read_csv(output), rolling_resistance_coefficient=side.rolling_resistance_coefficient,
                               rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
-    harness = cosimulate(load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.toml")).metrics
-    for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
-        assert relative_error(metrics[key], harness[key]) < 1e-3, f"{key}: container {metrics[key]}, harness {harness[key]}"
+    return metrics, reference.metrics
+
+
+def test_container_fmu_matches_the_reference_on_the_six_paper_cases(fmus, tmp_path):
+    """Powertrain.fmu (its defaults: the paper data, stall start) through `fmpy simulate` with each
+    case's fuel supply and planetary ratio: every metric within 1e-3 of the monolithic reference.
+    The container steps Gauss–Seidel at 1 ms with the torque rate linked: D_max about 6e-4 high
+    at i_m = 1.5 (docs/interop.md). Two cases at a time (two cores)."""
+    container = built_container()
+    with ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(lambda case: (case, *container_metrics(container, case, tmp_path)), PAPER_CASES))
+    for case, metrics, reference in results:
+        for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
+            error = relative_error(metrics[key], reference[key])
+            assert error < 1e-3, f"{case} {key}: container {metrics[key]:.6g}, reference {reference[key]:.6g}, error {error:.2e}"
+
+
+def test_container_start_values_work_before_and_after_setup_experiment(fmus):
+    """A master may set start values before or after fmi2SetupExperiment (FMI 2.0): the XML start
+    of engine.initial_mode is exactly "stall", applying every start value after setupExperiment
+    initialises, and "idle" set either side of it puts the engine at its idle speed."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    container = built_container()
+    description = read_model_description(str(container))
+    variables = {v.name: v for v in description.modelVariables}
+    assert variables["engine.initial_mode"].start == "stall"
+    folder = extract(str(container))
+    try:
+        for when in ("before", "after"):
+            slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
+                              modelIdentifier=description.coSimulation.modelIdentifier, instanceName=f"c_{when}")
+            slave.instantiate()
+            mode = variables["engine.initial_mode"].valueReference
+            if when == "before":
+                slave.setString([mode], ["idle"])
+            slave.setupExperiment(startTime=0.0)
+            for variable in description.modelVariables:  # every start value, as a master may apply them
+                if variable.causality == "parameter" and variable.type == "Real" and variable.start is not None:
+                    slave.setReal([variable.valueReference], [float(variable.start)])
+            if when == "after":
+                slave.setString([mode], ["idle"])
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            engine_speed = slave.getReal([variables["engine_speed"].valueReference])[0]
+            slave.terminate()
+            slave.freeInstance()
+            assert engine_speed == pytest.approx(800 * np.pi / 30, rel=1e-9), f"idle set {when} setupExperiment"
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def test_container_exposes_inputs_outputs_and_parameters(fmus):
