@@ -447,7 +447,10 @@ def main(argv=None) -> int:
     debug = os.environ.get("HDTC_DEBUG", "") not in ("", "0")
     command = "hdtc"
     try:
-        arguments = parser().parse_args(argv)
+        try:
+            arguments = parser().parse_args(argv)
+        except SystemExit as done:  # --help, --version, or a usage error already printed
+            return done.code if isinstance(done.code, int) else EXIT_INPUT
         debug = debug or getattr(arguments, "debug", False)
         command = f"hdtc {arguments.command}"
         code = arguments.func(arguments)

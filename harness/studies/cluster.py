@@ -1,53 +1,92 @@
 """The Dask cluster a study runs on: a local cluster by default, or an existing scheduler.
 
-`--scheduler` is checked with distributed's own address parser before anything else happens,
-and connecting is bounded by a timeout: an address nobody answers at, or a peer that accepts
-TCP but does not speak Dask, ends in one `ClusterError` within that time. The local cluster
-keeps its scratch space in a temporary folder that is removed when it closes.
+* `check_address`: `--scheduler` is checked with distributed's own parser (and what it leaves
+  unchecked: the scheme, an empty host, the port range) before anything else happens.
+* Connecting is bounded: distributed bounds only the TCP connect, not the handshake after it,
+  so a peer that accepts TCP but does not speak Dask (a silent port, the dashboard's HTTP
+  port) would hang `Client()`. A first exchange of the scheduler protocol ("identity") under
+  `asyncio.wait_for` finds out within the timeout, and says what answered instead.
+* The local cluster keeps its scratch space in a temporary folder removed when it closes, binds
+  no fixed port, logs nothing; on an interrupt its workers are stopped within a second.
 """
+import asyncio
+import contextlib
 import logging
 import os
-import shutil
 import tempfile
+import time
 from contextlib import contextmanager
 from typing import Iterator, Optional
 
 from ..core.errors import ClusterError
 
 DEFAULT_TIMEOUT = 10.0  # s
-QUIET_LOGGERS = ("distributed", "tornado", "asyncio")
+SCHEMES = ("tcp", "tls", "ws", "wss")
 
 
 def check_address(address: str) -> str:
-    """The scheduler address, normalised (tcp://host:port); ClusterError if it is not one."""
-    from distributed.comm.addressing import normalize_address, parse_address, parse_host_port
+    """The scheduler address, canonical (tcp://host:port); ClusterError if it is not one."""
+    from distributed.comm.addressing import get_address_host_port, parse_address, unparse_address, unparse_host_port
 
-    text = address.strip()
-    if not text:
-        raise ClusterError("--scheduler: empty address (expected tcp://HOST:PORT)")
+    def bad(reason: str):
+        return ClusterError(f"--scheduler {address!r}: not a scheduler address ({reason}); expected tcp://HOST:PORT")
+
+    if not isinstance(address, str) or not address.strip() or any(c.isspace() for c in address):
+        raise bad("empty, or with spaces")
+    scheme, location = parse_address(address)
+    if scheme not in SCHEMES:
+        raise bad(f"scheme {scheme!r}; use {', '.join(s + '://' for s in SCHEMES)}")
     try:
-        protocol, location = parse_address(text if "://" in text else f"tcp://{text}")
-        if protocol in ("tcp", "tls", "ws", "wss"):
-            host, port = parse_host_port(location)
-            if not host or port is None or not 0 < int(port) < 65536:
-                raise ValueError("missing host or port")
-        return normalize_address(f"{protocol}://{location}")
-    except (ValueError, TypeError) as error:
-        raise ClusterError(f"--scheduler {address!r}: not a scheduler address ({error}); expected tcp://HOST:PORT") \
-            from None
+        host, port = get_address_host_port(address)
+    except ValueError as error:
+        raise bad(str(error)) from None
+    if not host or not 1 <= port <= 65535 or unparse_host_port(host, port) != location:
+        raise bad("a host and a port in 1..65535 are needed")
+    return unparse_address(scheme, location)
 
 
-@contextmanager
-def _quiet():
-    """distributed logs connection failures itself; the user gets one line from us instead."""
-    levels = {name: logging.getLogger(name).level for name in QUIET_LOGGERS}
-    for name in QUIET_LOGGERS:
-        logging.getLogger(name).setLevel(logging.CRITICAL)
+async def _identity(address: str, timeout: float) -> dict:
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    deadline = time.monotonic() + timeout
+    comm = await asyncio.wait_for(connect(address, timeout=timeout, **Security().get_connection_args("client")),
+                                  timeout)
     try:
-        yield
+        await comm.write({"op": "identity", "reply": True})
+        return await asyncio.wait_for(comm.read(), max(0.1, deadline - time.monotonic()))
     finally:
-        for name, level in levels.items():
-            logging.getLogger(name).setLevel(level)
+        comm.abort()
+
+
+def check_scheduler(address: str, timeout: float) -> None:
+    """A Dask scheduler answers at `address` within `timeout` seconds; ClusterError otherwise."""
+    try:
+        identity = asyncio.run(_identity(address, timeout))
+    except (asyncio.TimeoutError, TimeoutError):
+        raise ClusterError(f"--scheduler {address}: cannot connect within {timeout:g} s (nothing answered as a Dask "
+                           "scheduler; is it the scheduler's port, not the dashboard's?)") from None
+    except OSError as error:  # refused, unresolvable, reset (distributed's CommClosedError is an OSError)
+        cause = error
+        while cause.__cause__ is not None:
+            cause = cause.__cause__
+        raise ClusterError(f"--scheduler {address}: cannot connect within {timeout:g} s ({cause})") from None
+    except Exception as error:  # garbage from the peer: msgpack, struct, MemoryError for absurd frame sizes
+        raise ClusterError(f"--scheduler {address}: not a Dask scheduler (protocol error: {type(error).__name__})") \
+            from None
+    kind = identity.get("type") if isinstance(identity, dict) else type(identity).__name__
+    if kind != "Scheduler":
+        raise ClusterError(f"--scheduler {address}: a Dask {kind} answered, not a scheduler")
+
+
+def _stop_workers_quickly(cluster, grace: float = 0.5) -> None:
+    """Close the local workers within `grace` seconds instead of the nanny's fixed 4 s."""
+    async def close_all():
+        await asyncio.gather(*(worker.close(timeout=grace) for worker in list(cluster.workers.values())),
+                             return_exceptions=True)
+
+    with contextlib.suppress(Exception):
+        cluster.sync(close_all)
 
 
 @contextmanager
@@ -57,28 +96,28 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
     import dask
     from distributed import Client, LocalCluster
 
-    address = check_address(scheduler) if scheduler else None
-    scratch = None
-    cluster = client = None
-    try:
-        with _quiet(), dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
-            if address:
-                try:
-                    client = Client(address, timeout=f"{timeout}s")
-                except (OSError, TimeoutError) as error:
-                    raise ClusterError(f"--scheduler {address}: cannot connect within {timeout:g} s "
-                                       f"({type(error).__name__}: {error})") from None
-            else:
-                scratch = tempfile.mkdtemp(prefix="hdtc_dask_")
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None, local_directory=scratch)
-                client = Client(cluster)
-        yield client
-    finally:
-        with _quiet():
-            if client is not None:
+    with contextlib.ExitStack() as stack:
+        cluster = None
+        if scheduler:
+            address = check_address(scheduler)
+            check_scheduler(address, timeout)
+            try:
+                client = Client(address, timeout=f"{timeout}s")
+            except (OSError, TimeoutError) as error:
+                raise ClusterError(f"--scheduler {address}: cannot connect within {timeout:g} s ({error})") from None
+        else:
+            scratch = stack.enter_context(tempfile.TemporaryDirectory(prefix="hdtc-dask-"))
+            stack.enter_context(dask.config.set({"temporary-directory": scratch}))
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                   silence_logs=logging.CRITICAL)
+            stack.callback(cluster.close)
+            client = Client(cluster)
+        stack.callback(client.close)
+        try:
+            yield client
+        except BaseException:
+            if cluster is not None:  # interrupted or failed: do not wait for the workers' tasks
                 client.close()
-            if cluster is not None:
-                cluster.close()
-        if scratch:
-            shutil.rmtree(scratch, ignore_errors=True)
+                _stop_workers_quickly(cluster)
+            raise
