@@ -460,6 +460,9 @@ def main(argv=None) -> int:
         # the reader went away (`| head`): say nothing more, and keep Python from complaining at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_BROKEN_PIPE
+    except interrupts.Interrupted as signal_:
+        print(f"{command}: {signal_}", file=sys.stderr)
+        return signal_.exit_code
     except KeyboardInterrupt:  # a SIGINT that reached Python before our handler (or through a library)
         print(f"{command}: interrupted", file=sys.stderr)
         return 130
@@ -472,9 +475,6 @@ def main(argv=None) -> int:
             import traceback
 
             traceback.print_exc()
-        if isinstance(error, interrupts.Interrupted):
-            print(f"{command}: {error}", file=sys.stderr)
-            return error.exit_code
         if isinstance(error, HdtcError):
             kind, code = ("simulation error" if error.exit_code == EXIT_SIMULATION else "error"), error.exit_code
         elif isinstance(error, (DataError, ParameterError, NoEquilibriumError)):

@@ -10,14 +10,13 @@ discarded). A second signal while one is pending is raised at once.
 import signal
 from contextlib import contextmanager
 
-from .errors import HdtcError
-
 _NAMES = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}
 _state = {"deferring": 0, "pending": None}
 
 
-class Interrupted(HdtcError):
-    """The process got SIGINT or SIGTERM; exits with 128 + the signal number."""
+class Interrupted(BaseException):
+    """The process got SIGINT or SIGTERM; exits with 128 + the signal number. A BaseException,
+    as KeyboardInterrupt is, so that no `except Exception` on the way mistakes it for a failure."""
 
     def __init__(self, signum: int):
         self.signum = signum

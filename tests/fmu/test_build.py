@@ -1,5 +1,6 @@
 """The built FMUs: validators, completeness of modelDescription.xml, reproducibility."""
 import hashlib
+import re
 import zipfile
 from xml.etree import ElementTree
 
@@ -70,3 +71,38 @@ def test_same_sources_give_the_same_bytes(tmp_path):
         assert hashlib.sha256(a.read_bytes()).hexdigest() == hashlib.sha256(b.read_bytes()).hexdigest(), a.name
     engine, vehicle = (model_description(p) for p in first)
     assert engine.get("guid") != vehicle.get("guid")
+
+
+def altered_copy(source, target, edit):
+    """A copy of an FMU with its modelDescription.xml passed through `edit` (text → text)."""
+    with zipfile.ZipFile(source) as archive, zipfile.ZipFile(target, "w") as copy:
+        for info in archive.infolist():
+            data = archive.read(info)
+            if info.filename == "modelDescription.xml":
+                data = edit(data.decode()).encode()
+            copy.writestr(info, data)
+    return target
+
+
+def test_the_built_fmus_conform_to_these_sources(fmus):
+    from hdtc.fmu.build import conformance_problems
+
+    assert conformance_problems(fmus[0], "Engine") == []
+    assert conformance_problems(fmus[1], "Vehicle") == []
+
+
+@pytest.mark.parametrize("edit, problem", [
+    (lambda text: text.replace('guid="{', 'guid="{0', 1), "is not the one `hdtc build` gives Engine from these sources"),
+    (lambda text: text.replace('valueReference="1"', 'valueReference="2"', 1),
+     "value reference 2 (Real) is used by both 'friction_torque' and 'flywheel_inertia'"),
+    (lambda text: text.replace('name="turbine_torque"', 'name="turbine_moment"', 1),
+     "variable 'turbine_torque' (output) is missing"),
+    (lambda text: re.sub(r'(name="fuel_supply"[^>]*)causality="input"', r'\1causality="parameter"', text),
+     "variable 'fuel_supply' has causality 'parameter', the variable table 'input'"),
+])
+def test_hdtc_check_catches_fmus_that_differ_from_what_the_build_writes(fmus, tmp_path, edit, problem):
+    from hdtc.fmu.build import conformance_problems
+
+    copy = altered_copy(fmus[0], tmp_path / "Engine.fmu", edit)
+    problems = conformance_problems(copy, "Engine")
+    assert any(problem in p for p in problems), problems

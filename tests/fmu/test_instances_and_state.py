@@ -266,3 +266,10 @@ def test_percent_signs_in_messages_arrive_intact(fmus, tmp_path):
     odd.mkdir()
     error = initialization_error(fmus[0], {"converter_file": str(odd / "converter.toml")})
     assert f"{odd}/converter.toml: no such data file" in " ".join(error.messages)
+
+
+def test_closing_an_instance_twice_frees_it_once(fmus):
+    """pythonfmu aborts on a second fmi2FreeInstance; the harness's close() frees once."""
+    vehicle = vehicle_run(fmus[1], "twice", 70.0)
+    vehicle.close()
+    vehicle.close()

@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from hdtc_physics.equilibrium import stall_pump_speed
 
 from support import build_paper_model, relative_error
@@ -21,9 +23,12 @@ def simulate(fmu: Path, output: Path, *options) -> dict:
     return {k: float(v) for k, v in rows[-1].items()}
 
 
-def test_engine_alone_settles_at_the_stall_speed(fmus, tmp_path):
-    """Defaults: turbine_speed = 0, full fuel, idle start; after 60 s the pump is at stall."""
-    last = simulate(fmus[0], tmp_path / "engine.csv")
+@pytest.mark.parametrize("mode", ["stall", "idle"])
+def test_engine_alone_settles_at_the_stall_speed(fmus, tmp_path, mode):
+    """Defaults: turbine_speed = 0, full fuel, a stall start (it holds the stall speed); from an
+    idle start the pump runs up to the same speed. After 60 s the pump is at stall."""
+    options = ("--start-values", "initial_mode", "idle") if mode == "idle" else ()
+    last = simulate(fmus[0], tmp_path / "engine.csv", *options)
     model, _ = build_paper_model()
     expected = stall_pump_speed(model.engine_side, 1.0)
     assert last["time"] == 60.0

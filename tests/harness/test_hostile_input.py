@@ -350,3 +350,32 @@ def test_a_scheduler_that_does_not_answer(fmus, tmp_path, peer):
     assert elapsed < 30, f"took {elapsed:.1f} s"
     assert sorted(p.name for p in out.iterdir()) == ["probe.csv"] and (out / "probe.csv").read_text() == \
         "previous results\n", "nothing in --out touched"
+
+
+@pytest.mark.parametrize("command, signum, code", [("sweep", signal.SIGTERM, 143), ("sweep", signal.SIGINT, 130),
+                                                   ("reference", signal.SIGINT, 130)])
+def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, command, signum, code):
+    """Workers stopped within seconds, the previous table untouched, no Dask scratch left behind."""
+    import tempfile
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "probe.csv").write_text("previous results\n")
+    if command == "sweep":
+        path = sweep_with(tmp_path, '[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.44\ncount = 400\n')
+        argv = ["sweep", path, "--out", out, "--workers", "2"]
+    else:
+        path = scenario_with(tmp_path, SHORT.replace("max_time = 2.0", "max_time = 36000.0"))
+        argv = ["reference", path, "--out", out]
+    scratch_before = set(Path(tempfile.gettempdir()).glob("hdtc-dask-*"))
+    process = subprocess.Popen([sys.executable, "-m", "hdtc", *map(str, argv)], cwd=tmp_path,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(8.0)
+    sent = time.monotonic()
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == code, stderr
+    assert stderr.strip().endswith(("interrupted", "terminated")) and stderr.count("\n") == 1, stderr
+    assert time.monotonic() - sent < 15, "stopped promptly"
+    assert (out / "probe.csv").read_text() == "previous results\n"
+    assert set(Path(tempfile.gettempdir()).glob("hdtc-dask-*")) <= scratch_before

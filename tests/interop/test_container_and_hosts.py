@@ -155,12 +155,20 @@ def test_readme_shows_fmpy_commands_for_each_fmu():
 
 @pytest.mark.parametrize("command", readme_fmpy_commands())
 def test_each_readme_fmpy_command_runs(fmus, tmp_path, command):
+    """As the README shows it, in a fresh folder after its `mkdir -p out`: the output lands under
+    out/, and fmpy warns of nothing (the container's runtime messages are the documented ones)."""
     built_container()
+    assert "mkdir -p out" in (ROOT / "README.md").read_text()
+    (tmp_path / "out").mkdir()
     words = command.split("#")[0].split()
     words[0] = FMPY
     words = [str(ROOT / w) if w.startswith(("build/", "interop/")) else w for w in words]
     completed = subprocess.run(words, capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert completed.returncode == 0, completed.stderr
+    documented = ("[WARNING] FMUContainer 'V2.0'", "[ERROR] Solver configure....", "[WARNING] Container use SEQUENTIAL mode.")
+    unexplained = [line for line in (completed.stdout + completed.stderr).splitlines() if line not in documented]
+    assert unexplained == [], unexplained
+    assert words[words.index("--output-file") + 1].startswith("out/")
     output = tmp_path / words[words.index("--output-file") + 1]
     series = read_csv(output)
     assert len(series["time"]) > 10 and np.isfinite(np.concatenate(list(series.values()))).all()
