@@ -38,11 +38,11 @@ def cosimulate(scenario: Union[Scenario, PathLike], *, progress: bool = False, *
 
 
 def reference(scenario: Union[Scenario, PathLike], *, method: str = "LSODA", rtol: float = 1e-10,
-              atol: float = 1e-9, **overrides) -> Run:
+              atol: float = 1e-9, progress: bool = False, **overrides) -> Run:
     """Solve a scenario with the monolithic reference (scipy `solve_ivp`)."""
     from .results.runs import solve
 
-    return solve(_scenario(scenario, overrides), method=method, rtol=rtol, atol=atol)
+    return solve(_scenario(scenario, overrides), progress=progress, method=method, rtol=rtol, atol=atol)
 
 
 def paper_cases(progress: bool = False, out=None):

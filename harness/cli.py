@@ -89,6 +89,18 @@ def count(highest: int):
     return parse
 
 
+class _Version(argparse.Action):
+    """--version, looked up only when asked for (importlib.metadata costs a noticeable start-up)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser_, namespace, values, option_string=None):
+        from .core.project import version
+
+        parser_.exit(message=f"hdtc-fmu {version()}\n")
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with its errors on one line (and exit code 2) instead of usage text."""
 
@@ -168,7 +180,8 @@ def command_run(args) -> int:
 def command_reference(args) -> int:
     from . import api
 
-    return _solve_all(args, api.reference, "reference")
+    progress = not (args.quiet or args.json)
+    return _solve_all(args, lambda s: api.reference(s, progress=progress), "reference")
 
 
 def command_paper(args) -> int:
@@ -180,12 +193,19 @@ def command_paper(args) -> int:
     results = api.paper_cases(progress=not quiet, out=None if quiet else _log)
     for run in records(results):
         run.save(inside(Path(args.out), run.name, run.solver), plots=not args.no_plots)
+    figures = []
+    if not args.no_plots:
+        from .studies.paper_plots import write_paper_figures
+
+        figures = write_paper_figures(results, Path(args.out), {"ms": "m/s", "kmh": "km/h"}[args.speed_unit])
     if args.markdown:
         atomic_write(Path(args.markdown), (comparison_markdown(results) + "\n").encode())
     if args.json:
         _print_json(comparison_json(results))
     else:
         print(comparison_text(results))
+        for figure in figures:
+            print(f"figure {figure}")
         print(f"results and plots in {Path(args.out).resolve()}")
     incomplete = [run for run in records(results) if not run.complete]
     return EXIT_SIMULATION if incomplete else EXIT_OK
@@ -314,7 +334,7 @@ def command_docs(args) -> int:
 
 # -- the parser -------------------------------------------------------------------------------------
 def parser() -> argparse.ArgumentParser:
-    from .core.project import PAPER_DATA, version
+    from .core.project import BUILD_DIR, PAPER_DATA
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
@@ -322,7 +342,7 @@ def parser() -> argparse.ArgumentParser:
     main = Parser(prog="hdtc", parents=[common], description="Vehicle performance with a hydrodynamic torque "
                   "converter: FMU build, co-simulation, reference, regression, studies.",
                   epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
-    main.add_argument("--version", action="version", version=f"hdtc-fmu {version()}")
+    main.add_argument("--version", action=_Version, help="print the version of hdtc-fmu and exit")
     sub = main.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
 
     def command(name, function, help_text):
@@ -336,8 +356,6 @@ def parser() -> argparse.ArgumentParser:
             parser_.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
         parser_.add_argument("--quiet", action="store_true", help="no progress output")
         parser_.add_argument("--json", action="store_true", help="print only JSON on stdout")
-
-    from .fmu.build import BUILD_DIR
 
     build = command("build", command_build, "build and validate build/fmus/Engine.fmu and Vehicle.fmu")
     build.add_argument("--out", default=str(BUILD_DIR), help="output folder (default: %(default)s)")
@@ -359,6 +377,8 @@ def parser() -> argparse.ArgumentParser:
     paper = command("paper", command_paper, "the six paper cases: co-simulation, reference and the paper's Table 5")
     outputs(paper)
     paper.add_argument("--markdown", metavar="FILE", help="also write the comparison table as Markdown to FILE")
+    paper.add_argument("--speed-unit", choices=["ms", "kmh"], default="ms",
+                       help="speed axis of the D(v) figures: m/s or km/h (default: ms)")
 
     check = command("check", command_check, "validate scenarios, data and FMUs without running")
     check.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")

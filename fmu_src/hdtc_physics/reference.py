@@ -8,7 +8,7 @@ steady-state stop of `RunSettings`. Distance is integrated as a third state.
 """
 import time as wallclock
 from dataclasses import dataclass
-from typing import Dict, List
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -19,6 +19,7 @@ from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
 from .run import RunSettings
 
+PROGRESS_EVERY = 256
 STOP_SPEED = 1e-12  # m/s: how far v must pass through zero for the stop event (then v is set to 0)
 
 
@@ -53,8 +54,10 @@ def solve_reference(
     method: str = "LSODA",
     rtol: float = 1e-10,
     atol: float = 1e-9,
+    progress: Optional[Callable[[float, float, float], None]] = None,
 ) -> ReferenceResult:
-    """Integrate one run; returns its series (the columns of `outputs.SERIES_COLUMNS`) and metrics."""
+    """Integrate one run; returns its series (the columns of `outputs.SERIES_COLUMNS`) and metrics.
+    `progress(t, dv/dt, dω_p/dt)` is called every PROGRESS_EVERY evaluations of the right-hand side."""
     started = wallclock.perf_counter()
     vehicle = model.vehicle_side
     inputs = settings.inputs_at(0.0)
@@ -80,6 +83,7 @@ def solve_reference(
 
     segment = 0
     broke_away = False
+    calls = [0]
     while t < settings.max_time and not steady:
         while boundaries[segment + 1] <= t:
             segment += 1
@@ -88,11 +92,15 @@ def solve_reference(
         motion = _motion(model, state, inputs, broke_away)
         broke_away = False
 
-        def rhs(_t, y, inputs=inputs, motion=motion):
+        def rhs(t, y, inputs=inputs, motion=motion):
             if motion == 0:
-                return [model.engine_side.pump_acceleration(y[0], 0.0, inputs[0]), 0.0, 0.0]
-            pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
-            return [pump_acceleration, acceleration, y[1]]
+                pump_acceleration, acceleration = model.engine_side.pump_acceleration(y[0], 0.0, inputs[0]), 0.0
+            else:
+                pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
+            calls[0] += 1
+            if progress is not None and calls[0] % PROGRESS_EVERY == 0:
+                progress(t, acceleration, pump_acceleration)
+            return [pump_acceleration, acceleration, y[1] if motion else 0.0]
 
         events = [_motion_event(model, inputs, motion)]
         steady_event = None

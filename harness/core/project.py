@@ -1,15 +1,17 @@
 """Where the project's own files are (the repository this package is installed from) and its version."""
-from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
 PAPER_DATA = ROOT / "data" / "paper" / "powertrain.toml"
 DOCS = ROOT / "docs"
+BUILD_DIR = ROOT / "build" / "fmus"
 
 
 def version() -> str:
+    from importlib import metadata
+
     try:
         return metadata.version("hdtc-fmu")
-    except metadata.PackageNotFoundError:  # pragma: no cover - run from a source tree without installing
+    except metadata.PackageNotFoundError:  # run from a source tree without installing
         return "0+unknown"

@@ -15,7 +15,6 @@ Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k
 * ``iterative``: the step is repeated from saved FMU states (fmi2Get/SetFMUstate) with the
   torque and speed ramps of the previous pass, until the turbine torque at t_k+1 settles.
 """
-import sys
 import time as wallclock
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional
@@ -27,6 +26,7 @@ from hdtc_physics.metrics import compute_metrics
 from hdtc_physics.outputs import INPUT_COLUMNS
 
 from ..core import interrupts
+from ..core.progress import RunProgress
 from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
 from .fmus import FmuInstance
@@ -106,27 +106,6 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
     return values
 
 
-class _Progress:
-    """A progress bar over simulated time, on a terminal only."""
-
-    def __init__(self, enabled: bool, total: float, label: str):
-        self.bar = None
-        if enabled and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=round(total), unit="s sim", desc=label, leave=False)
-        self.shown = 0
-
-    def update(self, time: float):
-        if self.bar is not None and time - self.shown >= 1.0:
-            self.bar.update(int(time) - self.shown)
-            self.shown = int(time)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
 def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                      step_callback: Optional[Callable[[float], None]] = None,
                      instances: Optional[tuple] = None) -> CosimResult:
@@ -143,7 +122,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     problems = connection_problems(engine, vehicle)
     if problems:
         raise FmuFileError(f"{scenario.path}: the FMUs do not fit the master's connections: {'; '.join(problems)}")
-    bar = _Progress(progress, scenario.run.max_time, scenario.name)
+    bar = RunProgress(progress, scenario.name, scenario.run, "co-simulation")
     try:
         with interrupts.deferred():  # a signal stops the run at the next communication point
             master = Master(scenario, engine, vehicle, rows)
@@ -235,7 +214,7 @@ class Master:
         return vehicle_values[ACCELERATION_COLUMN]
 
     # -- stepping -------------------------------------------------------------------------------
-    def run(self, bar: _Progress, step_callback) -> tuple:
+    def run(self, bar: RunProgress, step_callback) -> tuple:
         scenario, settings = self.scenario, self.scenario.run
         h = self.step
         inputs = settings.inputs_at(0.0)
@@ -264,7 +243,7 @@ class Master:
                 self.record(t_next, inputs)
             if step_callback is not None:
                 step_callback(t_next)
-            bar.update(t_next)
+            bar.update(t_next, acceleration, self.pump_acceleration)
             interrupts.check()
             if steady:
                 break

@@ -33,11 +33,10 @@ from xml.etree import ElementTree
 from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES, UNITS
 
 from ..core.errors import BuildError
-from ..core.project import ROOT, version
+from ..core.project import BUILD_DIR, ROOT, version
 
 FMU_SOURCES = ROOT / "fmu_src"
 DEFAULT_DATA = ROOT / "data" / "paper"
-BUILD_DIR = ROOT / "build" / "fmus"
 PACKAGES = ("hdtc_physics", "hdtc_fmi")
 DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_table.toml",
               "converter_lambda.toml", "converter_j643.toml")

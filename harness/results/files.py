@@ -63,7 +63,10 @@ def series_parquet(series: Mapping[str, np.ndarray], metadata: dict) -> bytes:
         info = column_info(name)
         fields.append(pa.field(name, pa.float64(), metadata={"unit": info["unit"], "description": info["description"]}))
     schema = pa.schema(fields, metadata={"hdtc": json.dumps(metadata)})
-    table = pa.table({name: np.asarray(values, dtype=float) for name, values in series.items()}, schema=schema)
+    # arrays from their buffers: pa.array() would import pandas only to check for a pandas type
+    columns = [np.ascontiguousarray(values, dtype=float) for values in series.values()]
+    arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.py_buffer(c)]) for c in columns]
+    table = pa.Table.from_arrays(arrays, schema=schema)
     sink = io.BytesIO()
     pq.write_table(table, sink)
     return sink.getvalue()

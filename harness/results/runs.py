@@ -1,6 +1,7 @@
 """Running a scenario either way: co-simulated through the FMUs, or by the monolithic reference."""
 from hdtc_physics.assembly import make_powertrain
 
+from ..core.progress import RunProgress
 from ..cosim.master import run_cosimulation
 from ..scenarios.scenario import Scenario
 from .run import Run
@@ -19,17 +20,20 @@ def reference_model(scenario: Scenario):
     return make_powertrain(data), data.parameters
 
 
-def solve(scenario: Scenario, **options) -> Run:
+def solve(scenario: Scenario, progress: bool = False, **options) -> Run:
     """The scenario by the monolithic reference (`solve_reference` options: method, rtol, atol);
     scipy is imported here, when a reference is solved."""
     from hdtc_physics.reference import solve_reference
 
     model, parameters = reference_model(scenario)
+    bar = RunProgress(progress, scenario.name, scenario.run, "reference")
     try:
         result = solve_reference(model, scenario.run, initial_mode=parameters.initial_mode,
-                                 idle_speed=parameters.idle_speed, **options)
+                                 idle_speed=parameters.idle_speed, progress=bar.update, **options)
     except (ArithmeticError, ValueError) as error:  # the model has no solution there (overflow, NaN, ...)
         return Run(scenario, "reference", {}, {}, False, False, f"the reference solver failed: {error}", 0.0,
                    None, 0.0)
+    finally:
+        bar.close()
     return Run(scenario, "reference", result.series, result.metrics, result.steady_state_reached,
                True, None, result.end_time, None, result.wall_time)

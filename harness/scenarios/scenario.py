@@ -30,7 +30,7 @@ from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
 
 from ..core.errors import ScenarioError
 from ..core.files import safe_name_problem
-from ..fmu.build import BUILD_DIR
+from ..core.project import BUILD_DIR
 
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
 DEFAULT_SCHEME = "interface-jacobian"

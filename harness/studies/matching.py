@@ -79,6 +79,21 @@ def match_report(data: PowertrainData, points: List[MatchPoint], fuel_supply: fl
     return "\n".join(lines)
 
 
+def coinciding_loads(converter, pump_speeds, ratios, tolerance: float = 0.01):
+    """[(speed ratios, pump load curve)]: ratios whose load parabolas differ by less than
+    `tolerance` (relative, at the largest load) share one curve and one legend entry."""
+    groups = []
+    for i in ratios:
+        load = [converter.torques(w, i * w)[0] for w in pump_speeds]
+        for group, first in groups:
+            if max(abs(a - b) for a, b in zip(load, first)) <= tolerance * max(abs(v) for v in first):
+                group.append(i)
+                break
+        else:
+            groups.append(([i], load))
+    return groups
+
+
 def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=CHART_FUEL_SUPPLIES):
     """The engine–converter matching chart as a PNG (torques at the pump shaft against pump speed)."""
     import numpy as np
@@ -94,9 +109,10 @@ def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=
         torque = [reducer.pump_side_torque(side.engine.torque(reducer.engine_speed(w), fuel), reducer.engine_speed(w))
                   for w in pump_speeds]
         axis.plot(rad_s_to_rpm(pump_speeds), torque, linewidth=2, label=f"engine at the pump, fuel {fuel:g}")
-    for i in ratios:
-        load = [converter.torques(w, i * w)[0] for w in pump_speeds]
-        axis.plot(rad_s_to_rpm(pump_speeds), load, "--", linewidth=1, label=f"pump load, i = {i:g}")
+    for group, load in coinciding_loads(converter, pump_speeds, ratios):
+        names = ", ".join(f"{i:g}" for i in group)
+        note = " (coincide: λ_p nearly constant)" if len(group) > 1 else ""
+        axis.plot(rad_s_to_rpm(pump_speeds), load, "--", linewidth=1.3, label=f"pump load, i = {names}{note}")
     stall = pump_equilibrium_speed(side, 0.0, 1.0)
     axis.plot([rad_s_to_rpm(stall)], [converter.torques(stall, 0.0)[0]], "ko",
               label=f"stall point, i_r = {reducer.ratio:g}")
@@ -105,7 +121,8 @@ def matching_chart(data: PowertrainData, path, ratios=CHART_SPEED_RATIOS, fuels=
     axis.set_ylim(0.0, limit)
     axis.set_xlabel("pump speed [rpm]")
     axis.set_ylabel("torque at the pump shaft [N·m]")
-    axis.set_title("Engine–converter matching (M_p = λ(i) ρ D⁵ n_p²)")
+    axis.set_title("Engine–converter matching: engine torque at the pump against the pump's load M_p = λ(i) ρ D⁵ n_p²",
+                   fontsize=10)
     axis.grid(True, alpha=0.3)
     axis.legend(loc="upper left", fontsize=8)
     return save_figure(figure, path)

@@ -30,7 +30,7 @@ def run_paper_cases(progress: bool = False, out=None):
     for scenario in paper_scenarios():
         if out:
             out(f"  {scenario.name}: co-simulating and solving the reference ...")
-        results.append((scenario, cosimulate(scenario, progress=progress), solve(scenario)))
+        results.append((scenario, cosimulate(scenario, progress=progress), solve(scenario, progress=progress)))
     return results
 
 

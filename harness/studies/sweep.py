@@ -28,7 +28,7 @@ import os
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from hdtc_physics.outputs import METRIC_KEYS
 from hdtc_physics.parameters import PARAMETERS_BY_NAME
@@ -45,6 +45,7 @@ METHODS = ("grid", "list", "latin-hypercube")
 SOLVERS = ("cosimulation", "reference")
 INPUT_PARAMETERS = ("fuel_supply",)  # run inputs that can be swept besides the model parameters
 DEFAULT_MAX_POINTS = 2000
+DEFAULT_PLOTS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed")
 RESULT_FIELDS = ("point", "key", "status", "error") + METRIC_KEYS + (
     "simulated_time", "wall_time", "steady_state_reached", "worker", "finished_at")
 
@@ -63,6 +64,7 @@ class Sweep:
     parameters: Dict[str, tuple]  # name → values (grid/list), or (lower, upper) for LHS
     samples: int
     seed: int
+    plots: Tuple[str, ...] = DEFAULT_PLOTS  # the metrics the plots show
 
     @property
     def size(self) -> int:
@@ -136,6 +138,9 @@ def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     lhs = method == "latin-hypercube"
     samples = _integer(head, "samples", 1 if lhs else 0, required=lhs)
     seed = _integer(head, "seed", 0, required=lhs)
+    plots = head.get("plots", list(DEFAULT_PLOTS), what=f"metrics to plot, of {', '.join(METRIC_KEYS)}")
+    if not isinstance(plots, list) or not plots or any(p not in METRIC_KEYS for p in plots):
+        head.fail("plots", f"= {plots!r}: must be a non-empty array of metric keys, of {', '.join(METRIC_KEYS)}")
     head.finish()
     load_scenario(scenario_path, require_fmus=False)  # the base must be valid on its own
     tables = document.get("parameters", {})
@@ -150,7 +155,7 @@ def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     if method == "list" and len({len(v) for v in parameters.values()}) > 1:
         raise ScenarioError(f"{path}: method = \"list\" zips the parameters: their value lists must have one length, "
                             f"got {', '.join(f'{k}: {len(v)}' for k, v in parameters.items())}")
-    sweep = Sweep(path, name, scenario_path, method, parameters, samples, seed)
+    sweep = Sweep(path, name, scenario_path, method, parameters, samples, seed, tuple(plots))
     if sweep.size > max_points:
         raise ScenarioError(f"{path}: the sweep has {sweep.size:,} points, more than the {max_points:,} allowed; "
                             f"give --max-points {sweep.size} to run it anyway")
