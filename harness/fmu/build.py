@@ -2,11 +2,12 @@
 
 Steps for each FMU:
 
-1. stage the sources: the physics package and the FMI glue are copied under names that carry a
-   digest of their content (``_hdtc_physics_<digest>``), and their imports rewritten, so a host
-   process that imported its own ``hdtc_physics`` can never replace the bundled code; both FMUs
-   built from the same sources share the same names (identical code); the default data files go
-   to ``resources/data``;
+1. stage the sources: the physics package and the FMI glue are copied under names that carry the
+   model and a digest of their content (``_hdtc_physics_engine_<digest>``), and their imports
+   rewritten, so a host process that imported its own ``hdtc_physics`` can never replace the
+   bundled code, and each FMU's Python code is its own: a host that ran one FMU from a folder it has
+   since deleted (fmpy's `simulate_fmu` on a .fmu file does) can still load the other; the default
+   data files go to ``resources/data``;
 2. build with pythonfmu (state get/set and serialisation enabled);
 3. rewrite ``modelDescription.xml`` from the variable table: units and display units, min/max,
    descriptions, ``ModelStructure`` (outputs with their direct dependencies, initial unknowns), a
@@ -78,13 +79,13 @@ def is_up_to_date(destination: Path = BUILD_DIR) -> bool:
             and all((destination / f"{m}.fmu").is_file() for m in MODELS))
 
 
-def bundled_name(package: str, digest: str) -> str:
-    return f"_{package}_{digest[:12]}"
+def bundled_name(package: str, model: str, digest: str) -> str:
+    return f"_{package}_{model.lower()}_{digest[:12]}"
 
 
-def _rewrite_imports(text: str, digest: str) -> str:
+def _rewrite_imports(text: str, model: str, digest: str) -> str:
     for package in PACKAGES:
-        text = re.sub(rf"^(\s*)(from|import)\s+{package}\b", rf"\1\2 {bundled_name(package, digest)}",
+        text = re.sub(rf"^(\s*)(from|import)\s+{package}\b", rf"\1\2 {bundled_name(package, model, digest)}",
                       text, flags=re.MULTILINE)
     return text
 
@@ -92,14 +93,14 @@ def _rewrite_imports(text: str, digest: str) -> str:
 def stage(model: str, digest: str, folder: Path) -> List[Path]:
     """Copy the FMU script, the renamed packages and the data into `folder`; returns project files."""
     script = folder / f"{model}.py"
-    script.write_text(_rewrite_imports((FMU_SOURCES / f"{model}.py").read_text(), digest))
+    script.write_text(_rewrite_imports((FMU_SOURCES / f"{model}.py").read_text(), model, digest))
     project_files = []
     for package in PACKAGES:
-        target = folder / bundled_name(package, digest)
+        target = folder / bundled_name(package, model, digest)
         for path in _source_files(FMU_SOURCES / package):
             destination = target / path.relative_to(FMU_SOURCES / package)
             destination.parent.mkdir(parents=True, exist_ok=True)
-            destination.write_text(_rewrite_imports(path.read_text(), digest))
+            destination.write_text(_rewrite_imports(path.read_text(), model, digest))
         project_files.append(target)
     data = folder / BUNDLED_DATA_FOLDER
     data.mkdir()
@@ -265,7 +266,7 @@ def build_fmu(model: str, destination: Path, digest: str) -> Path:
         finally:
             sys.dont_write_bytecode = previous
             for name in [m for m in sys.modules if m == model or m.startswith(tuple(
-                    bundled_name(p, digest) for p in PACKAGES))]:
+                    bundled_name(p, model, digest) for p in PACKAGES))]:
                 del sys.modules[name]  # the staged copies are deleted with the temporary folder
             if str(staging) in sys.path:
                 sys.path.remove(str(staging))

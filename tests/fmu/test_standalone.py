@@ -91,3 +91,24 @@ def test_a_same_named_host_module_cannot_replace_the_bundled_one(fmus):
     assert completed.returncode == 0, completed.stderr
     model, _ = build_paper_model()
     assert relative_error(float(completed.stdout), stall_pump_speed(model.engine_side, 1.0)) < 1e-4
+
+
+BOTH = r"""
+import sys
+from fmpy import simulate_fmu
+# each call unpacks its FMU into a temporary folder and deletes it afterwards
+engine = simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=0.1)
+vehicle = simulate_fmu(sys.argv[2], stop_time=1.0, output_interval=0.1)
+again = simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=0.1)
+print(float(engine["pump_speed"][-1]), float(vehicle["vehicle_speed"][-1]), float(again["pump_speed"][-1]))
+"""
+
+
+def test_both_fmus_one_after_the_other_in_one_process(fmus):
+    """The second FMU loads although the first one's unpacked folder is gone: each carries its
+    own copy of the packages, named for its model."""
+    completed = subprocess.run([sys.executable, "-c", BOTH, str(fmus[0]), str(fmus[1])], capture_output=True,
+                               text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    engine, vehicle, again = map(float, completed.stdout.split())
+    assert engine == again and vehicle > 0.0
