@@ -14,7 +14,7 @@ run: $(FMUS)
 	$(BIN)/hdtc paper
 
 test: $(FMUS)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2
 
 bench: $(FMUS)
 	$(BIN)/python -m pip install --quiet -c requirements.lock pyinstrument

@@ -52,11 +52,12 @@ def paper_cases(progress: bool = False, out=None):
     return run_paper_cases(progress=progress, out=out)
 
 
-def paper(progress: bool = False):
-    """The paper's Table 5 beside the reference and the co-simulation, as a DataFrame."""
+def paper(progress: bool = False, cases=None):
+    """The paper's Table 5 beside the reference and the co-simulation, as a DataFrame (of the
+    `cases` from `paper_cases()`, or of a new run of them)."""
     from .studies.paper import comparison_frame
 
-    return comparison_frame(paper_cases(progress=progress))
+    return comparison_frame(cases if cases is not None else paper_cases(progress=progress))
 
 
 def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "cosimulation",
@@ -88,11 +89,14 @@ def _scenario_files(paths: Optional[Sequence[PathLike]]) -> List[Path]:
     return [Path(p) for p in paths] if paths else scenario_files(Path.cwd() / "scenarios")
 
 
-def regress(paths: Optional[Sequence[PathLike]] = None, *, progress: bool = False, out=None, **overrides):
-    """Co-simulate scenarios (default: ./scenarios) and compare with their expected metrics."""
+def regress(paths: Optional[Sequence[PathLike]] = None, *, progress: bool = False, results: Optional[PathLike] = None,
+            plots: bool = True, **overrides):
+    """Co-simulate scenarios (default: ./scenarios) and compare with their expected metrics: a list
+    of `Check`s; with `results`, each run's folder is written there too."""
     from .studies.regression import load_unique, regress as run_regression
 
-    return run_regression(load_unique(_scenario_files(paths), **overrides), progress=progress, out=out)
+    return run_regression(load_unique(_scenario_files(paths), **overrides), progress=progress,
+                          results=Path(results) if results else None, plots=plots)
 
 
 def regen(paths: Sequence[PathLike], out=print) -> None:

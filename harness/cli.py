@@ -98,7 +98,8 @@ class _Version(argparse.Action):
     def __call__(self, parser_, namespace, values, option_string=None):
         from .core.project import version
 
-        parser_.exit(message=f"hdtc-fmu {version()}\n")
+        print(f"hdtc-fmu {version()}")
+        parser_.exit()
 
 
 class Parser(argparse.ArgumentParser):
@@ -228,7 +229,8 @@ def command_regress(args) -> int:
     from .core.files import atomic_write
     from .studies.regression import failures, junit_xml, regression_json, regression_table
 
-    checks = api.regress(args.scenario, progress=not (args.quiet or args.json))
+    checks = api.regress(args.scenario, progress=not (args.quiet or args.json), results=args.out,
+                         plots=not args.no_plots)
     if args.junit:
         atomic_write(Path(args.junit), junit_xml(checks))
     if args.json:
@@ -389,6 +391,8 @@ def parser() -> argparse.ArgumentParser:
     regress.add_argument("--junit", metavar="FILE", help="also write a JUnit XML report (one test case per metric)")
     regress.add_argument("--json", action="store_true", help="print the comparisons as JSON")
     regress.add_argument("--quiet", action="store_true", help="no progress output")
+    regress.add_argument("--out", help="also write each run's results folder under OUT (default: none)")
+    regress.add_argument("--no-plots", action="store_true", help="with --out: do not draw the PNG plots")
 
     regen = command("regen", command_regen, "regenerate scenarios' expected metrics with the monolithic reference")
     regen.add_argument("scenario", nargs="+", help="scenario files to rewrite (only their [expected] tables change)")

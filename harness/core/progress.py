@@ -22,7 +22,7 @@ class RunProgress:
             from tqdm import tqdm
 
             total = None if settings.stop_on_steady_state else settings.max_time
-            self.bar = tqdm(total=total, unit="s sim", desc=f"{label} {solver}".strip(), leave=False,
+            self.bar = tqdm(total=total, unit="s sim", desc=f"{label} {solver}".strip(), leave=False, mininterval=0,
                             bar_format=None if total else "{desc}: {n:.1f} s simulated [{elapsed}, {rate_fmt}{postfix}]")
 
     def update(self, time: float, acceleration: Optional[float] = None, pump_acceleration: Optional[float] = None):
@@ -32,12 +32,12 @@ class RunProgress:
         if now - self.drawn < UPDATE_EVERY:
             return
         self.drawn = now
-        self.bar.update(time - self.shown)
-        self.shown = time
         if acceleration is not None and self.settings.stop_on_steady_state:
             distance = self.settings.steadiness(acceleration, pump_acceleration or 0.0) + 1.0
             self.bar.set_postfix_str(f"rates at {distance:.3g}x the steady-state threshold (stops below 1x)",
                                      refresh=False)
+        self.bar.update(time - self.shown)
+        self.shown = time
 
     def close(self):
         if self.bar is not None:

@@ -108,9 +108,11 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
         else:
             scratch = stack.enter_context(tempfile.TemporaryDirectory(prefix="hdtc-dask-"))
             stack.enter_context(dask.config.set({"temporary-directory": scratch}))
+            # the workers' own temporary files (unpacked FMUs) go into the scratch folder too, so
+            # they are removed with it even when a worker is killed at shutdown
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                                    dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                   silence_logs=logging.CRITICAL)
+                                   silence_logs=logging.CRITICAL, env={"TMPDIR": scratch})
             stack.callback(cluster.close)
             client = Client(cluster)
         stack.callback(client.close)

@@ -19,7 +19,7 @@ from hdtc_physics.outputs import METRIC_KEYS
 from hdtc_physics.tomlfile import read_toml
 
 from ..core.errors import OutputError, ScenarioError
-from ..core.files import atomic_write, file_mode
+from ..core.files import atomic_write, file_mode, inside
 from ..core.project import ROOT
 from ..core.tables import text_table
 from ..results.runs import cosimulate, solve
@@ -95,17 +95,22 @@ def compare(scenario: Scenario, metrics: dict) -> List[Check]:
     return checks
 
 
-def regress(scenarios: Sequence[Scenario], progress: bool = False, out=None) -> List[Check]:
-    """Co-simulate each scenario and compare with its expectations."""
+def regress(scenarios: Sequence[Scenario], progress: bool = False, log=None, results: Optional[Path] = None,
+            plots: bool = True) -> List[Check]:
+    """Co-simulate each scenario and compare with its expectations; with `results`, each run's
+    folder is written there too (results/<scenario>/cosimulation)."""
     checks: List[Check] = []
+    folders = {s.name: inside(results, s.name, "cosimulation") for s in scenarios} if results else {}
     for scenario in scenarios:
         if scenario.expected is None or not scenario.expected.metrics:
             checks.append(Check(scenario.name, "(expected)", None, None, None, None, False,
                                 f"no [expected] metrics to compare with (write them with `hdtc regen {scenario.path}`)"))
             continue
-        if out:
-            out(f"  {scenario.name}: co-simulating ...")
+        if log:
+            log(f"  {scenario.name}: co-simulating ...")
         run = cosimulate(scenario, progress=progress)
+        if results:
+            run.save(folders[scenario.name], plots=plots)
         if not run.complete:
             checks.append(Check(scenario.name, "(run)", None, None, None, None, False,
                                 f"the run stopped: {run.error}", run.wall_time))

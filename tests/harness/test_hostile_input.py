@@ -210,11 +210,12 @@ def test_json_into_a_closed_pipe_ends_quietly(fmus, tmp_path):
     assert completed.returncode == 141, "128 + SIGPIPE, as any Unix tool cut off by head"
 
 
-def temporary_extractions():
-    import tempfile
-
-    return {p for p in Path(tempfile.gettempdir()).iterdir() if p.is_dir() and p.name.startswith("tmp")
-            and (p / "modelDescription.xml").is_file()}
+def private_temp(folder: Path) -> dict:
+    """An environment whose temporary folder is `folder`/tmp (created): what a process leaves
+    there is its own, whatever runs beside it."""
+    temp = folder / "tmp"
+    temp.mkdir()
+    return {**os.environ, "TMPDIR": str(temp)}
 
 
 @pytest.mark.parametrize("signum, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
@@ -226,9 +227,9 @@ def test_a_signal_in_the_middle_of_a_run(fmus, tmp_path, signum, code, word):
     out = tmp_path / "out"
     (out / "short" / "cosimulation").mkdir(parents=True)
     (out / "short" / "cosimulation" / "metrics.json").write_text('{"previous": true}')
-    before = temporary_extractions()
+    environment = private_temp(tmp_path)
     process = subprocess.Popen([sys.executable, "-m", "hdtc", "run", scenario, "--out", out], cwd=tmp_path,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6.0)  # well into the stepping
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=120)
@@ -236,7 +237,7 @@ def test_a_signal_in_the_middle_of_a_run(fmus, tmp_path, signum, code, word):
     assert stderr.strip() == f"hdtc run: {word}", stderr
     assert json.loads((out / "short" / "cosimulation" / "metrics.json").read_text()) == {"previous": True}
     assert sorted(p.name for p in (out / "short").iterdir()) == ["cosimulation"], "no partial folder"
-    assert temporary_extractions() <= before, "the unpacked FMUs were removed"
+    assert list(Path(environment["TMPDIR"]).iterdir()) == [], "the unpacked FMUs were removed"
 
 
 def mounted_tmpfs(folder: Path, size: str, read_only=False):
@@ -356,8 +357,6 @@ def test_a_scheduler_that_does_not_answer(fmus, tmp_path, peer):
                                                    ("reference", signal.SIGINT, 130)])
 def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, command, signum, code):
     """Workers stopped within seconds, the previous table untouched, no Dask scratch left behind."""
-    import tempfile
-
     out = tmp_path / "o"
     out.mkdir()
     (out / "probe.csv").write_text("previous results\n")
@@ -367,8 +366,8 @@ def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, 
     else:
         path = scenario_with(tmp_path, SHORT.replace("max_time = 2.0", "max_time = 36000.0"))
         argv = ["reference", path, "--out", out]
-    scratch_before = set(Path(tempfile.gettempdir()).glob("hdtc-dask-*"))
-    process = subprocess.Popen([sys.executable, "-m", "hdtc", *map(str, argv)], cwd=tmp_path,
+    environment = private_temp(tmp_path)
+    process = subprocess.Popen([sys.executable, "-m", "hdtc", *map(str, argv)], cwd=tmp_path, env=environment,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(8.0)
     sent = time.monotonic()
@@ -378,4 +377,4 @@ def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, 
     assert stderr.strip().endswith(("interrupted", "terminated")) and stderr.count("\n") == 1, stderr
     assert time.monotonic() - sent < 15, "stopped promptly"
     assert (out / "probe.csv").read_text() == "previous results\n"
-    assert set(Path(tempfile.gettempdir()).glob("hdtc-dask-*")) <= scratch_before
+    assert list(Path(environment["TMPDIR"]).iterdir()) == [], "no Dask scratch or unpacked FMU left behind"
