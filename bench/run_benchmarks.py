@@ -222,6 +222,55 @@ def sweep_scaling(repeats: int, out=print):
     return table, results, single
 
 
+# -- 6. start-up ------------------------------------------------------------------------------------------
+BEFORE = "b5131fb"  # the last commit before the start-up work (issue 11): `harness`, importing scipy and matplotlib
+STARTUP_CASE = "scenarios/tip_in.toml"
+
+
+def _before_tree(folder: Path) -> Path:
+    """A work tree of BEFORE beside this one, using this tree's FMUs."""
+    tree = folder / "before"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), BEFORE], check=True,
+                   capture_output=True)
+    (tree / "build").symlink_to(ROOT / "build")
+    return tree
+
+
+def startup(repeats: int, out=print):
+    """Whole-process wall time of `hdtc run CASE --no-plots` and `hdtc --help`, before and after,
+    measured in interleaved rounds (medians)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        folder = Path(folder)
+        tree = _before_tree(folder)
+        try:
+            old = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{tree / 'fmu_src'}"}
+            commands = {
+                ("hdtc run --no-plots", "before"): ([sys.executable, "-m", "harness", "run", str(tree / STARTUP_CASE),
+                                                     "--no-plots", "--quiet", "--out", str(folder / "a")], old, tree),
+                ("hdtc run --no-plots", "after"): ([sys.executable, "-m", "hdtc", "run", str(ROOT / STARTUP_CASE),
+                                                    "--no-plots", "--quiet", "--out", str(folder / "b")], None, ROOT),
+                ("hdtc --help", "before"): ([sys.executable, "-m", "harness", "--help"], old, tree),
+                ("hdtc --help", "after"): ([sys.executable, "-m", "hdtc", "--help"], None, ROOT),
+            }
+            times = {key: [] for key in commands}
+            for _ in range(max(repeats, 5)):
+                for key, (command, environment, cwd) in commands.items():
+                    started = time.perf_counter()
+                    subprocess.run(command, env=environment, cwd=cwd, check=True, capture_output=True)
+                    times[key].append(time.perf_counter() - started)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    rows = []
+    for command in dict.fromkeys(key[0] for key in times):
+        before, after = (statistics.median(times[(command, which)]) for which in ("before", "after"))
+        ratio = statistics.median(b / a for b, a in zip(times[(command, "before")], times[(command, "after")]))
+        rows.append([f"`{command}`", f"{before:.2f}", f"{after:.2f}", f"{ratio:.2f}"])
+        out(f"  start-up {command}: {before:.2f} s before, {after:.2f} s after")
+    return markdown_table(["command", f"before ({BEFORE}) [s]", "after [s]", "before / after (median of rounds)"], rows)
+
+
 # -- 5. profile ------------------------------------------------------------------------------------------
 def profile(out=print) -> str:
     try:
@@ -277,6 +326,8 @@ def main(argv=None) -> int:
     sweep_table, sweep_results, single = sweep_scaling(repeats, say)
     say("5. profile")
     profile_text = profile(say)
+    say("6. start-up")
+    startup_table = startup(repeats, say)
     speedup = (sweep_results[2]["points"] / sweep_results[2]["wall"]) / (sweep_results[1]["points"] / sweep_results[1]["wall"])
     running_speedup = sweep_results[2]["running_rate"] / sweep_results[1]["running_rate"]
     command = " ".join(["python", "bench/run_benchmarks.py", *(argv if argv is not None else sys.argv[1:])])
@@ -285,7 +336,8 @@ def main(argv=None) -> int:
         paper_table=table, ratio_a=totals["cosim"] / totals["rk4"], ratio_b=totals["cosim"] / totals["reference"],
         worst=worst, cost_table=cost, study_table=study_table, sweep_table=sweep_table, speedup=speedup,
         running_speedup=running_speedup,
-        single=single, profile=profile_text, duration=time.perf_counter() - started,
+        single=single, profile=profile_text, startup_table=startup_table, before=BEFORE, startup_case=STARTUP_CASE,
+        duration=time.perf_counter() - started,
         accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
     )
     atomic_write(DOC, text.encode())
@@ -376,6 +428,16 @@ What the profile showed, and what was done about it:
   change of state or input and serve the rest from a cache.
 * Left as is: the RK4 sub-steps themselves (pure-float Python; the engine uses 2 per step at the
   default settings, the accuracy would allow 1) and pythonfmu's per-call C↔Python bridging.
+
+## 6. Start-up
+
+Whole-process wall time of a one-scenario run without plots (`{startup_case}`, 170 s simulated,
+about 0.3 s of stepping) and of `hdtc --help`, before the start-up work ({before}, the harness then
+imported scipy, matplotlib and pandas for every command) and now (each command imports what it
+uses: the reference imports scipy when it solves, plots import matplotlib when they draw, Parquet
+is written without pandas), in interleaved rounds:
+
+{startup_table}
 """
 
 if __name__ == "__main__":
