@@ -111,7 +111,9 @@ class Parser(argparse.ArgumentParser):
 
 # -- output -----------------------------------------------------------------------------------------
 def _finite(value):
-    """JSON has no NaN or infinity: those become null."""
+    """JSON has no NaN or infinity: those become null (NumPy scalars become Python numbers)."""
+    if hasattr(value, "item") and not isinstance(value, (list, dict)):
+        value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):

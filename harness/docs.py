@@ -45,16 +45,35 @@ def variable_table(variables) -> str:
     return markdown_table(["name", "causality", "unit", "start", "description"], rows)
 
 
-def paper_table() -> str:
-    from .studies.paper import comparison_markdown, run_paper_cases
+def _paper_cases():
+    """The paper's cases, run once for every block that shows them."""
+    from .studies.paper import run_paper_cases
 
-    return comparison_markdown(run_paper_cases())
+    if "cases" not in _CACHE:
+        _CACHE["cases"] = run_paper_cases()
+    return _CACHE["cases"]
+
+
+_CACHE: Dict[str, object] = {}
+
+
+def paper_table() -> str:
+    from .studies.paper import comparison_markdown
+
+    return comparison_markdown(_paper_cases())
+
+
+def road_test_table() -> str:
+    from .studies.paper import road_test_markdown
+
+    return road_test_markdown(_paper_cases())
 
 
 GENERATORS: Dict[str, Callable[[], str]] = {
     "engine-variables": lambda: variable_table(ENGINE_VARIABLES),
     "vehicle-variables": lambda: variable_table(VEHICLE_VARIABLES),
     "paper-table": paper_table,
+    "road-test-table": road_test_table,
 }
 
 

@@ -9,14 +9,17 @@ Metric keys (SI) are those of `metrics.json`:
 * ``max_acceleration`` j_max: the largest dv/dt, refined the same way;
 * ``max_acceleration_paper``: the paper's derived form (D_max − f) g / δ_m;
 * ``max_grade_percent_paper``: the paper's u_max = 100 (D_max − f);
-* ``max_grade_percent_exact``: 100 tan u with sin u + f cos u = D_max.
+* ``max_grade_percent_exact``: 100 tan u with sin u + f cos u = D_max;
+* the standing-start figures of `road_tests.standing_start` (``time_0_100_kmh``, ...), where the
+  series has a distance column.
 """
-import math
 from typing import Mapping, Sequence, Tuple
 
 import numpy as np
 
 from .outputs import INPUT_COLUMNS
+from .road import exact_grade_percent
+from .road_tests import standing_start
 
 PEAK_POINTS = 5  # samples around the largest one that define the interpolating polynomial
 
@@ -94,17 +97,6 @@ def value_at(time: np.ndarray, values: np.ndarray, at: float, index: int, breaks
     return float(polynomial((at - origin) / scale))
 
 
-def exact_grade_percent(dynamic_factor: float, rolling_resistance_coefficient: float) -> float:
-    """100 tan u for the grade u that a dynamic factor D can hold: sin u + f cos u = D.
-
-    sin u + f cos u = √(1 + f²) sin(u + atan f); NaN where |D| > √(1 + f²) (no such grade)."""
-    f = rolling_resistance_coefficient
-    ratio = dynamic_factor / math.hypot(1.0, f)
-    if abs(ratio) > 1.0:
-        return math.nan
-    return 100.0 * math.tan(math.asin(ratio) - math.atan(f))
-
-
 def compute_metrics(
     series: Mapping[str, np.ndarray],
     *,
@@ -125,7 +117,11 @@ def compute_metrics(
     t_peak, d_max, index = refine_peak(time, dynamic_factor, breaks)
     _, v_max, _ = refine_peak(time, speed, breaks)
     _, j_max, _ = refine_peak(time, acceleration, breaks)
+    figures = {}
+    if "distance" in series:
+        figures = standing_start(time, speed, acceleration, np.asarray(series["distance"], dtype=float))
     return {
+        **figures,
         "dynamic_factor_max": d_max,
         "speed_at_dynamic_factor_max": value_at(time, speed, t_peak, index, breaks),
         "max_speed": v_max,

@@ -38,7 +38,7 @@ SERIES_COLUMNS: Tuple[Quantity, ...] = (
 SERIES_NAMES: Tuple[str, ...] = tuple(q.name for q in SERIES_COLUMNS)
 INPUT_COLUMNS: Tuple[str, ...] = ("fuel_supply", "road_grade", "brake_force")
 
-METRICS: Tuple[Quantity, ...] = (
+PAPER_METRICS: Tuple[Quantity, ...] = (
     Quantity("dynamic_factor_max", "1", "Largest dynamic factor D_max along the run", "D_max"),
     Quantity("speed_at_dynamic_factor_max", "m/s", "Vehicle speed where D_max occurs", "V_Dmax"),
     Quantity("max_speed", "m/s", "Largest speed of the run (the steady top speed of an acceleration run)", "v_max"),
@@ -50,6 +50,21 @@ METRICS: Tuple[Quantity, ...] = (
     Quantity("max_grade_percent_exact", "%", "Grade 100 tan u held at D_max: sin u + f cos u = D_max",
              "u_max (exact)"),
 )
+# The road-test figures (VEHICLE_TESTS.md); None where a run does not reach them.
+ROAD_TEST_FIGURES: Tuple[Quantity, ...] = (
+    Quantity("time_0_100_kmh", "s", "First time the speed reaches 100 km/h in the run", "0-100 km/h"),
+    Quantity("time_0_400_m", "s", "First time the distance reaches 400 m", "0-400 m"),
+    Quantity("speed_at_400_m", "m/s", "Speed at 400 m", "v at 400 m"),
+    Quantity("time_0_1000_m", "s", "First time the distance reaches 1000 m", "0-1000 m"),
+    Quantity("speed_at_1000_m", "m/s", "Speed at 1000 m", "v at 1000 m"),
+    Quantity("time_80_120_kmh", "s", "Kick-down: from the steady state at 80 km/h, the fuel stepped to the "
+             "scenario's, the time to 120 km/h", "80-120 km/h"),
+    Quantity("cruise_fuel_supply_80_kmh", "1", "Fuel supply that holds 80 km/h steady on the scenario's road",
+             "cruise fuel at 80 km/h"),
+    Quantity("max_start_grade_percent", "%", "Steepest grade 100 tan u the car moves off on from rest at the "
+             "scenario's fuel supply", "start grade"),
+)
+METRICS: Tuple[Quantity, ...] = PAPER_METRICS + ROAD_TEST_FIGURES
 METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in METRICS)
 # Diagnostics reported beside the metrics (not compared by regressions).
 DIAGNOSTICS: Tuple[Quantity, ...] = (

@@ -62,7 +62,8 @@ def solve_reference(
     vehicle = model.vehicle_side
     inputs = settings.inputs_at(0.0)
     turbine_speed0 = vehicle.driveline.turbine_speed(settings.initial_speed)
-    pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, inputs[0], turbine_speed0)
+    pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, settings.fuel_supply_at_start,
+                                     turbine_speed0)
     state = np.array([pump_speed0, settings.initial_speed, 0.0])
     boundaries = [0.0, *settings.segment_times(), settings.max_time]
     interval = settings.output_interval
@@ -84,7 +85,8 @@ def solve_reference(
     segment = 0
     broke_away = False
     calls = [0]
-    while t < settings.max_time and not steady:
+    stopped = False
+    while t < settings.max_time and not stopped:
         while boundaries[segment + 1] <= t:
             segment += 1
         end = boundaries[segment + 1]
@@ -103,17 +105,19 @@ def solve_reference(
             return [pump_acceleration, acceleration, y[1] if motion else 0.0]
 
         events = [_motion_event(model, inputs, motion)]
+        if settings.stop_speed is not None:
+            events.append(_speed_event(settings.stop_speed))
         steady_event = None
         if settings.stop_on_steady_state and end > settings.earliest_stop:
             steady_event = _steady_event(model, settings, inputs)
-            events.append(steady_event)
         # the steady test only counts from the earliest stop time on: integrate up to it first
         stop_from = max(t, settings.earliest_stop) if steady_event else end
         if steady_event and t < stop_from < end:
             end_first = stop_from
-            events = events[:1]
         else:
             end_first = end
+            if steady_event:
+                events.append(steady_event)
         solution = solve_ivp(rhs, (t, end_first), state, method=method, rtol=rtol, atol=atol,
                              dense_output=True, events=events)
         evaluations += solution.nfev
@@ -121,14 +125,16 @@ def solve_reference(
         emit_until(solution.sol, t_end, inclusive=False)
         state = solution.y[:, -1].copy()
         if solution.status == 1:  # an event ended the segment
-            if solution.t_events[0].size:  # stop or breakaway
+            fired = next(event for event, times in zip(events, solution.t_events) if times.size)
+            if fired is events[0]:  # stop or breakaway
                 state[1] = 0.0
                 broke_away = motion == 0
-            else:
-                steady = True
+            else:  # steady, or the stop speed reached
+                steady = fired is steady_event
+                stopped = True
         elif steady_event and end_first < end:
             pump_acceleration, acceleration = model.derivatives(state[0], state[1], *inputs)
-            steady = settings.is_steady(t_end, acceleration, pump_acceleration)
+            steady = stopped = settings.is_steady(t_end, acceleration, pump_acceleration)
         t = t_end
     rows.append(sample_row(model, t, state, inputs))
     series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(SERIES_NAMES)}
@@ -172,6 +178,15 @@ def _motion_event(model: Powertrain, inputs: tuple, motion: int):
 
     stops.terminal, stops.direction = True, -1.0
     return stops
+
+
+def _speed_event(stop_speed: float):
+    """Terminal event: the speed reaches `stop_speed` from below."""
+    def reached(_t, y):
+        return y[1] - stop_speed
+
+    reached.terminal, reached.direction = True, 1.0
+    return reached
 
 
 def _steady_event(model: Powertrain, settings: RunSettings, inputs: tuple):

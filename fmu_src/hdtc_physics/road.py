@@ -1,4 +1,5 @@
-"""Road loads on the vehicle (paper eq. 7): rolling, aerodynamic and grade resistance [N]."""
+"""Road loads on the vehicle (paper eq. 7): rolling, aerodynamic and grade resistance [N], and the
+grade a dynamic factor can hold."""
 import math
 
 
@@ -15,3 +16,14 @@ def aero_drag(drag_factor: float, speed: float) -> float:
 def grade_resistance(mass: float, gravity: float, grade_angle: float) -> float:
     """R_u = m g sin u [N] (uphill positive)."""
     return mass * gravity * math.sin(grade_angle)
+
+
+def exact_grade_percent(dynamic_factor: float, rolling_resistance_coefficient: float) -> float:
+    """100 tan u for the grade u that a dynamic factor D can hold: sin u + f cos u = D.
+
+    sin u + f cos u = √(1 + f²) sin(u + atan f); NaN where |D| > √(1 + f²) (no such grade)."""
+    f = rolling_resistance_coefficient
+    ratio = dynamic_factor / math.hypot(1.0, f)
+    if abs(ratio) > 1.0:
+        return math.nan
+    return 100.0 * math.tan(math.asin(ratio) - math.atan(f))

@@ -23,7 +23,11 @@ class RunSettings:
 
     The run ends at `max_time`, or earlier at the first time t ≥ `min_time` at which the vehicle
     and the pump are steady: |dv/dt| < `steady_acceleration` and |dω_p/dt| <
-    `steady_pump_acceleration`. Without an explicit `min_time` it is 1 s after the last event.
+    `steady_pump_acceleration` (without an explicit `min_time`, 1 s after the last event), or
+    when the speed reaches `stop_speed` [m/s] (a kick-down run to 120 km/h).
+
+    The pump's initial state is found at `initial_fuel_supply` where one is given (a start from a
+    steady speed: the fuel that holds it), else at the fuel supply at t = 0.
     """
 
     fuel_supply: float
@@ -37,6 +41,8 @@ class RunSettings:
     min_time: Optional[float] = None
     stop_on_steady_state: bool = True
     output_interval: float = 0.01
+    initial_fuel_supply: Optional[float] = None
+    stop_speed: Optional[float] = None
     sorted_events: Tuple[Event, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -61,6 +67,14 @@ class RunSettings:
             if event.brake_force is not None:
                 brake = event.brake_force
         return fuel, grade, brake
+
+    @property
+    def fuel_supply_at_start(self) -> float:
+        """The fuel supply the initial state is found at."""
+        return self.fuel_supply if self.initial_fuel_supply is None else self.initial_fuel_supply
+
+    def reached_stop_speed(self, speed: float) -> bool:
+        return self.stop_speed is not None and speed >= self.stop_speed
 
     def is_steady(self, time: float, acceleration: float, pump_acceleration: float) -> bool:
         return (

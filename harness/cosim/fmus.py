@@ -98,6 +98,20 @@ class RealPort:
             self.instance.fail("fmi2SetReal", status)
 
 
+_FINALIZED: set = set()  # the FMU libraries whose pythonfmu bridge is reset at exit
+
+
+def finalize_at_exit(library) -> None:
+    """pythonfmu 0.7.0's library destructor resets a static that C++ has already destroyed when a
+    process exits (a double free: the heap is corrupted and the process may abort as it exits,
+    "corrupted double-linked list"). Calling the library's own exported `finalizePythonInterpreter`
+    at Python's exit, first, empties that static cleanly, so the late call finds nothing to free."""
+    finalize = getattr(library, "finalizePythonInterpreter", None)
+    if finalize is not None and library._name not in _FINALIZED:
+        _FINALIZED.add(library._name)
+        atexit.register(finalize)
+
+
 def _load(path: Path, instance_name: str):
     """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one."""
     if not path.is_file():
@@ -109,6 +123,7 @@ def _load(path: Path, instance_name: str):
         folder = extracted_folder(path)
         slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
                           modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
+        finalize_at_exit(slave.dll)
     except FmuFileError:
         raise
     except Exception as error:  # fmpy raises bare Exceptions, zipfile and lxml their own

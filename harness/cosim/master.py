@@ -167,6 +167,7 @@ class Master:
                                                "turbine_torque_rate"])
         self.vehicle_road_in = vehicle.port(["road_grade", "brake_force"])
         self.vehicle_speed_out = vehicle.port(["turbine_speed"])
+        self.vehicle_state_out = vehicle.port(["vehicle_speed"])
         self.vehicle_acceleration_out = vehicle.port(["acceleration"])
         self.vehicle_record = vehicle.port(VEHICLE_RECORD)
         # extra recorded outputs: one port per FMU, read back in the scenario's order
@@ -186,10 +187,13 @@ class Master:
         vehicle.exit_initialization()
         turbine_speed = self.vehicle_speed_out.read()[0]
         engine.instantiate(fmu_parameters(scenario, "engine"))
-        self.engine_fuel_in.write((fuel,))
+        # the pump's initial state is found at the fuel of the start (a steady start: the cruise fuel)
+        self.engine_fuel_in.write((scenario.run.fuel_supply_at_start,))
         self.engine_speed_in.write((turbine_speed,))  # a stall start settles the pump at this speed
         self.engine_ramp_in.write((0.0,))  # plain schemes hold the turbine speed over each step
         engine.exit_initialization()
+        if fuel != scenario.run.fuel_supply_at_start:
+            self.engine_fuel_in.write((fuel,))
         self.turbine_speed = turbine_speed
         self.exchange_torque()
 
@@ -239,13 +243,15 @@ class Master:
             recorded = k % record_every == 0
             acceleration = self.record(t_next, inputs) if recorded else self.vehicle_acceleration_out.read()[0]
             steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
-            if not recorded and (steady or k == last):
+            stop = steady or (settings.stop_speed is not None
+                              and settings.reached_stop_speed(self.vehicle_state_out.read()[0]))
+            if not recorded and (stop or k == last):
                 self.record(t_next, inputs)
             if step_callback is not None:
                 step_callback(t_next)
             bar.update(t_next, acceleration, self.pump_acceleration)
             interrupts.check()
-            if steady:
+            if stop:
                 break
         return k, steady, iterations
 

@@ -63,6 +63,66 @@ def dynamic_factor_axes(run, ax=None):
     return ax
 
 
+def steady_dynamic_factor_axes(run, ax=None, curve=None):
+    """D(v) of the run over the steady-state D_ss(v), pump in equilibrium at each speed."""
+    ax = dynamic_factor_axes(run, ax)
+    curve = run.gradeability() if curve is None else curve
+    if curve:
+        ax.plot([p.speed for p in curve], [p.dynamic_factor for p in curve], "--", color="tab:gray", linewidth=1.0,
+                label="steady state D_ss(v)")
+        ax.legend(loc="best", fontsize=8)
+    return ax
+
+
+def gradeability_axes(run, ax=None, curve=None):
+    """The steepest grade held at each steady speed, and the start grade."""
+    ax = _axes(ax)
+    curve = run.gradeability() if curve is None else curve
+    ax.plot([p.speed for p in curve], [p.grade_percent for p in curve], color="tab:brown", label="steady speed")
+    start = run.metrics.get("max_start_grade_percent")
+    if start is not None:
+        ax.plot([0.0], [start], "o", color="tab:brown", label=f"moving off from rest: {start:.1f} %")
+    ax.set_xlabel("vehicle speed v [m/s]")
+    ax.set_ylabel("steepest grade held, 100 tan u [%]")
+    ax.set_title("gradeability (sin u + f cos u = D_ss(v))")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return ax
+
+
+def _mark(ax, time, level, text, colour):
+    if time is not None:
+        ax.axhline(level, color=colour, linestyle=":", linewidth=0.8)
+        ax.axvline(time, color=colour, linestyle=":", linewidth=0.8)
+        ax.plot([time], [level], "o", color=colour, label=f"{text} at {time:.2f} s")
+
+
+def road_test_speed_axes(run, ax=None):
+    """Speed [km/h] against time, the 100 km/h mark."""
+    ax = _axes(ax)
+    ax.plot(run.data["time"], np.asarray(run.data["vehicle_speed"]) * KMH_PER_M_S, color="tab:blue")
+    _mark(ax, run.metrics.get("time_0_100_kmh"), 100.0, "100 km/h", "tab:red")
+    ax.set_ylabel("speed v [km/h]")
+    ax.set_xlabel("time [s]")
+    ax.set_title(_title(run))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    return ax
+
+
+def distance_axes(run, ax=None):
+    """Distance against time, the 400 m and 1000 m marks."""
+    ax = _axes(ax)
+    ax.plot(run.data["time"], run.data["distance"], color="tab:green")
+    for metres, colour in ((400, "tab:orange"), (1000, "tab:purple")):
+        _mark(ax, run.metrics.get(f"time_0_{metres}_m"), float(metres), f"{metres} m", colour)
+    ax.set_ylabel("distance [m]")
+    ax.set_xlabel("time [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    return ax
+
+
 def speed_axes(run, ax=None):
     ax = _axes(ax)
     ax.plot(run.data["time"], run.data["vehicle_speed"], color="tab:blue", label="speed")
@@ -112,9 +172,15 @@ def converter_axes(run, ax=None):
 def write_plots(run, folder: Path) -> Dict[str, Path]:
     """The run's PNGs in `folder`, by kind."""
     written = {}
-    figure, ax = new_figure()
-    dynamic_factor_axes(run, ax)
+    curve = run.gradeability()
+    figure, (left, right) = new_figure(1, 2, size=(13, 4.8))
+    steady_dynamic_factor_axes(run, left, curve)
+    gradeability_axes(run, right, curve)
     written["dynamic_factor_plot"] = save_figure(figure, folder / "dynamic_factor.png")
+    figure, (top, bottom) = new_figure(2, 1, size=(7, 6.5), sharex=True)
+    road_test_speed_axes(run, top).set_xlabel("")
+    distance_axes(run, bottom)
+    written["road_test_plot"] = save_figure(figure, folder / "road_test.png")
     figure, (top, bottom) = new_figure(2, 1, size=(7, 6), sharex=True)
     speed_axes(run, top).set_xlabel("")
     acceleration_axes(run, bottom)

@@ -23,6 +23,25 @@ def _inputs_line(run) -> str:
     return "; ".join(parts)
 
 
+def gradeability_section(run, step_kmh: float = 10.0) -> list:
+    """The gradeability curve as a table: every `step_kmh` up to the top speed (steady states)."""
+    from hdtc_physics.assembly import make_powertrain
+    from hdtc_physics.road_tests import KMH, gradeability
+
+    curve = run.gradeability()
+    if not curve:
+        return []
+    top = curve[-1].speed
+    speeds = [k * step_kmh * KMH for k in range(int(top / (step_kmh * KMH)) + 1)]
+    points = gradeability(make_powertrain(run.scenario.model_data), run.scenario.run.fuel_supply, speeds)
+    rows = [[f"{p.speed / KMH:.0f}", f"{p.dynamic_factor:.4f}", f"{p.grade_percent:.2f}"] for p in points]
+    return ["## Gradeability", "",
+            f"The steepest grade held at each steady speed at fuel supply {run.scenario.run.fuel_supply:g} "
+            "(pump in equilibrium: sin u + f cos u = D_ss(v)); top speed on a level road "
+            f"{top:.2f} m/s ({top / KMH:.1f} km/h).", "",
+            markdown_table(["steady speed [km/h]", "D_ss [1]", "grade 100 tan u [%]"], rows), ""]
+
+
 def run_report(run, images: Dict[str, str], folder: Path) -> str:
     """report.md of `run`, to be written in `folder`; `images` maps plot kinds to file names."""
     scenario = run.scenario
@@ -60,6 +79,7 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
             row.append(format_value(scenario.paper.get(quantity.name), 4))
         rows.append(row)
     lines += [markdown_table(header, rows), ""]
+    lines += gradeability_section(run)
     lines += ["Series: `series.csv` (SI; units and descriptions in `series_columns.csv`), `series.parquet`; "
               "everything above as data in `metrics.json`.", ""]
     if run.warnings:

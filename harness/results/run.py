@@ -104,6 +104,7 @@ class Run:
     communication_steps: Optional[int]
     wall_time: float
     warnings: tuple = ()
+    kick_down: Optional["Run"] = field(default=None, repr=False)  # the elasticity run (80 -> 120 km/h)
     _frame: object = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -124,6 +125,21 @@ class Run:
             self._frame = frame
         return self._frame
 
+    def gradeability(self, count: int = 60):
+        """The gradeability curve at the scenario's fuel supply: [GradePoint(speed, D_ss, grade %)]
+        for steady speeds from 0 to the top speed on a level road."""
+        from hdtc_physics.assembly import make_powertrain
+        from hdtc_physics.equilibrium import NoEquilibriumError, steady_state
+        from hdtc_physics.road_tests import gradeability
+
+        model = make_powertrain(self.scenario.model_data)
+        fuel = self.scenario.run.fuel_supply
+        try:
+            top = steady_state(model, fuel, 0.0).vehicle_speed
+        except NoEquilibriumError:
+            return []
+        return gradeability(model, fuel, [top * k / count for k in range(count + 1)])
+
     def columns(self) -> Dict[str, dict]:
         return {name: column_info(name) for name in self.data}
 
@@ -141,7 +157,7 @@ class Run:
             solver=self.solver,
             complete=self.complete,
             error=self.error,
-            steady_state_reached=self.steady_state_reached,
+            steady_state_reached=bool(self.steady_state_reached),
             simulated_time=self.simulated_time,
             communication_steps=self.communication_steps,
             wall_time=self.wall_time,
@@ -191,6 +207,18 @@ class Run:
     def plot_converter(self, ax=None):
         """Converter speed ratio and efficiency against time."""
         return self._plot("converter", ax)
+
+    def plot_gradeability(self, ax=None):
+        """The steepest grade held at each steady speed, and the start grade."""
+        return self._plot("gradeability", ax)
+
+    def plot_road_test(self, ax=None):
+        """Speed [km/h] against time with the 100 km/h mark."""
+        return self._plot("road_test_speed", ax)
+
+    def plot_distance(self, ax=None):
+        """Distance against time with the 400 m and 1000 m marks."""
+        return self._plot("distance", ax)
 
     def save(self, folder, plots: bool = True) -> Dict[str, Path]:
         """Write the results folder (series, metrics.json, report, plots) as one unit."""

@@ -1,17 +1,22 @@
-"""Running a scenario either way: co-simulated through the FMUs, or by the monolithic reference."""
-from hdtc_physics.assembly import make_powertrain
+"""Running a scenario either way: co-simulated through the FMUs, or by the monolithic reference.
 
+Each way also gives the road-test figures (VEHICLE_TESTS.md): the standing-start figures come from
+the run's own series, the cruise fuel and the start grade from the model, and the kick-down time
+from a second run of the same solver, from the steady state at 80 km/h with the fuel stepped to
+the scenario's (skipped, None, where the car cannot hold 80 km/h or reach 120 km/h).
+"""
+from dataclasses import replace
+from typing import Callable, Optional
+
+from hdtc_physics.assembly import make_powertrain
+from hdtc_physics.equilibrium import NoEquilibriumError, steady_state
+from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, first_crossing, model_figures
+
+from ..core.errors import ScenarioError
 from ..core.progress import RunProgress
 from ..cosim.master import run_cosimulation
-from ..scenarios.scenario import Scenario
+from ..scenarios.scenario import STEADY, Scenario, load_scenario
 from .run import Run
-
-
-def cosimulate(scenario: Scenario, progress: bool = False) -> Run:
-    result = run_cosimulation(scenario, progress=progress)
-    return Run(scenario, "cosimulation", result.series, result.metrics, result.steady_state_reached,
-               result.complete, result.error, result.end_time, result.communication_steps,
-               result.wall_time, tuple(result.warnings))
 
 
 def reference_model(scenario: Scenario):
@@ -20,9 +25,53 @@ def reference_model(scenario: Scenario):
     return make_powertrain(data), data.parameters
 
 
-def solve(scenario: Scenario, progress: bool = False, **options) -> Run:
-    """The scenario by the monolithic reference (`solve_reference` options: method, rtol, atol);
-    scipy is imported here, when a reference is solved."""
+def kick_down_scenario(scenario: Scenario) -> Optional[Scenario]:
+    """The elasticity run of a scenario: steady at 80 km/h on its road (the grade at t = 0, no
+    brake), its fuel supply at t = 0 from t = 0, no events, until 120 km/h; None where the car cannot
+    hold 80 km/h or does not reach 120 km/h at that fuel supply."""
+    model, _ = reference_model(scenario)
+    fuel, grade, _ = scenario.run.inputs_at(0.0)
+    try:
+        if steady_state(model, fuel, grade).vehicle_speed < SPEED_120_KMH:
+            return None
+        derived = load_scenario(scenario.path, require_fmus=False,
+                                **{**scenario.overrides, "initial_mode": STEADY, "initial_speed": SPEED_80_KMH,
+                                   "brake_force": 0.0})
+    except (NoEquilibriumError, ScenarioError):  # no steady state, or none at 80 km/h on this road
+        return None
+    run = replace(derived.run, events=(), stop_speed=SPEED_120_KMH, stop_on_steady_state=False)
+    return replace(derived, name=f"{scenario.name}.kick_down", run=run,
+                   engine_fmu=scenario.engine_fmu, vehicle_fmu=scenario.vehicle_fmu)
+
+
+def with_road_tests(run: Run, solve_one: Callable[[Scenario], Run]) -> Run:
+    """`run` with the figures that need the model or a kick-down run of the same solver."""
+    if not run.complete:
+        return run
+    scenario = run.scenario
+    model, _ = reference_model(scenario)
+    fuel, grade, _ = scenario.run.inputs_at(0.0)
+    run.metrics.update(model_figures(model, fuel, grade))
+    run.metrics["time_80_120_kmh"] = None
+    kick_down = kick_down_scenario(scenario)
+    if kick_down is not None:
+        elastic = solve_one(kick_down)
+        run.kick_down = elastic
+        if elastic.complete:
+            data = elastic.data
+            run.metrics["time_80_120_kmh"] = first_crossing(data["time"], data["vehicle_speed"],
+                                                            data["acceleration"], SPEED_120_KMH)
+    return run
+
+
+def _cosimulate_one(scenario: Scenario, progress: bool = False) -> Run:
+    result = run_cosimulation(scenario, progress=progress)
+    return Run(scenario, "cosimulation", result.series, result.metrics, result.steady_state_reached,
+               result.complete, result.error, result.end_time, result.communication_steps,
+               result.wall_time, tuple(result.warnings))
+
+
+def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
     from hdtc_physics.reference import solve_reference
 
     model, parameters = reference_model(scenario)
@@ -37,3 +86,14 @@ def solve(scenario: Scenario, progress: bool = False, **options) -> Run:
         bar.close()
     return Run(scenario, "reference", result.series, result.metrics, result.steady_state_reached,
                True, None, result.end_time, None, result.wall_time)
+
+
+def cosimulate(scenario: Scenario, progress: bool = False) -> Run:
+    """The scenario through the FMUs, with its road-test figures."""
+    return with_road_tests(_cosimulate_one(scenario, progress), _cosimulate_one)
+
+
+def solve(scenario: Scenario, progress: bool = False, **options) -> Run:
+    """The scenario by the monolithic reference (`solve_reference` options: method, rtol, atol),
+    with its road-test figures; scipy is imported here, when a reference is solved."""
+    return with_road_tests(_solve_one(scenario, progress, **options), lambda s: _solve_one(s, **options))

@@ -24,6 +24,7 @@ from hdtc_physics.data import (
 from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
 from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
+from hdtc_physics.road_tests import cruise_fuel_supply
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
@@ -33,6 +34,8 @@ from ..core.files import safe_name_problem
 from ..core.project import BUILD_DIR
 
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
+STEADY = "steady"  # [initial] mode: start at the steady state of the initial speed (VEHICLE_TESTS.md)
+INITIAL_MODES = PARAMETERS_BY_NAME["initial_mode"].choices + (STEADY,)
 DEFAULT_SCHEME = "interface-jacobian"
 DEFAULT_COMMUNICATION_STEP = 0.05  # s; the coupling study (docs/coupling.md) behind this choice
 DEFAULT_RELATIVE_TOLERANCE = 1e-3
@@ -174,14 +177,16 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
 
     parameters = _parameters(path, document.get("parameters", {}))
     initial = _table(path, "initial", document.get("initial", {}))
-    mode = initial.text("mode", None, choices=PARAMETERS_BY_NAME["initial_mode"].choices)
-    if mode is not None:
-        parameters["initial_mode"] = mode
+    mode = initial.text("mode", None, choices=INITIAL_MODES)
+    if mode is not None:  # a steady start is the Engine's "stall" mode (pump settled) at the cruise fuel
+        parameters["initial_mode"] = "stall" if mode == STEADY else mode
     idle = initial.number("idle_speed_rpm", None, lower=0.0, lower_open=True, unit="rpm")
     if idle is not None:
         parameters["idle_speed"] = idle * RAD_S_PER_RPM
     low, high = INITIAL_SPEED_RANGE
     initial_speed = initial.number("speed", 0.0, lower=low, upper=high, unit="m/s")
+    if mode == STEADY and initial_speed <= 0.0:
+        initial.fail("speed", f"= {initial_speed:g}: mode = \"steady\" needs a speed > 0 m/s to hold")
     initial.finish()
     try:
         data.parameters.replaced(parameters, f"{path}: [parameters]")
@@ -226,15 +231,19 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
                         run=replace(settings, output_interval=interval), coupling=coupling,
                         record_every=record_every, expected=expected, paper=paper,
                         record_variables=extra, overrides=dict(overrides))
+    values = scenario.model_parameters
     try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
         model = make_powertrain(scenario.model_data)  # with an initial state
-        values = scenario.model_parameters
-        initial_pump_speed(model.engine_side, values.initial_mode, values.idle_speed, fuel,
-                           model.vehicle_side.driveline.turbine_speed(initial_speed))
+        if mode == STEADY:
+            cruise = cruise_fuel_supply(model, initial_speed, settings.grade_angle, settings.brake_force)
+            scenario = replace(scenario, run=replace(scenario.run, initial_fuel_supply=cruise))
+        initial_pump_speed(model.engine_side, values.initial_mode, values.idle_speed,
+                           scenario.run.fuel_supply_at_start, model.vehicle_side.driveline.turbine_speed(initial_speed))
     except (DataError, ParameterError) as error:
         raise ScenarioError(f"{path}: {error}") from None
     except (NoEquilibriumError, ArithmeticError) as error:
-        raise ScenarioError(f"{path}: no initial state for [initial] mode = {values.initial_mode!r}: {error}") from None
+        raise ScenarioError(f"{path}: [initial] mode = {mode or values.initial_mode!r}: no initial state: {error}") \
+            from None
     return scenario
 
 

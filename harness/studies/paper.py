@@ -2,6 +2,8 @@
 from pathlib import Path
 from typing import List
 
+from hdtc_physics.outputs import ROAD_TEST_FIGURES
+
 from ..core.project import SCENARIOS
 from ..core.tables import format_value, markdown_table, text_table
 from ..results.run import Run
@@ -58,16 +60,34 @@ def comparison_rows(results) -> List[list]:
 HEADER = ["case", "metric", "paper", "reference", "co-sim", "co-sim vs ref", "ref vs paper"]
 
 
-def largest_cosim_deviation(results):
+ROAD_TEST_COLUMNS = tuple((q.name, f"{q.label} [{q.unit}]") for q in ROAD_TEST_FIGURES)
+
+
+def largest_cosim_deviation(results, columns=TABLE5_COLUMNS):
     """(relative deviation, metric, case) of the co-simulation from the reference, worst first."""
     worst = (0.0, "", "")
     for scenario, cosim, reference in results:
-        for key, _ in TABLE5_COLUMNS:
-            ref = reference.metrics.get(key)
-            if ref:
-                deviation = abs(cosim.metrics[key] - ref) / abs(ref)
-                worst = max(worst, (deviation, key, scenario.name))
+        for key, _ in columns:
+            ref, co = reference.metrics.get(key), cosim.metrics.get(key)
+            if ref and co is not None:
+                worst = max(worst, (abs(co - ref) / abs(ref), key, scenario.name))
     return worst
+
+
+def road_test_rows(results) -> List[list]:
+    """One row per case: each road-test figure by the reference, and the co-simulation's deviation."""
+    rows = []
+    for scenario, cosim, reference in results:
+        row = [scenario.name]
+        for key, _ in ROAD_TEST_COLUMNS:
+            ref, co = reference.metrics.get(key), cosim.metrics.get(key)
+            deviation = "" if ref in (None, 0) or co is None else f" ({(co - ref) / abs(ref):+.0e})"
+            row.append(format_value(ref, 5) + deviation)
+        rows.append(row)
+    return rows
+
+
+ROAD_TEST_HEADER = ["case"] + [label for _, label in ROAD_TEST_COLUMNS]
 
 
 def comparison_text(results) -> str:
@@ -82,12 +102,24 @@ def comparison_text(results) -> str:
         "",
         f"largest co-simulation deviation from the reference: {deviation:.2e} ({key}, {case}); target 1e-3",
         "deviations from the paper: see docs/paper-comparison.md",
+        "",
+        "Road-test figures (VEHICLE_TESTS.md; the paper gives none): the reference's value, the co-simulation's "
+        "relative deviation in brackets",
+        "",
+        text_table(ROAD_TEST_HEADER, road_test_rows(results)),
+        "",
+        "largest co-simulation deviation of the road-test figures: {:.2e} ({}, {})".format(
+            *largest_cosim_deviation(results, ROAD_TEST_COLUMNS)),
     ]
     return "\n".join(lines)
 
 
 def comparison_markdown(results) -> str:
     return markdown_table(HEADER, comparison_rows(results))
+
+
+def road_test_markdown(results) -> str:
+    return markdown_table(ROAD_TEST_HEADER, road_test_rows(results))
 
 
 def comparison_json(results) -> list:

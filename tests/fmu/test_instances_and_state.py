@@ -1,5 +1,9 @@
 """Several instances in one process, FMU state round trips, and the FMUs' error handling."""
 import math
+import os
+import shutil
+import subprocess
+import sys
 
 import pytest
 from fmpy.fmi2 import fmi2FMUstate
@@ -273,3 +277,28 @@ def test_closing_an_instance_twice_frees_it_once(fmus):
     vehicle = vehicle_run(fmus[1], "twice", 70.0)
     vehicle.close()
     vehicle.close()
+
+
+ONE_STEP = r"""
+import sys
+from hdtc.cosim.fmus import FmuInstance
+vehicle = FmuInstance(sys.argv[1], "exit")
+vehicle.instantiate({})
+vehicle.exit_initialization()
+vehicle.do_step(0.0, 0.1)
+vehicle.close()
+print("done")
+"""
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_a_process_that_ran_an_fmu_exits_without_touching_freed_memory(fmus, tmp_path):
+    """pythonfmu's library destructor resets a static that C++ has already destroyed at exit (a
+    double free that sometimes aborts the process as it exits, "corrupted double-linked list").
+    The harness resets it first (cosim.fmus.finalize_at_exit): memcheck finds no access to freed
+    memory from finalizePythonInterpreter (without the reset it reports one, every time)."""
+    completed = subprocess.run(["valgrind", "--error-limit=no", sys.executable, "-c", ONE_STEP, str(fmus[1])],
+                               capture_output=True, text=True, timeout=600, env={**os.environ, "PYTHONMALLOC": "malloc"})
+    assert completed.returncode == 0 and completed.stdout.strip() == "done", completed.stderr[-2000:]
+    reports = [line for line in completed.stderr.splitlines() if "finalizePythonInterpreter" in line]
+    assert reports == [], "\n".join(reports)

@@ -9,6 +9,9 @@ from hdtc_physics.outputs import METRIC_KEYS
 from support import relative_error
 
 TARGET = 1e-3  # every metric within 0.1 % of the reference at the default settings (the harness issue)
+# the standing-start figures to 1e-4 (VEHICLE_TESTS.md): the Hermite crossings are far better than that
+ROAD_TEST_TARGETS = {"time_0_100_kmh": 1e-4, "time_0_400_m": 1e-4, "speed_at_400_m": 1e-4, "time_0_1000_m": 1e-4,
+                     "speed_at_1000_m": 1e-4, "cruise_fuel_supply_80_kmh": 1e-12, "max_start_grade_percent": 1e-12}
 
 
 @pytest.mark.parametrize("case", PAPER_CASES)
@@ -17,8 +20,11 @@ def test_default_cosimulation_matches_the_reference(fmus, case):
     cosim, reference = cosimulate(scenario), solve(scenario)
     assert cosim.complete and cosim.steady_state_reached
     for key in METRIC_KEYS:
+        target = ROAD_TEST_TARGETS.get(key, TARGET)
+        assert reference.metrics[key] is not None, f"{case}: the reference has no {key}"
         error = relative_error(cosim.metrics[key], reference.metrics[key])
-        assert error < TARGET, f"{case} {key}: co-sim {cosim.metrics[key]:.6g}, reference {reference.metrics[key]:.6g}, error {error:.2e} > {TARGET}"
+        assert error < target, (f"{case} {key}: co-sim {cosim.metrics[key]:.6g}, reference {reference.metrics[key]:.6g}, "
+                                f"error {error:.2e} > {target}")
 
 
 def test_plain_coupling_is_first_order_and_the_default_removes_it(fmus):

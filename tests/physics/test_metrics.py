@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from hdtc_physics.metrics import compute_metrics, exact_grade_percent, input_breaks, refine_peak
+from hdtc_physics.metrics import compute_metrics, input_breaks, refine_peak
+from hdtc_physics.road import exact_grade_percent
 
 
 def test_peak_refinement_between_samples():
