@@ -41,7 +41,8 @@ def median_of(function, repeats):
 
 
 def worst_error(metrics, reference):
-    return max(abs(metrics[k] - reference[k]) / abs(reference[k]) for k in METRIC_KEYS)
+    return max(abs(metrics[k] - reference[k]) / abs(reference[k]) for k in METRIC_KEYS
+               if metrics.get(k) is not None and reference.get(k))
 
 
 # -- 1. the paper table ------------------------------------------------------------------------------

@@ -69,11 +69,37 @@ def road_test_table() -> str:
     return road_test_markdown(_paper_cases())
 
 
+MATCHED = (("paper/fuel100_im1", "matched_reducer_im1"), ("paper/fuel100_im1.5", "matched_reducer"))
+
+
+def matched_table() -> str:
+    """The paper's reducer against eq. (56)'s, from the scenarios' expected values (the reference)."""
+    from hdtc_physics.outputs import QUANTITIES
+
+    from .core.project import SCENARIOS
+    from .core.tables import format_value
+    from .scenarios.scenario import load_scenario
+
+    keys = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "time_0_100_kmh", "time_0_400_m",
+            "speed_at_400_m", "time_0_1000_m", "time_80_120_kmh", "cruise_fuel_supply_80_kmh",
+            "max_start_grade_percent")
+    header = ["scenario", "i_m", "i_r"] + [f"{QUANTITIES[k].label} [{QUANTITIES[k].unit}]" for k in keys]
+    rows = []
+    for pair in MATCHED:
+        for name in pair:
+            scenario = load_scenario(SCENARIOS / f"{name}.toml", require_fmus=False)
+            parameters, expected = scenario.model_parameters, scenario.expected.metrics
+            rows.append([f"`{name}`", f"{parameters.planetary_ratio:g}", f"{parameters.reducer_ratio:.4g}"]
+                        + [format_value(expected.get(k), 4) for k in keys])
+    return markdown_table(header, rows)
+
+
 GENERATORS: Dict[str, Callable[[], str]] = {
     "engine-variables": lambda: variable_table(ENGINE_VARIABLES),
     "vehicle-variables": lambda: variable_table(VEHICLE_VARIABLES),
     "paper-table": paper_table,
     "road-test-table": road_test_table,
+    "matched-table": matched_table,
 }
 
 

@@ -24,10 +24,15 @@ def relative_error(got: float, expected: float) -> float:
 def built_fmus():
     """build/fmus/Engine.fmu and Vehicle.fmu, rebuilt first if missing or not built from the
     current sources (so no test runs against stale FMUs; `make test` builds them anyway)."""
+    import fcntl
+
     from hdtc.fmu.build import BUILD_DIR, build_all, is_up_to_date
 
-    if not is_up_to_date(BUILD_DIR):
-        build_all(BUILD_DIR, out=lambda message: None)
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    with open(BUILD_DIR / ".test-build.lock", "w") as lock:  # test processes in parallel build once
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not is_up_to_date(BUILD_DIR):
+            build_all(BUILD_DIR, out=lambda message: None)
     return BUILD_DIR / "Engine.fmu", BUILD_DIR / "Vehicle.fmu"
 
 
@@ -35,8 +40,13 @@ def built_container():
     """build/fmus/Powertrain.fmu, rebuilt if missing or older than the FMUs it holds."""
     from hdtc.fmu.build import BUILD_DIR, build_container
 
+    import fcntl
+
     engine, vehicle = built_fmus()
     container = BUILD_DIR / "Powertrain.fmu"
-    if not container.is_file() or container.stat().st_mtime < max(engine.stat().st_mtime, vehicle.stat().st_mtime):
-        build_container(BUILD_DIR)
+    with open(BUILD_DIR / ".test-build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not container.is_file() or container.stat().st_mtime < max(engine.stat().st_mtime,
+                                                                       vehicle.stat().st_mtime):
+            build_container(BUILD_DIR)
     return container

@@ -66,6 +66,7 @@ ROAD_TEST_FIGURES: Tuple[Quantity, ...] = (
 )
 METRICS: Tuple[Quantity, ...] = PAPER_METRICS + ROAD_TEST_FIGURES
 METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in METRICS)
+PAPER_METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in PAPER_METRICS)
 # Diagnostics reported beside the metrics (not compared by regressions).
 DIAGNOSTICS: Tuple[Quantity, ...] = (
     Quantity("time_at_dynamic_factor_max", "s", "Time at which D_max occurs", "t(D_max)"),

@@ -50,13 +50,14 @@ def test_the_example_regression_passes_and_reports_junit(fmus, tmp_path):
     repository = user_repository(tmp_path / "repo")
     completed = run_example_script(repository)
     assert completed.returncode == 0, completed.stdout + completed.stderr
-    assert "14 of 14 checks passed" in completed.stdout
+    checks = 2 * 15  # two scenarios, each with its 7 paper metrics and 8 road-test figures
+    assert f"{checks} of {checks} checks passed" in completed.stdout
     results = repository / "results"
     xml = JUnitXml.fromfile(str(results / "junit.xml"))
     suites = {suite.name: suite for suite in xml}
     assert set(suites) == {"fuel100_im1.5", "fuel50_im1.5"}
     cases = [case for suite in xml for case in suite]
-    assert len(cases) == 14 and all(case.is_passed for case in cases)
+    assert len(cases) == checks and all(case.is_passed for case in cases)
     assert json.loads((results / "check.json").read_text())["problems"] == 0
     assert json.loads((results / "regress.json").read_text())["failures"] == 0
     assert (results / "runs" / "fuel100_im1.5" / "cosimulation" / "report.md").is_file()

@@ -22,6 +22,14 @@ def test_paper_table_holds_the_current_reference_numbers(fmus):
         assert f"| {case} |" in committed
 
 
+def test_road_test_tables_are_current(fmus):
+    """docs/vehicle-tests.md: the paper cases' road-test figures (fresh runs) and the matched
+    reducer beside the paper's (the scenarios' expected values); `hdtc docs` regenerates them."""
+    blocks = generated_blocks(DOCS / "vehicle-tests.md")
+    for name in ("road-test-table", "matched-table"):
+        assert blocks[name].strip() == GENERATORS[name]().strip(), f"run `hdtc docs --block {name}`"
+
+
 def test_readme_and_ci_run_the_same_test_command():
     readme = (ROOT / "README.md").read_text()
     assert "make run" in readme and "make test" in readme

@@ -21,7 +21,7 @@ def test_the_example_notebook_runs_and_shows_its_results(fmus, tmp_path):
     assert len(images) >= 3, "the D(v), Figs. 8-9 and sweep plots were drawn"
     text = "\n".join(o.get("text", "") if o.output_type == "stream" else json.dumps(o.get("data", {}))
                      for o in outputs)
-    assert "True {'dynamic_factor_max': 0.2915" in text, "the single run's D_max"
+    assert "'dynamic_factor_max': 0.2915" in text and "'time_0_100_kmh': 43.778" in text, "the single run's figures"
     assert "largest deviation of the co-simulation from the reference" in text
     worst = float(text.split("from the reference: ")[1].split()[0])
     assert worst < 1e-3

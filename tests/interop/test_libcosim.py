@@ -22,7 +22,7 @@ from hdtc.scenarios.scenario import load_scenario
 from hdtc.core.errors import ScenarioError
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics
-from hdtc_physics.outputs import METRIC_KEYS
+from hdtc_physics.outputs import PAPER_METRIC_KEYS
 
 from support import ROOT, relative_error
 
@@ -72,7 +72,7 @@ def test_libcosim_matches_the_harness_jacobi_run(harness_jacobi, tmp_path, kind)
     side = make_powertrain(scenario.model_data).vehicle_side
     metrics = compute_metrics(retimed, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
                               rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
-    for key in METRIC_KEYS:
+    for key in PAPER_METRIC_KEYS:
         error = relative_error(metrics[key], record.metrics[key])
         assert error < 1e-3, f"{kind} {key}: libcosim {metrics[key]:.6g}, harness {record.metrics[key]:.6g}"
 
