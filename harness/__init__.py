@@ -16,7 +16,7 @@ master), `results` (runs, result files, plots), `interop` (SSP/OSP, libcosim), `
 """
 from importlib import import_module
 
-_API = ("load_scenario", "overridable", "cosimulate", "reference", "paper", "paper_cases", "sweep", "regress",
+_API = ("load_scenario", "overridable", "scenario_files", "cosimulate", "reference", "paper", "paper_cases", "sweep", "regress",
         "regen", "check", "build", "export", "match", "j643", "coupling_study", "libcosim")
 _ELSEWHERE = {"Run": ".results.run", "Scenario": ".scenarios.scenario", "errors": ".core.errors"}
 __all__ = list(_API) + list(_ELSEWHERE) + ["__version__"]

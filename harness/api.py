@@ -12,13 +12,13 @@ data), each with a one-line message.
 from pathlib import Path
 from typing import List, Optional, Sequence, Union
 
-from .core.errors import ScenarioError
+from .core.errors import FmuFileError, ScenarioError, one_line
 from .core.project import PAPER_DATA
 from .results.run import Run
 from .scenarios.scenario import Scenario, load_scenario, overridable
 
 PathLike = Union[str, Path]
-__all__ = ["load_scenario", "overridable", "cosimulate", "reference", "paper", "paper_cases", "sweep", "regress",
+__all__ = ["load_scenario", "overridable", "scenario_files", "cosimulate", "reference", "paper", "paper_cases", "sweep", "regress",
            "regen", "check", "build", "export", "match", "j643", "coupling_study", "libcosim"]
 
 
@@ -83,10 +83,18 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
     return frame
 
 
-def _scenario_files(paths: Optional[Sequence[PathLike]]) -> List[Path]:
-    from .studies.regression import scenario_files
+def scenario_files(paths: Optional[Sequence[PathLike]] = None) -> List[Path]:
+    """The scenario files named by `paths` (a folder stands for the scenario files under it), or
+    every one under ./scenarios; ScenarioError if there are none."""
+    from .studies.regression import scenario_files as files_under
 
-    return [Path(p) for p in paths] if paths else scenario_files(Path.cwd() / "scenarios")
+    folders = [Path(p) for p in paths] if paths else [Path.cwd() / "scenarios"]
+    found = []
+    for path in folders:
+        found += files_under(path) if (path.is_dir() or not paths) else [path]
+    if not found:
+        raise ScenarioError(f"no scenario files in {', '.join(str(p) for p in folders)}")
+    return found
 
 
 def regress(paths: Optional[Sequence[PathLike]] = None, *, progress: bool = False, results: Optional[PathLike] = None,
@@ -95,7 +103,7 @@ def regress(paths: Optional[Sequence[PathLike]] = None, *, progress: bool = Fals
     of `Check`s; with `results`, each run's folder is written there too."""
     from .studies.regression import load_unique, regress as run_regression
 
-    return run_regression(load_unique(_scenario_files(paths), **overrides), progress=progress,
+    return run_regression(load_unique(scenario_files(paths), **overrides), progress=progress,
                           results=Path(results) if results else None, plots=plots)
 
 
@@ -111,7 +119,7 @@ def check(paths: Optional[Sequence[PathLike]] = None):
     """Validate scenarios (default: ./scenarios), their data and FMUs, without running."""
     from .studies.checks import check_files
 
-    return check_files(_scenario_files(paths))
+    return check_files(scenario_files(paths))
 
 
 def build(out: Optional[PathLike] = None, *, container: bool = False, validate: bool = True, log=print) -> List[Path]:
@@ -171,5 +179,16 @@ def libcosim(system: PathLike, kind: str, step: float, stop: float, out: PathLik
     system = Path(system)
     if not system.exists():
         raise ScenarioError(f"{system}: no such system structure")
-    trace = run(system, kind, step, stop)
+    if kind == "osp" and not (system / "OspSystemStructure.xml").is_file():
+        raise ScenarioError(f"{system}: no OspSystemStructure.xml in this folder (--kind osp wants the folder)")
+    if kind == "ssp" and not (system.is_dir() or system.suffix in (".ssp", ".ssd")) or (
+            system.exists() and not system.is_dir() and not system.is_file()):
+        raise ScenarioError(f"{system}: not an SSP system (a .ssp or .ssd file, or a folder with SystemStructure.ssd)")
+    if step > stop:
+        raise ScenarioError(f"--step {step:g} s is longer than --stop {stop:g} s")
+    try:
+        trace = run(system, kind, step, stop)
+    except AssertionError as error:  # libcosimpy reports every failure by assert
+        raise FmuFileError(f"{system}: libcosim cannot run this system: {one_line(error)}") from None
     return atomic_write(Path(out), series_csv({k: np.asarray(v) for k, v in trace.items()}))
+

@@ -26,6 +26,7 @@ from .core.errors import (
     EXIT_SIMULATION,
     HdtcError,
     describe_os_error,
+    one_line,
 )
 
 DEFAULT_OUT = "out"
@@ -153,23 +154,36 @@ def command_build(args) -> int:
 
 
 def _solve_all(args, solve, solver: str, **overrides) -> int:
-    from .core.files import inside
+    from .core.files import check_output_folder, inside
     from .studies.regression import load_unique
 
+    check_output_folder(args.out)
     scenarios = load_unique(args.scenario, **overrides)
     folders = [inside(Path(args.out), scenario.name, solver) for scenario in scenarios]
-    entries, lines, failed = [], [], False
+    entries, lines, failed = [], [], []
     for scenario, folder in zip(scenarios, folders):
         run = solve(scenario)
         run.save(folder, plots=not args.no_plots)
         entries.append(run.summary())
         lines += _metrics_lines(run, folder)
-        failed |= not run.complete
+        if not run.complete:
+            failed.append(run)
     if args.json:
         _print_json(entries)
     else:
         print("\n".join(lines))
-    return EXIT_SIMULATION if failed else EXIT_OK
+    return _incomplete(args, failed)
+
+
+def _incomplete(args, failed) -> int:
+    """Exit code 3 and one line on stderr if runs stopped on an error (their results are written)."""
+    if not failed:
+        return EXIT_OK
+    first = failed[0]
+    others = f" (and {len(failed) - 1} more run(s))" if len(failed) > 1 else ""
+    _log(f"hdtc {args.command}: simulation error: {first.name} [{first.solver}]: {one_line(first.error)}{others}; "
+         "its results are written, marked incomplete")
+    return EXIT_SIMULATION
 
 
 def command_run(args) -> int:
@@ -189,9 +203,12 @@ def command_reference(args) -> int:
 
 def command_paper(args) -> int:
     from . import api
-    from .core.files import atomic_write, inside
+    from .core.files import atomic_write, check_output_file, check_output_folder, inside
     from .studies.paper import comparison_json, comparison_markdown, comparison_text, records
 
+    check_output_folder(args.out)
+    if args.markdown:
+        check_output_file(args.markdown, what="--markdown")
     quiet = args.quiet or args.json
     results = api.paper_cases(progress=not quiet, out=None if quiet else _log)
     for run in records(results):
@@ -210,8 +227,7 @@ def command_paper(args) -> int:
         for figure in figures:
             print(f"figure {figure}")
         print(f"results and plots in {Path(args.out).resolve()}")
-    incomplete = [run for run in records(results) if not run.complete]
-    return EXIT_SIMULATION if incomplete else EXIT_OK
+    return _incomplete(args, [run for run in records(results) if not run.complete])
 
 
 def command_check(args) -> int:
@@ -223,23 +239,36 @@ def command_check(args) -> int:
         _print_json(check_json(results))
     else:
         print(check_text(results))
-    return EXIT_PROBLEMS if any(not r.ok for r in results) else EXIT_OK
+    problems = sum(len(r.problems) for r in results)
+    if problems:
+        bad = sum(not r.ok for r in results)
+        _log(f"hdtc check: {problems} problem(s) in {bad} of {len(results)} scenario file(s)")
+        return EXIT_PROBLEMS
+    return EXIT_OK
 
 
 def command_regress(args) -> int:
     from . import api
-    from .core.files import atomic_write
+    from .core.files import atomic_write, check_output_file, check_output_folder
     from .studies.regression import failures, junit_xml, regression_json, regression_table
 
-    checks = api.regress(args.scenario, progress=not (args.quiet or args.json), results=args.out,
-                         plots=not args.no_plots)
+    files = api.scenario_files(args.scenario)
+    if args.junit:
+        check_output_file(args.junit, inputs=files, what="--junit")
+    if args.out:
+        check_output_folder(args.out)
+    checks = api.regress(files, progress=not (args.quiet or args.json), results=args.out, plots=not args.no_plots)
     if args.junit:
         atomic_write(Path(args.junit), junit_xml(checks))
     if args.json:
         _print_json(regression_json(checks))
     else:
         print(regression_table(checks))
-    return EXIT_PROBLEMS if failures(checks) else EXIT_OK
+    count = failures(checks)
+    if count:
+        _log(f"hdtc regress: {count} of {len(checks)} check(s) failed")
+        return EXIT_PROBLEMS
+    return EXIT_OK
 
 
 def command_regen(args) -> int:
@@ -251,13 +280,14 @@ def command_regen(args) -> int:
 
 def command_coupling_study(args) -> int:
     from . import api
+    from .core.files import check_output_folder
     from .core.project import DOCS
     from .docs import regenerate
     from .studies.coupling_study import study_markdown, study_plot
 
     path = Path(args.scenario)
+    out = check_output_folder(args.out)
     rows = api.coupling_study(path, steps=args.steps, repeats=args.repeats, out=_log)
-    out = Path(args.out)
     study_plot(rows, out / "coupling_study.png", f"{path.stem}: error against step")
     table = study_markdown(rows)
     if out.resolve() == DOCS.resolve():
@@ -268,7 +298,9 @@ def command_coupling_study(args) -> int:
 
 def command_export(args) -> int:
     from . import api
+    from .core.files import check_output_folder
 
+    check_output_folder(args.out)
     for path in api.export(args.scenario, args.format, args.out):
         print(f"wrote {path}")
     return EXIT_OK
@@ -276,7 +308,9 @@ def command_export(args) -> int:
 
 def command_sweep(args) -> int:
     from . import api
+    from .core.files import check_output_folder
 
+    check_output_folder(args.out)
     frame = api.sweep(args.sweep, args.out, solver=args.solver, scheduler=args.scheduler, workers=args.workers,
                       resume=args.resume, max_points=args.max_points, timeout=args.timeout,
                       progress=not (args.quiet or args.json), plots=not args.no_plots)
@@ -301,8 +335,10 @@ def command_sweep(args) -> int:
 
 def command_match(args) -> int:
     from . import api
+    from .core.files import check_output_folder
     from .studies.matching import match_json, match_report, matching_chart
 
+    check_output_folder(args.out)
     data, points = api.match(args.data, args.fraction, args.fuel)
     chart = matching_chart(data, Path(args.out) / "matching_chart.png")
     if args.json:
@@ -315,7 +351,9 @@ def command_match(args) -> int:
 
 def command_j643(args) -> int:
     from . import api
+    from .core.files import check_output_file
 
+    check_output_file(args.out, inputs=[args.converter], what="--out")
     rows = api.j643(args.converter, args.out, diameter=args.diameter, density=args.density, unit=args.unit,
                     speed_ratio_step=args.speed_ratio_step)
     print(f"wrote {args.out} ({rows} rows)")
@@ -324,7 +362,9 @@ def command_j643(args) -> int:
 
 def command_libcosim(args) -> int:
     from . import api
+    from .core.files import check_output_file
 
+    check_output_file(args.out, inputs=[args.system], what="--out")
     print(f"wrote {api.libcosim(args.system, args.kind, args.step, args.stop, args.out)}")
     return EXIT_OK
 
@@ -462,10 +502,6 @@ def parser() -> argparse.ArgumentParser:
     return main
 
 
-def _one_line(text: str) -> str:
-    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
-
-
 def main(argv=None) -> int:
     from .core import interrupts
 
@@ -479,6 +515,8 @@ def main(argv=None) -> int:
             return done.code if isinstance(done.code, int) else EXIT_INPUT
         debug = debug or getattr(arguments, "debug", False)
         command = f"hdtc {arguments.command}"
+        if sys.stdout is None:  # started with stdout closed (`>&-`): the output goes nowhere
+            sys.stdout = open(os.devnull, "w")
         code = arguments.func(arguments)
         sys.stdout.flush()
         return code
@@ -512,7 +550,7 @@ def main(argv=None) -> int:
         else:
             kind, code = "internal error", EXIT_INTERNAL
             error = f"{type(error).__name__}: {error} (a bug; rerun with --debug for the traceback and report it)"
-        print(f"{command}: {kind}: {_one_line(error)}", file=sys.stderr)
+        print(f"{command}: {kind}: {one_line(error)}", file=sys.stderr)
         return code
 
 

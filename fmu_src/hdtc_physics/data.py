@@ -34,6 +34,7 @@ ENGINE_SPEED_UNITS = {"rad/s": 1.0, "rev/s": RAD_S_PER_REV_S, "rpm": RAD_S_PER_R
 # λ conventions: M_p = λ ρ D⁵ n² with n in this unit; the factor converts to the rev/s reading.
 LAMBDA_SPEED_UNITS = {"rev/s": 1.0, "rad/s": RAD_S_PER_REV_S**2, "rpm": 3600.0}
 CHECK_POINTS = 1000  # grid for the curve checks (positivity, k·i ≤ 1)
+MAX_ENGINE_TORQUE = 20000.0  # N·m: a large truck engine gives 3000
 
 
 class DataError(ValueError):
@@ -94,8 +95,12 @@ def load_full_load_curve(path: Union[str, Path]) -> FullLoadCurve:
         curve = Table([r[0] for r in rows], [r[1] for r in rows]).scaled_argument(scale)
     section.finish()
     full_load = FullLoadCurve(curve, source=str(path))
-    if max(full_load.torque(w) for w in range(0, 1000, 5)) <= 0.0:
+    peak = max(full_load.torque(w) for w in range(0, 1000, 5))
+    if peak <= 0.0:
         raise DataError(f"{path}: [full_load] gives no positive torque between 0 and 1000 rad/s")
+    if peak > MAX_ENGINE_TORQUE:
+        raise DataError(f"{path}: [full_load] gives {peak:.4g} N.m between 0 and 1000 rad/s: at most "
+                        f"{MAX_ENGINE_TORQUE:g} N.m is plausible for a vehicle engine")
     return full_load
 
 

@@ -1,5 +1,8 @@
 """The scalar parameters of the model: one table for names, units, data-file keys and ranges.
 
+The ranges are those of a plausible car (a wheel radius of 0.1-1.5 m, a converter of 0.05-1 m, an
+oil of 500-2000 kg/m3, ...): beyond them a run would "complete" with a meaningless result.
+
 This table is the single definition used by the data-file loader (`data.py`), by the FMUs (their
 parameter variables, min/max and start values) and by scenario overrides. A value outside its
 range is an error that names where it came from, the value and the allowed range; nothing is
@@ -43,21 +46,25 @@ class ParameterSpec:
     def is_text(self) -> bool:
         return bool(self.choices) or self.unit == "path"
 
-    def allowed(self) -> str:
-        """The allowed range in words, for error messages."""
+    def allowed(self, scale: float = 1.0) -> str:
+        """The allowed range in words, for error messages; with `scale` (a file's unit per SI
+        unit, see `check`) in that unit."""
         if self.choices:
             return "one of " + ", ".join(f'"{c}"' for c in self.choices)
         if self.unit == "path":
             return "a path to a TOML data file"
-        unit = "" if self.unit == "1" else f" {self.unit}"
-        if self.lower is not None and self.upper is not None:
+        unit_name = self.display_unit if scale != 1.0 and self.display_unit else self.unit
+        unit = "" if unit_name == "1" else f" {unit_name}"
+        lower = None if self.lower is None else self.lower / scale
+        upper = None if self.upper is None else self.upper / scale
+        if lower is not None and upper is not None:
             left = "(" if self.lower_open else "["
             right = ")" if self.upper_open else "]"
-            return f"in {left}{self.lower:g}, {self.upper:g}{right}{unit}"
-        if self.lower is not None:
-            return f"{'>' if self.lower_open else '>='} {self.lower:g}{unit}"
-        if self.upper is not None:
-            return f"{'<' if self.upper_open else '<='} {self.upper:g}{unit}"
+            return f"in {left}{lower:.6g}, {upper:.6g}{right}{unit}"
+        if lower is not None:
+            return f"{'>' if self.lower_open else '>='} {lower:.6g}{unit}"
+        if upper is not None:
+            return f"{'<' if self.upper_open else '<='} {upper:.6g}{unit}"
         return "finite"
 
     def check(self, value, where: str, scale: float = 1.0):
@@ -70,16 +77,17 @@ class ParameterSpec:
                 raise ParameterError(f"{where} = {value!r}: must be {self.allowed()}")
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{where} = {value!r}: must be a number {self.allowed()}")
+            raise ParameterError(f"{where} = {value!r}: must be a number {self.allowed(scale)}")
         given = float(value)
         if not math.isfinite(given):
-            raise ParameterError(f"{where} = {given}: must be finite, {self.allowed()}")
+            raise ParameterError(f"{where} = {given}: must be finite, {self.allowed(scale)}")
         value = given * scale
         low, high = self.lower, self.upper
-        if (low is not None and (value < low or (self.lower_open and value == low))) or (
-            high is not None and (value > high or (self.upper_open and value == high))
+        tolerance = 1e-12 * max(abs(low or 0.0), abs(high or 0.0))  # bounds given in another unit
+        if (low is not None and (value < low - tolerance or (self.lower_open and value == low))) or (
+            high is not None and (value > high + tolerance or (self.upper_open and value == high))
         ):
-            raise ParameterError(f"{where} = {given:g}: must be {self.allowed()}")
+            raise ParameterError(f"{where} = {given:g}: must be {self.allowed(scale)}")
         return value
 
 
@@ -88,65 +96,65 @@ def _spec(name, side, section, key, unit, description, **kw):
 
 
 EFFICIENCY = dict(lower=0.0, upper=1.0, lower_open=True)
-POSITIVE = dict(lower=0.0, lower_open=True)
-NON_NEGATIVE = dict(lower=0.0)
+IDLE_RPM_RANGE = (100.0, 5000.0)
 
 PARAMETERS: Tuple[ParameterSpec, ...] = (
     # vehicle body and road
     _spec("mass", "vehicle", "vehicle", "mass_kg", "kg", "Vehicle mass m", lower=100.0, upper=100000.0),
-    _spec("wheel_radius", "vehicle", "vehicle", "dynamic_wheel_radius_m", "m", "Dynamic wheel radius r_d", **POSITIVE),
+    _spec("wheel_radius", "vehicle", "vehicle", "dynamic_wheel_radius_m", "m", "Dynamic wheel radius r_d", lower=0.1, upper=1.5),
     _spec("rolling_resistance_coefficient", "vehicle", "vehicle", "rolling_resistance_coefficient", "1",
-          "Rolling resistance coefficient f", lower=0.0, upper=1.0),
+          "Rolling resistance coefficient f", lower=0.0, upper=0.3),
     _spec("aero_drag_factor", "vehicle", "vehicle", "aero_drag_factor_N_s2_per_m2", "N.s2/m2",
-          "Aerodynamic drag factor K*A (R_v = K*A*v*|v|)", **NON_NEGATIVE),
-    _spec("gravity", "vehicle", "vehicle", "gravity_m_per_s2", "m/s2", "Gravitational acceleration g", **POSITIVE),
+          "Aerodynamic drag factor K*A (R_v = K*A*v*|v|)", lower=0.0, upper=10.0),
+    _spec("gravity", "vehicle", "vehicle", "gravity_m_per_s2", "m/s2", "Gravitational acceleration g", lower=1.0, upper=30.0),
     _spec("rotating_mass", "vehicle", "vehicle", "rotating_mass", "1",
           'Rotating-mass coefficient variant: "physical" (MODEL.md 2.4) or "paper" (eq. 44 as printed)',
           choices=("physical", "paper")),
     # driveline
     _spec("planetary_ratio", "vehicle", "driveline", "planetary_ratio", "1",
-          "Planetary gearset ratio i_m = turbine speed / propeller-shaft speed", **POSITIVE),
+          "Planetary gearset ratio i_m = turbine speed / propeller-shaft speed", lower=0.2, upper=10.0),
     _spec("planetary_efficiency", "vehicle", "driveline", "planetary_efficiency", "1",
           "Planetary gearset efficiency eta_m", **EFFICIENCY),
     _spec("final_drive_ratio", "vehicle", "driveline", "final_drive_ratio", "1",
-          "Final drive ratio i_o = propeller-shaft speed / wheel speed", **POSITIVE),
+          "Final drive ratio i_o = propeller-shaft speed / wheel speed", lower=1.0, upper=20.0),
     _spec("final_drive_efficiency", "vehicle", "driveline", "final_drive_efficiency", "1",
           "Final drive efficiency eta_o", **EFFICIENCY),
     _spec("turbine_inertia", "vehicle", "driveline", "turbine_inertia_kg_m2", "kg.m2",
-          "Turbine wheel and shaft inertia J_t", **NON_NEGATIVE),
+          "Turbine wheel and shaft inertia J_t", lower=0.0, upper=50.0),
     _spec("transmission_inertia", "vehicle", "driveline", "transmission_inertia_kg_m2", "kg.m2",
-          "Inertia J_transm of the shaft after the planetary gearset", **NON_NEGATIVE),
+          "Inertia J_transm of the shaft after the planetary gearset", lower=0.0, upper=500.0),
     _spec("wheels_inertia", "vehicle", "driveline", "wheels_inertia_kg_m2", "kg.m2",
-          "Inertia of all wheels together, sum J_w", **NON_NEGATIVE),
+          "Inertia of all wheels together, sum J_w", lower=0.0, upper=5000.0),
     # engine and reducer
     _spec("full_load_curve_file", "engine", "engine", "full_load_curve", "path",
           "Engine full-load torque curve (TOML; relative paths are taken in the FMU resources)"),
     _spec("friction_torque", "engine", "engine", "friction_torque_N_m", "N.m",
           "Engine friction torque M_fr of the fuel model M_e = phi*(M_full + M_fr) - M_fr (0: proportional)",
-          **NON_NEGATIVE),
+          lower=0.0, upper=2000.0),
     _spec("flywheel_inertia", "engine", "engine", "flywheel_inertia_kg_m2", "kg.m2",
-          "Engine flywheel inertia J_z", **NON_NEGATIVE),
+          "Engine flywheel inertia J_z", lower=0.0, upper=50.0),
     _spec("reducer_ratio", "engine", "reducer", "ratio", "1",
-          "Reducer ratio i_r = engine speed / pump speed", **POSITIVE),
+          "Reducer ratio i_r = engine speed / pump speed", lower=0.05, upper=20.0),
     _spec("reducer_efficiency", "engine", "reducer", "efficiency", "1", "Reducer efficiency eta_r", **EFFICIENCY),
     # converter
     _spec("converter_file", "engine", "converter", "characteristic", "path",
           "Converter characteristic, lambda form or SAE J643 form (TOML; relative paths are taken in the FMU resources)"),
     _spec("active_diameter", "engine", "converter", "active_diameter_m", "m", "Converter active diameter D",
-          **POSITIVE),
+          lower=0.05, upper=1.0),
     _spec("fluid_density", "engine", "converter", "fluid_density_kg_per_m3", "kg/m3",
-          "Converter fluid density rho", **POSITIVE),
+          "Converter fluid density rho", lower=500.0, upper=2000.0),
     _spec("coupling_start_speed_ratio", "engine", "converter", "coupling_start_speed_ratio", "1",
           "Speed ratio i_c where the regularised coupling region starts", lower=0.0, upper=1.0,
           lower_open=True, upper_open=True),
     _spec("pump_inertia", "engine", "converter", "pump_inertia_kg_m2", "kg.m2", "Pump wheel inertia J_p",
-          **POSITIVE),
+          lower=0.0, upper=50.0, lower_open=True),
     # initial state
     _spec("initial_mode", "engine", "initial_state", "mode", "1",
           'Initial state: "stall" (pump settled with the turbine held at its initial speed) or "idle"',
           choices=("stall", "idle")),
     _spec("idle_speed", "engine", "initial_state", "idle_speed_rpm", "rad/s",
-          "Engine speed at t = 0 in idle mode", file_scale=RAD_S_PER_RPM, display_unit="rpm", **POSITIVE),
+          "Engine speed at t = 0 in idle mode (100 to 5000 rpm)", file_scale=RAD_S_PER_RPM, display_unit="rpm",
+          lower=IDLE_RPM_RANGE[0] * RAD_S_PER_RPM, upper=IDLE_RPM_RANGE[1] * RAD_S_PER_RPM),
 )
 
 PARAMETERS_BY_NAME = {spec.name: spec for spec in PARAMETERS}

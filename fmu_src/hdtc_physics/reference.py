@@ -7,6 +7,7 @@ crosses zero and rolling resistance can hold it, and breaks away when it no long
 steady-state stop of `RunSettings`. Distance is integrated as a third state.
 """
 import time as wallclock
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional
 
@@ -20,6 +21,7 @@ from .powertrain import Powertrain
 from .run import RunSettings
 
 PROGRESS_EVERY = 256
+MAX_EVALUATIONS = 5_000_000  # of the right-hand side per run: a plausible run takes < 100 000
 STOP_SPEED = 1e-12  # m/s: how far v must pass through zero for the stop event (then v is set to 0)
 
 
@@ -100,8 +102,12 @@ def solve_reference(
             else:
                 pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
             calls[0] += 1
-            if progress is not None and calls[0] % PROGRESS_EVERY == 0:
-                progress(t, acceleration, pump_acceleration)
+            if calls[0] % PROGRESS_EVERY == 0:
+                if calls[0] > MAX_EVALUATIONS:
+                    raise ArithmeticError(f"no progress: {MAX_EVALUATIONS:,} evaluations of the model by "
+                                          f"t = {t:.6g} s (the model is too stiff for the solver there)")
+                if progress is not None:
+                    progress(t, acceleration, pump_acceleration)
             return [pump_acceleration, acceleration, y[1] if motion else 0.0]
 
         events = [_motion_event(model, inputs, motion)]
@@ -118,9 +124,13 @@ def solve_reference(
             end_first = end
             if steady_event:
                 events.append(steady_event)
-        solution = solve_ivp(rhs, (t, end_first), state, method=method, rtol=rtol, atol=atol,
-                             dense_output=True, events=events)
+        with warnings.catch_warnings():  # LSODA warns of repeated failures: the status below says so
+            warnings.simplefilter("ignore")
+            solution = solve_ivp(rhs, (t, end_first), state, method=method, rtol=rtol, atol=atol,
+                                 dense_output=True, events=events)
         evaluations += solution.nfev
+        if solution.status < 0:
+            raise ArithmeticError(f"at t = {float(solution.t[-1]):.6g} s: {solution.message}")
         t_end = float(solution.t[-1])
         emit_until(solution.sol, t_end, inclusive=False)
         state = solution.y[:, -1].copy()

@@ -23,7 +23,8 @@ def read_toml(path, error: Type[Exception], what: str) -> dict:
             raise error(f"{path}: {path.stat().st_size:,} bytes, too large for a {what} "
                         f"(at most {MAX_FILE_SIZE:,})")
         with open(path, "rb") as handle:
-            return tomllib.load(handle)
+            text = handle.read().decode("utf-8")
+        return tomllib.loads(text[1:] if text.startswith("\ufeff") else text)  # a byte-order mark is not TOML
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
     except IsADirectoryError:
@@ -34,6 +35,12 @@ def read_toml(path, error: Type[Exception], what: str) -> dict:
         raise error(f"{path}: not a text file (invalid UTF-8 at byte {problem.start}); a {what} is TOML text") from None
     except tomllib.TOMLDecodeError as problem:
         raise error(f"{path}: not valid TOML: {problem}") from None
+    except RecursionError:
+        raise error(f"{path}: nested too deeply to be a {what}") from None
+    except RuntimeError:  # pathlib: a loop of symbolic links
+        raise error(f"{path}: a loop of symbolic links, not a {what}") from None
+    except ValueError as problem:  # a NUL character in the name
+        raise error(f"{path!r}: not a usable path ({problem})") from None
 
 
 def _type_name(value) -> str:

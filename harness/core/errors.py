@@ -65,6 +65,11 @@ class SimulationError(HdtcError):
         super().__init__(f"{fmu}: {call} at t = {time:.6g} s returned {STATUS_NAMES[status]}: {logged}")
 
 
+def one_line(text) -> str:
+    """A message on one line: its lines joined with "; "."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 def describe_os_error(error: OSError) -> str:
     """'<path>: <reason>' for an OS error, in words a user can act on."""
     reason = error.strerror or str(error)

@@ -55,13 +55,66 @@ def safe_name_problem(name: str) -> str:
     return ""
 
 
+def resolved(path, error=OutputError) -> Path:
+    """`path` made absolute with its symbolic links followed; a loop of links or a NUL character in
+    the name raises `error` (pathlib's RuntimeError and ValueError)."""
+    try:
+        return Path(path).resolve()
+    except RuntimeError:
+        raise error(f"{path}: a loop of symbolic links") from None
+    except ValueError as problem:
+        raise error(f"{path!r}: not a usable path ({problem})") from None
+
+
 def inside(root: Path, *parts: str) -> Path:
     """`root`/`parts`, refused where it would lead out of `root` (through a symbolic link):
     nothing is written outside the folder the user named."""
     root = Path(root)
     target = root.joinpath(*parts)
-    if not target.resolve().is_relative_to(root.resolve()):
+    if not resolved(target).is_relative_to(resolved(root)):
         raise OutputError(f"{target}: leads outside {root} (a symbolic link?); nothing is written outside it")
+    return target
+
+
+def _nearest_existing(path: Path) -> Path:
+    for candidate in [path, *path.parents]:
+        if candidate.exists():
+            return candidate
+    return Path("/")
+
+
+def check_output_folder(path, what: str = "--out") -> Path:
+    """Refuse, before any work is done, a results folder that cannot be one: an empty name, a file,
+    or a place where nothing can be created (a read-only file system)."""
+    if str(path) == "":
+        raise OutputError(f"{what}: empty; give a folder")
+    path = resolved(path)
+    existing = _nearest_existing(path)
+    if existing == path and not path.is_dir():
+        raise OutputError(f"{what} {path}: exists and is not a folder")
+    if existing != path and not existing.is_dir():
+        raise OutputError(f"{what} {path}: {existing} is not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        read_only = os.statvfs(existing).f_flag & os.ST_RDONLY
+        raise OutputError(f"{what} {path}: {existing} is " + ("on a Read-only file system" if read_only
+                                                               else "not writable (Permission denied)"))
+    return path
+
+
+def check_output_file(path, inputs=(), what: str = "output") -> Path:
+    """Refuse, before any work is done, an output file that cannot be written as a whole: a folder,
+    a device or pipe (it would be replaced by a file), one of the command's inputs, or a file in a
+    place where nothing can be created."""
+    if str(path) == "":
+        raise OutputError(f"{what}: empty; give a file name")
+    target = resolved(path)
+    if target.is_dir():
+        raise OutputError(f"{what} {path}: is a folder; give the name of the file to write")
+    if target.exists() and not target.is_file():
+        raise OutputError(f"{what} {path}: not a regular file (a device or a pipe); give a file name")
+    if any(target == resolved(source, OutputError) for source in inputs):
+        raise OutputError(f"{what} {path}: is one of the command's input files; it would be overwritten")
+    check_output_folder(target.parent, f"{what} {path}: its folder")
     return target
 
 
@@ -77,6 +130,8 @@ def atomic_write(path: Path, data: bytes) -> Path:
     """Write `data` to `path` through a temporary file in the same folder and a rename."""
     path = Path(path)
     make_folder(path.parent)
+    if path.exists() and not path.is_file():  # a device or a pipe would be replaced by a file
+        raise OutputError(f"cannot write {path}: not a regular file (a device or a pipe)")
     temporary = None
     try:
         handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:80]}.", suffix=".tmp")

@@ -112,23 +112,35 @@ def finalize_at_exit(library) -> None:
         atexit.register(finalize)
 
 
-def _load(path: Path, instance_name: str):
-    """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one."""
+def _not_usable(path: Path, error: Exception) -> FmuFileError:
+    reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+    return FmuFileError(f"{path}: not a usable FMU ({type(error).__name__}: {reason})")
+
+
+def read_fmu_description(path: Path):
+    """The model description of a co-simulation FMU file; FmuFileError if it is not one."""
+    path = Path(path)
     if not path.is_file():
         raise FmuFileError(f"{path}: no such FMU file")
     try:
         description = read_model_description(str(path), validate=False)
-        if description.coSimulation is None:
-            raise FmuFileError(f"{path}: not a co-simulation FMU")
+    except Exception as error:  # fmpy raises bare Exceptions, zipfile and lxml their own
+        raise _not_usable(path, error) from None
+    if description.coSimulation is None:
+        raise FmuFileError(f"{path}: not a co-simulation FMU")
+    return description
+
+
+def _load(path: Path, instance_name: str):
+    """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one."""
+    description = read_fmu_description(path)
+    try:
         folder = extracted_folder(path)
         slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
                           modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
         finalize_at_exit(slave.dll)
-    except FmuFileError:
-        raise
     except Exception as error:  # fmpy raises bare Exceptions, zipfile and lxml their own
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise FmuFileError(f"{path}: not a usable FMU ({type(error).__name__}: {reason})") from None
+        raise _not_usable(path, error) from None
     return description, folder, slave
 
 

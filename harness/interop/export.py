@@ -21,6 +21,7 @@ from xml.etree import ElementTree
 from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, ENGINE_VARIABLES, VEHICLE_VARIABLES
 
 from ..fmu.build import DATA_FILES, DEFAULT_DATA, FIXED_TIMESTAMP, PROJECT_VERSION
+from ..cosim.fmus import read_fmu_description
 from ..cosim.master import CONNECTIONS, fmu_parameters
 from ..core.errors import ScenarioError
 from ..scenarios.scenario import Scenario
@@ -149,6 +150,8 @@ def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
 
     if form not in FORMATS:
         raise ScenarioError(f"--format {form}: must be one of {', '.join(FORMATS)}")
+    for path in (scenario.engine_fmu, scenario.vehicle_fmu):  # a system of files that are not FMUs runs nowhere
+        read_fmu_description(path)
     folder.mkdir(parents=True, exist_ok=True)
     fmus = {"engine": scenario.engine_fmu, "vehicle": scenario.vehicle_fmu}
     relative = relative_sources(scenario, folder)

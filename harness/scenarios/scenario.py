@@ -23,14 +23,14 @@ from hdtc_physics.data import (
 )
 from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
-from hdtc_physics.parameters import PARAMETERS_BY_NAME, ParameterError
+from hdtc_physics.parameters import IDLE_RPM_RANGE, PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.road_tests import cruise_fuel_supply
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
 
 from ..core.errors import ScenarioError
-from ..core.files import safe_name_problem
+from ..core.files import resolved, safe_name_problem
 from ..core.project import BUILD_DIR
 
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
@@ -152,7 +152,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     """Load and check a scenario file, with `overrides` (see `overridable()`) applied to its
     values first; `require_fmus=False` lets the FMU files be missing (a sweep worker that builds
     its own)."""
-    path = Path(path).resolve()
+    path = resolved(path, ScenarioError)
     document = read_toml(path, ScenarioError, "scenario file")
     unknown = sorted(set(document) - set(TABLES))
     if unknown:
@@ -180,7 +180,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     mode = initial.text("mode", None, choices=INITIAL_MODES)
     if mode is not None:  # a steady start is the Engine's "stall" mode (pump settled) at the cruise fuel
         parameters["initial_mode"] = "stall" if mode == STEADY else mode
-    idle = initial.number("idle_speed_rpm", None, lower=0.0, lower_open=True, unit="rpm")
+    idle = initial.number("idle_speed_rpm", None, lower=IDLE_RPM_RANGE[0], upper=IDLE_RPM_RANGE[1], unit="rpm")
     if idle is not None:
         parameters["idle_speed"] = idle * RAD_S_PER_RPM
     low, high = INITIAL_SPEED_RANGE
@@ -285,7 +285,7 @@ def _brake(table: StrictTable, default):
 def _existing_file(path: Path, table: StrictTable, key: str, default: Path = None, required=False,
                    must_exist: bool = True) -> Path:
     value = table.text(key, MISSING if required else None)
-    target = default if value is None else (path.parent / value).resolve()
+    target = default if value is None else resolved(path.parent / value, ScenarioError)
     if must_exist and not target.is_file():
         hint = " (build them with `hdtc build`)" if key.endswith("_fmu") else ""
         what = "is not a file" if target.exists() else "no such file"
@@ -307,7 +307,7 @@ def _parameters(path: Path, table) -> dict:
         except ParameterError as error:
             raise ScenarioError(str(error)) from None
         if spec.unit == "path":  # data files are named relative to the scenario file
-            target = (path.parent / value).resolve()
+            target = resolved(path.parent / value, ScenarioError)
             if not target.is_file():
                 reader.fail(key, f"= {value!r}: no such file {target}")
             values[key] = str(target)

@@ -6,13 +6,17 @@
   so a peer that accepts TCP but does not speak Dask (a silent port, the dashboard's HTTP
   port) would hang `Client()`. A first exchange of the scheduler protocol ("identity") under
   `asyncio.wait_for` finds out within the timeout, and says what answered instead.
-* The local cluster keeps its scratch space in a temporary folder removed when it closes, binds
-  no fixed port, logs nothing; on an interrupt its workers are stopped within a second.
+* A scheduler without workers is refused after the same timeout (it would take the points and
+  never run them).
+* The local cluster keeps its scratch space (and its workers their temporary files) in a
+  temporary folder removed when it closes, binds no fixed port, logs nothing; its workers ignore
+  SIGINT, and on an interrupt this process stops them within a second.
 """
 import asyncio
 import contextlib
 import logging
 import os
+import signal
 import tempfile
 import time
 from contextlib import contextmanager
@@ -105,17 +109,29 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
                 client = Client(address, timeout=f"{timeout}s")
             except (OSError, TimeoutError) as error:
                 raise ClusterError(f"--scheduler {address}: cannot connect within {timeout:g} s ({error})") from None
+            stack.callback(client.close)
+            try:  # a scheduler without workers would take the points and never run them
+                client.wait_for_workers(1, timeout=timeout)
+            except (OSError, TimeoutError):
+                raise ClusterError(f"--scheduler {address}: the scheduler has no workers (waited {timeout:g} s)") \
+                    from None
         else:
             scratch = stack.enter_context(tempfile.TemporaryDirectory(prefix="hdtc-dask-"))
             stack.enter_context(dask.config.set({"temporary-directory": scratch}))
             # the workers' own temporary files (unpacked FMUs) go into the scratch folder too, so
             # they are removed with it even when a worker is killed at shutdown
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                   silence_logs=logging.CRITICAL, env={"TMPDIR": scratch})
+            # the workers ignore SIGINT (a Ctrl-C reaches the whole process group): this process stops them
+            interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=None,
+                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                       silence_logs=logging.CRITICAL, env={"TMPDIR": scratch})
+            finally:
+                signal.signal(signal.SIGINT, interrupt)
             stack.callback(cluster.close)
             client = Client(cluster)
-        stack.callback(client.close)
+            stack.callback(client.close)
         try:
             yield client
         except BaseException:

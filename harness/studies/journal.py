@@ -9,6 +9,7 @@ another definition are never mixed in. A corrupt journal is an error naming its 
 last line cut off by an interruption (no newline at its end) is dropped.
 """
 import csv
+import fcntl
 import io
 import json
 import os
@@ -32,6 +33,27 @@ class Journal:
         self.complete_meta = self.folder / f"{name}.json"
         self._handle = None
         self._writer = None
+        self._lock = None
+
+    # -- one writer ------------------------------------------------------------------------------------
+    def lock(self) -> None:
+        """Claim the journal for this process: a second study with the same name and folder is refused
+        (two writers would interleave their rows and rename each other's journal away)."""
+        make_folder(self.folder)
+        self._lock = open(self.folder / f".{self.name}.lock", "w")
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.close()
+            self._lock = None
+            raise ScenarioError(f"{self.partial}: another process is running a study named {self.name!r} in "
+                                f"{self.folder}; wait for it or use another --out") from None
+
+    def unlock(self) -> None:
+        if self._lock is not None:
+            (self.folder / f".{self.name}.lock").unlink(missing_ok=True)
+            self._lock.close()
+            self._lock = None
 
     # -- reading -------------------------------------------------------------------------------------
     def _stored_digest(self, meta: Path) -> Optional[str]:

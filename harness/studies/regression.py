@@ -18,7 +18,7 @@ from xml.etree import ElementTree
 from hdtc_physics.outputs import METRIC_KEYS
 from hdtc_physics.tomlfile import read_toml
 
-from ..core.errors import OutputError, ScenarioError
+from ..core.errors import OutputError, ScenarioError, SimulationError
 from ..core.files import atomic_write, file_mode, inside
 from ..core.project import ROOT
 from ..core.tables import text_table
@@ -218,6 +218,9 @@ def regenerate(scenario: Scenario, out=print) -> dict:
     """Solve the scenario with the monolithic reference and write its [expected] metrics."""
     path = scenario.path
     run = solve(scenario)
+    if not run.complete:
+        raise SimulationError("reference", run.simulated_time, "solve", 3,
+                              [f"{run.error}; {path} is unchanged"])
     if not run.steady_state_reached and scenario.run.stop_on_steady_state:
         out(f"{scenario.name}: warning: the reference did not reach steady state by {scenario.run.max_time:g} s")
     today = datetime.date.today().isoformat()

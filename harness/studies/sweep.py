@@ -36,7 +36,7 @@ from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 
 from ..core import interrupts
 from ..core.errors import HdtcError, ScenarioError
-from ..core.files import atomic_write, safe_name_problem
+from ..core.files import atomic_write, resolved, safe_name_problem
 from ..scenarios.scenario import Scenario, load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
@@ -123,7 +123,7 @@ def _integer(head: StrictTable, key: str, lowest: int, required: bool) -> int:
 
 
 def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
-    path = Path(path).resolve()
+    path = resolved(path, ScenarioError)
     document = read_toml(path, ScenarioError, "sweep file")
     unknown = sorted(set(document) - {"sweep", "parameters"})
     if unknown:
@@ -133,7 +133,7 @@ def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     problem = safe_name_problem(name)
     if problem:
         head.fail("name", f"= {name!r}: {problem} (it names the result files)")
-    scenario_path = (path.parent / head.text("scenario")).resolve()
+    scenario_path = resolved(path.parent / head.text("scenario"), ScenarioError)
     method = head.text("method", "grid", choices=METHODS)
     lhs = method == "latin-hypercube"
     samples = _integer(head, "samples", 1 if lhs else 0, required=lhs)
@@ -247,41 +247,57 @@ def run_sweep(sweep: Sweep, out: Path, *, solver: str = "cosimulation", schedule
 
     Nothing in `out` changes before the cluster is reached; the previous results are replaced
     only when this sweep has finished."""
-    from distributed import as_completed
-
     if scheduler:
         check_address(scheduler)
     out = Path(out)
     names = fieldnames(sweep)
     journal = Journal(out, sweep.name, names, sweep.digest(solver))
     points = sweep.points()
-    done = journal.rows_to_resume() if resume else []
-    finished = {(int(r["point"]), r["key"]) for r in done}
-    missing = [(k, p) for k, p in enumerate(points) if (k, point_key(p)) not in finished]
-    rows = [r for r in done if (int(r["point"]), r["key"]) in {(k, point_key(p)) for k, p in enumerate(points)}]
+    if resume:
+        journal.rows_to_resume()  # a journal of another sweep is refused before anything starts
     with dask_client(scheduler, workers, timeout) as client:
-        journal.start(rows)
-        bar = _progress(progress, len(points), len(points) - len(missing))
-        futures = []
+        journal.lock()
         try:
-            futures = [client.submit(run_point, str(sweep.scenario_path), k, p, solver, pure=False)
-                       for k, p in missing]
-            failed = sum(r["status"] != "ok" for r in rows)
-            for future in as_completed(futures):
-                row = {**future.result(), "finished_at": time.time()}  # UNIX time the client got it
-                journal.append(row)
-                rows.append(row)
-                failed += row["status"] != "ok"
-                if bar is not None:
-                    bar.set_postfix(failed=failed)
-                    bar.update(1)
-                interrupts.check()
+            rows, missing = _to_run(journal, points, resume)
+            return _run_points(sweep, journal, client, rows, missing, solver, progress, out, names)
         finally:
+            journal.unlock()
+
+
+def _to_run(journal: Journal, points, resume: bool):
+    """(rows kept from the journal, (index, point) still to run)."""
+    keys = {(k, point_key(p)) for k, p in enumerate(points)}
+    done = [r for r in (journal.rows_to_resume() if resume else []) if (int(r["point"]), r["key"]) in keys]
+    finished = {(int(r["point"]), r["key"]) for r in done}
+    return done, [(k, p) for k, p in enumerate(points) if (k, point_key(p)) not in finished]
+
+
+def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, progress, out, names) -> SweepResult:
+    """Submit the missing points, journal each result as it comes, then write the tables."""
+    from distributed import as_completed
+
+    total = len(rows) + len(missing)
+    journal.start(rows)
+    bar = _progress(progress, total, len(rows))
+    futures = []
+    try:
+        futures = [client.submit(run_point, str(sweep.scenario_path), k, p, solver, pure=False) for k, p in missing]
+        failed = sum(r["status"] != "ok" for r in rows)
+        for future in as_completed(futures):
+            row = {**future.result(), "finished_at": time.time()}  # UNIX time the client got it
+            journal.append(row)
+            rows.append(row)
+            failed += row["status"] != "ok"
             if bar is not None:
-                bar.close()
-            journal.close()
-            for future in futures:
-                future.cancel()
+                bar.set_postfix(failed=failed)
+                bar.update(1)
+            interrupts.check()
+    finally:
+        if bar is not None:
+            bar.close()
+        journal.close()
+        for future in futures:
+            future.cancel()
     rows.sort(key=lambda r: int(r["point"]))
     parquet = out / f"{sweep.name}.parquet"
     atomic_write(parquet, parquet_bytes(rows, names))

@@ -108,7 +108,37 @@ CASES = [
     ("unknown option", lambda t, f: ["run", PAPER, "--fast"], 2, "unrecognized arguments: --fast"),
     ("no command", lambda t, f: [], 2, "the following arguments are required: COMMAND"),
     ("out is a file", lambda t, f: ["run", scenario_with(t, SHORT), "--out", _file(t, "taken")], 2,
-     "cannot create folder"),
+     "exists and is not a folder"),
+    ("out empty", lambda t, f: ["run", scenario_with(t, SHORT), "--out", ""], 2, "--out: empty; give a folder"),
+    ("out a symlink loop", lambda t, f: ["run", scenario_with(t, SHORT), "--out", _loop(t)], 2,
+     "a loop of symbolic links"),
+    ("scenario a symlink loop", lambda t, f: ["run", _loop(t), "--out", t / "out"], 2, "a loop of symbolic links"),
+    ("bom and crlf accepted", lambda t, f: ["check", _bom_crlf(t)], 0, ""),
+    ("nested too deep", lambda t, f: ["run", scenario_with(t, "x = " + "[" * 5000 + "]" * 5000 + "\n"), "--out",
+                                      t / "out"], 2, "nested too deeply"),
+    ("nul in a path", lambda t, f: ["run", scenario_with(t, SHORT.replace('name = "short"',
+                                                                          'name = "short"\nengine_fmu = "a\\u0000b"')),
+                                    "--out", t / "out"], 2, "not a usable path"),
+    ("implausible wheel", lambda t, f: ["run", scenario_with(t, SHORT + "[parameters]\nwheel_radius = 1e6\n"),
+                                        "--out", t / "out"], 2, "wheel_radius = 1e+06: must be in [0.1, 1.5] m"),
+    ("implausible diameter", lambda t, f: ["run", scenario_with(t, SHORT + "[parameters]\nactive_diameter = 10.0\n"),
+                                           "--out", t / "out"], 2, "must be in [0.05, 1] m"),
+    ("implausible idle", lambda t, f: ["run", scenario_with(t, SHORT + "[initial]\nmode = \"idle\"\nidle_speed_rpm = 1e9\n"),
+                                       "--out", t / "out"], 2, "idle_speed_rpm = 1e+09: must be <= 5000 rpm"),
+    ("junit onto a scenario", lambda t, f: ["regress", scenario_with(t, SHORT), "--junit", t / "probe.toml"], 2,
+     "is one of the command's input files"),
+    ("junit onto a device", lambda t, f: ["regress", scenario_with(t, SHORT), "--junit", _fifo(t)], 2,
+     "not a regular file"),
+    ("j643 onto a device", lambda t, f: ["j643", DATA / "converter_lambda.toml", "--out", _fifo(t), "--diameter", "0.11",
+                                         "--density", "870"], 2, "not a regular file"),
+    ("check an empty folder", lambda t, f: ["check", _folder(t, "empty")], 2, "no scenario files in"),
+    ("libcosim step beyond stop", lambda t, f: ["libcosim", ROOT / "systems" / "fuel100_im1.5", "--kind", "osp",
+                                                "--step", "0.5", "--stop", "0.1", "--out", t / "x.csv"], 2,
+     "is longer than --stop"),
+    ("libcosim broken osp", lambda t, f: ["libcosim", _broken_osp(t), "--kind", "osp", "--step", "0.05", "--stop", "1",
+                                          "--out", t / "x.csv"], 4, "libcosim cannot run this system"),
+    ("export a broken fmu", lambda t, f: ["export", _scenario_fmu(t, broken_fmu("not_a_zip", t, f)), "--format", "ssp",
+                                          "--out", t / "s"], 4, "not a usable FMU"),
     ("corrupt fmu", lambda t, f: ["run", _scenario_fmu(t, broken_fmu("not_a_zip", t, f)), "--out", t / "out"], 4,
      "not a usable FMU (BadZipFile"),
     ("empty fmu", lambda t, f: ["run", _scenario_fmu(t, broken_fmu("empty", t, f)), "--out", t / "out"], 4,
@@ -148,6 +178,37 @@ CASES = [
     ("export with events", lambda t, f: ["export", ROOT / "scenarios" / "tip_in.toml", "--format", "osp", "--out", t / "s"],
      2, "timed event(s)"),
 ]
+
+
+def _loop(folder: Path) -> Path:
+    link = folder / "loop.toml"
+    link.symlink_to(link)
+    return link
+
+
+def _fifo(folder: Path) -> Path:
+    path = folder / "pipe"
+    os.mkfifo(path)
+    return path
+
+
+def _folder(folder: Path, name: str) -> Path:
+    path = folder / name
+    path.mkdir()
+    return path
+
+
+def _bom_crlf(folder: Path) -> Path:
+    path = folder / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + SHORT.replace("\n", "\r\n").encode())
+    return path
+
+
+def _broken_osp(folder: Path) -> Path:
+    system = folder / "sys"
+    system.mkdir()
+    (system / "OspSystemStructure.xml").write_text("<OspSystemStructure><broken")
+    return system
 
 
 def _binary(folder: Path) -> Path:

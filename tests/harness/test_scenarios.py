@@ -77,7 +77,7 @@ CASES = [
     ("time = 10.0", "time = 10.01", "[events[0]] time = 10.01 s is not on the communication grid of step 0.05 s"),
     ("planetary_ratio = 1.5", "planetary_ratio = 1.5\nplanetary_gear = 2.0",
      "[parameters] planetary_gear is not a model parameter"),
-    ("planetary_ratio = 1.5", "planetary_ratio = -1.5", "[parameters] planetary_ratio = -1.5: must be > 0"),
+    ("planetary_ratio = 1.5", "planetary_ratio = -1.5", "[parameters] planetary_ratio = -1.5: must be in [0.2, 10]"),
     ("planetary_ratio = 1.5", "planetary_ratio = 1.5\ncoupling_start_speed_ratio = 0.95",
      "coupling_start_speed_ratio = 0.95: must be <= 0.9"),
     ('name = "probe"', 'name = "probe"\nengine_fmu = "missing/Engine.fmu"', "[scenario] engine_fmu: no such file"),
