@@ -69,6 +69,15 @@ def road_test_table() -> str:
     return road_test_markdown(_paper_cases())
 
 
+def parameter_ranges() -> str:
+    """Every model parameter: where it is in a data file, its unit and its allowed values."""
+    from hdtc_physics.parameters import PARAMETERS
+
+    rows = [[f"`{spec.name}`", f"`[{spec.section}] {spec.key}`", spec.display_unit or spec.unit,
+             spec.allowed(spec.file_scale), spec.description.replace("|", "\\|")] for spec in PARAMETERS]
+    return markdown_table(["parameter", "data file key", "unit", "allowed", "meaning"], rows)
+
+
 MATCHED = (("paper/fuel100_im1", "matched_reducer_im1"), ("paper/fuel100_im1.5", "matched_reducer"))
 
 
@@ -100,6 +109,7 @@ GENERATORS: Dict[str, Callable[[], str]] = {
     "paper-table": paper_table,
     "road-test-table": road_test_table,
     "matched-table": matched_table,
+    "parameter-ranges": parameter_ranges,
 }
 
 

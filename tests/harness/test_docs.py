@@ -7,10 +7,11 @@ from hdtc.studies.paper import PAPER_CASES
 from support import ROOT
 
 
-@pytest.mark.parametrize("name", ["engine-variables", "vehicle-variables"])
-def test_variable_tables_are_current(name):
-    blocks = generated_blocks(DOCS / "fmus.md")
-    assert blocks[name].strip() == GENERATORS[name]().strip(), f"run `hdtc docs` to update docs/fmus.md ({name})"
+@pytest.mark.parametrize("name, page", [("engine-variables", "fmus.md"), ("vehicle-variables", "fmus.md"),
+                                        ("parameter-ranges", "data-files.md")])
+def test_variable_tables_are_current(name, page):
+    blocks = generated_blocks(DOCS / page)
+    assert blocks[name].strip() == GENERATORS[name]().strip(), f"run `hdtc docs` to update docs/{page} ({name})"
 
 
 def test_paper_table_holds_the_current_reference_numbers(fmus):
