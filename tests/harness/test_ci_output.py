@@ -103,3 +103,18 @@ def test_check_and_regress_without_arguments_look_in_the_working_folder(fmus, tm
     completed = subprocess.run([sys.executable, "-m", "hdtc", "regress"], capture_output=True, text=True,
                                timeout=60, cwd=empty)
     assert completed.returncode == 2 and "no folder" in completed.stderr and "scenarios" in completed.stderr
+
+
+def test_sweep_json_summary(fmus, tmp_path):
+    sweep = tmp_path / "two.toml"
+    sweep.write_text(f'[sweep]\nname = "two"\nscenario = "{ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"}"\n'
+                     'method = "list"\nplots = ["time_0_100_kmh"]\n[parameters.reducer_ratio]\nvalues = [0.35, 0.4]\n')
+    summary = hdtc_json("sweep", sweep, "--json", "--workers", "1", "--out", tmp_path / "out")
+    assert (summary["name"], summary["points"], summary["failed"]) == ("two", 2, 0)
+    assert Path(summary["files"]["parquet"]).is_file() and summary["failures"] == []
+    assert [Path(p).name for p in summary["files"]["plots"]] == ["two_reducer_ratio.png"]
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(summary["files"]["parquet"]).to_pylist()
+    assert [row["reducer_ratio"] for row in table] == [0.35, 0.4]
+    assert all(20.0 < row["time_0_100_kmh"] < 200.0 for row in table), "the road-test figures are columns"
