@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 from typing import Callable, Dict
 
-from hdtc_fmi.variables import ENGINE_VARIABLES, VEHICLE_VARIABLES, start_values
+from hdtc_fmi.variables import ENGINE_VARIABLES, SHIFT_CONTROL_VARIABLES, VEHICLE_VARIABLES, start_values
 from hdtc_physics.data import load_powertrain
 
 from .core.files import atomic_write
@@ -26,6 +26,8 @@ _BLOCK = re.compile(r"(<!-- BEGIN GENERATED: (?P<name>[\w-]+) -->\n)(?P<body>.*?
 def _format_start(value) -> str:
     if isinstance(value, str):
         return f'"{value}"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
     return f"{value:.6g}"
 
 
@@ -106,6 +108,7 @@ def matched_table() -> str:
 GENERATORS: Dict[str, Callable[[], str]] = {
     "engine-variables": lambda: variable_table(ENGINE_VARIABLES),
     "vehicle-variables": lambda: variable_table(VEHICLE_VARIABLES),
+    "shift-control-variables": lambda: variable_table(SHIFT_CONTROL_VARIABLES),
     "paper-table": paper_table,
     "road-test-table": road_test_table,
     "matched-table": matched_table,

@@ -50,3 +50,9 @@ def built_container():
                                                                        vehicle.stat().st_mtime):
             build_container(BUILD_DIR)
     return container
+
+
+def csv_number(text: str) -> float:
+    """A value of an fmpy result CSV as a number (fmpy writes Boolean outputs as True/False)."""
+    booleans = {"True": 1.0, "False": 0.0}
+    return booleans[text] if text in booleans else float(text)

@@ -35,6 +35,7 @@ from hdtc_physics.parameters import ParameterError
 from .variables import BUNDLED_DATA_FOLDER, FmuVariable, start_values
 
 AUTHOR = "hdtc-fmu"
+FMI_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 DEFAULT_DATA = Path(BUNDLED_DATA_FOLDER) / "powertrain.toml"  # inside the FMU's resources folder
 
 
@@ -59,11 +60,13 @@ class HdtcSlave(Fmi2Slave):
     """Base of both FMUs: registers `VARIABLES`, holds parameters, inputs and state.
 
     Subclasses provide `build_model()`, `initial_state()`, `advance(step)`,
-    `compute_outputs()` and `STATE_NAMES` (the attributes that make up their state).
+    `compute_outputs()` and `STATE_NAMES` (the attributes that make up their state, with the
+    NamedTuple types of structured ones in `STATE_TYPES`).
     """
 
     VARIABLES: tuple = ()
     STATE_NAMES: tuple = ()
+    STATE_TYPES: dict = {}  # state attribute → its NamedTuple type, to restore a serialized state
     author = AUTHOR
 
     def __init_subclass__(cls, **kwargs):
@@ -100,20 +103,22 @@ class HdtcSlave(Fmi2Slave):
 
     # -- registration ---------------------------------------------------------------------------
     def _fmi_variable(self, variable: FmuVariable):
-        kind = Real if variable.type == "Real" else String
+        kind = FMI_TYPES[variable.type]
         name = variable.name
+        changing = Fmi2Variability.continuous if variable.type == "Real" else Fmi2Variability.discrete
         if variable.causality == "output":
-            return kind(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+            return kind(name, causality=Fmi2Causality.output, variability=changing,
                         description=variable.description, getter=lambda: self._output_values()[name])
         causality = Fmi2Causality.parameter if variable.causality == "parameter" else Fmi2Causality.input
-        variability = Fmi2Variability.fixed if variable.causality == "parameter" else (
-            Fmi2Variability.continuous if variable.type == "Real" else Fmi2Variability.discrete)
+        variability = Fmi2Variability.fixed if variable.causality == "parameter" else changing
         return kind(name, causality=causality, variability=variability, description=variable.description,
                     getter=lambda: getattr(self, name), setter=lambda value: self._set(name, value))
 
     def _default_values(self) -> dict:
         """Start values: the variable table's, else the bundled default data set's."""
         data_file = self.resources_folder / DEFAULT_DATA
+        if all(v.start is not None for v in self.VARIABLES if v.causality != "output"):
+            return start_values(self.VARIABLES, None, data_file.parent)
         return start_values(self.VARIABLES, load_powertrain(data_file).parameters, data_file.parent)
 
     def _set(self, name: str, value):
@@ -297,6 +302,9 @@ class HdtcSlave(Fmi2Slave):
         if any(values[name] != getattr(self, name) for name in self._parameter_names):
             self.model = None
         for name, value in values.items():
+            kind = self.STATE_TYPES.get(name)
+            if kind is not None and not isinstance(value, kind):  # a serialized state: JSON made it a list
+                value = kind(*value)
             setattr(self, name, value)
         self.time = state["time"]
         self.initialized = state["initialized"]

@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-from hdtc_physics.parameters import PARAMETERS, ParameterSpec
+from hdtc_physics.parameters import MAX_GEARS, PARAMETERS, ParameterSpec
 
 
 @dataclass(frozen=True)
@@ -22,9 +22,9 @@ class FmuVariable:
 
     name: str
     causality: str  # "parameter", "input" or "output"
-    unit: str  # FMI unit name, "1" dimensionless; "" for strings
+    unit: str  # FMI unit name, "1" dimensionless; "" for String, Integer and Boolean
     description: str
-    type: str = "Real"
+    type: str = "Real"  # "Real", "Integer", "Boolean" or "String"
     start: object = None
     depends_on: Tuple[str, ...] = ()
     min: Optional[float] = None
@@ -38,9 +38,10 @@ def _parameter(spec: ParameterSpec, start=None) -> FmuVariable:
     description = spec.description
     if spec.choices:
         description += f" (one of: {', '.join(spec.choices)})"
+    kind = "String" if text else "Integer" if spec.integer else "Real"
     return FmuVariable(
-        name=spec.name, causality="parameter", unit="" if text else spec.unit,
-        description=description, type="String" if text else "Real", start=start,
+        name=spec.name, causality="parameter", unit="" if kind != "Real" else spec.unit,
+        description=description, type=kind, start=start,
         min=None if text else spec.lower, max=None if text else spec.upper,
         display_unit=spec.display_unit, spec=spec,
     )
@@ -65,6 +66,7 @@ def _max_substep(side: str, start: float) -> FmuVariable:
 
 RPM = "rpm"
 KMH = "km/h"
+BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, inside its resources
 
 # Alone, the Engine FMU starts at the data set's initial mode, "stall": with its default turbine speed
 # 0 it is a stall test (start it at "idle" to watch the pump run up to the stall speed).
@@ -113,7 +115,10 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
                 "Interface Jacobian dM_T/d(omega_T) from the engine (0: torque held)", start=0.0),
     FmuVariable("turbine_torque_rate", "input", "N.m/s",
                 "Rate of change of M_T over the step from the engine side (0: torque held)", start=0.0),
-    FmuVariable("turbine_speed", "output", "rad/s", "Turbine speed omega_T = v i_o i_m / r_d (eq. 39)",
+    FmuVariable("gear_command", "input", "", "Gear to engage, 1 to gear_count (0: stay in the engaged gear); "
+                "a change starts a shift at the next step", type="Integer", start=0, min=0, max=MAX_GEARS),
+    FmuVariable("turbine_speed", "output", "rad/s",
+                "Turbine speed omega_T = v i_o i_k / r_d in gear k (eq. 39); a state of its own during a shift",
                 display_unit=RPM),
     FmuVariable("vehicle_speed", "output", "m/s", "Vehicle speed v (state)", display_unit=KMH),
     FmuVariable("acceleration", "output", "m/s2", "Vehicle acceleration dv/dt",
@@ -128,9 +133,36 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
     FmuVariable("dynamic_factor", "output", "1", "Dynamic factor D = (F_o - R_v)/(m g) (eq. 57)",
                 depends_on=("turbine_torque",)),
     FmuVariable("distance", "output", "m", "Distance travelled (state)"),
+    FmuVariable("gear", "output", "", "Gear engaged (during a shift: the gear being left)", type="Integer"),
+    FmuVariable("shift_in_progress", "output", "", "True during the inertia phase of a shift", type="Boolean"),
+    FmuVariable("clutch_heat", "output", "J", "Heat of the shift clutches since t = 0 (integral of T_s times slip)"),
+    FmuVariable("last_shift_duration", "output", "s", "Duration of the last completed shift's inertia phase"),
 )
 
-FMU_VARIABLES = {"Engine": ENGINE_VARIABLES, "Vehicle": VEHICLE_VARIABLES}
+# The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
+# outputs depend on its state alone (no direct feedthrough).
+SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
+    _fmu_only("schedule_file", "shift", "path",
+              "Shift schedule (hdtc-shift-schedule TOML): absolute, file:// URI, or relative to the FMU's resources",
+              f"{BUNDLED_DATA_FOLDER}/shift_schedule.toml"),
+    _fmu_only("sample_period", "shift", "s", "Sample period T of the shift logic: it samples its inputs at t = m T",
+              0.1, lower=1e-3, upper=10.0),
+    _parameter(ParameterSpec("initial_gear", "shift", "", "", "1", "Gear engaged at t = 0 (as the Vehicle's)",
+                             lower=1, upper=MAX_GEARS, integer=True), 1),
+    FmuVariable("vehicle_speed", "input", "m/s", "Vehicle speed v, sampled at t = m T", start=0.0, display_unit=KMH),
+    FmuVariable("fuel_supply", "input", "1", "Fuel supply phi (the throttle), sampled at t = m T", start=1.0,
+                min=0.0, max=1.0),
+    FmuVariable("speed_ratio", "input", "1", "Converter speed ratio (for the lock-up schedule)", start=0.0),
+    FmuVariable("shift_in_progress", "input", "", "From the Vehicle: true during a shift's inertia phase",
+                type="Boolean", start=False),
+    FmuVariable("lockup_engagement", "input", "1",
+                "From the Engine: lock-up capacity fraction (a shift waits until it is 0)", start=0.0, min=0.0, max=1.0),
+    FmuVariable("gear_command", "output", "", "Gear decided at the previous sample (one sample of delay)",
+                type="Integer"),
+    FmuVariable("lockup_command", "output", "1", "Lock-up clutch command, 0 open to 1 closed (always open for now)"),
+)
+
+FMU_VARIABLES = {"Engine": ENGINE_VARIABLES, "Vehicle": VEHICLE_VARIABLES, "ShiftControl": SHIFT_CONTROL_VARIABLES}
 
 # Dimensions of the units used above: exponents of kg, m, s, rad; and display units (factor).
 UNITS = {
@@ -145,6 +177,7 @@ UNITS = {
     "rad/s2": {"rad": 1, "s": -2},
     "N": {"kg": 1, "m": 1, "s": -2},
     "N.m": {"kg": 1, "m": 2, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2},
     "N.m/s": {"kg": 1, "m": 2, "s": -3},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.s2/m2": {"kg": 1, "m": -1},
@@ -157,8 +190,6 @@ DISPLAY_UNITS = {
     "rad": {"deg": 180.0 / math.pi},
 }
 
-
-BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, inside its resources
 
 
 def start_values(variables, parameters, data_folder) -> dict:

@@ -10,7 +10,8 @@ from .converter import Converter, ConverterCharacteristic
 from .data import PowertrainData
 from .driveline import Driveline
 from .engine import Engine, FullLoadCurve, Reducer, primary_inertia
-from .parameters import PARAMETERS, ParameterError
+from .gearset import ShiftSettings, Transmission
+from .parameters import MAX_GEARS, PARAMETERS, ParameterError
 from .powertrain import EngineSide, Powertrain, VehicleSide
 from .equilibrium import pump_equilibrium_speed
 
@@ -96,6 +97,31 @@ def make_vehicle_side(
     )
 
 
+def make_transmission(*, planetary_ratio: float, planetary_efficiency: float, gear_count: int,
+                      upshift_torque_rise: float, downshift_torque_dip: float, shift_min_torque: float,
+                      **others) -> Transmission:
+    """The vehicle in each of its gears (gear 1 the planetary ratio, gears 2..N `gear_ratio_k`), and
+    the shift. Ratios must fall from gear to gear (an automatic's gears, lowest first)."""
+    gears = [(planetary_ratio, planetary_efficiency)] + [
+        (others.pop(f"gear_ratio_{k}"), others.pop(f"gear_efficiency_{k}")) for k in range(2, MAX_GEARS + 1)]
+    gears = gears[:gear_count]
+    for k in range(1, len(gears)):
+        if gears[k][0] >= gears[k - 1][0]:
+            below = "planetary_ratio" if k == 1 else f"gear_ratio_{k}"
+            raise ParameterError(f"gear_ratio_{k + 1} = {gears[k][0]:g}: must be below {below} = "
+                                 f"{gears[k - 1][0]:g} (the gears' ratios fall from gear 1 to gear {gear_count})")
+    sides = tuple(make_vehicle_side(planetary_ratio=ratio, planetary_efficiency=efficiency, **others)
+                  for ratio, efficiency in gears)
+    driveline = sides[0].driveline
+    return Transmission(
+        gears=sides,
+        output_rotating_mass_coefficient=driveline.output_rotating_mass_coefficient(others["mass"],
+                                                                                    others["rotating_mass"]),
+        turbine_inertia=driveline.turbine_inertia,
+        shift=ShiftSettings(upshift_torque_rise, downshift_torque_dip, shift_min_torque),
+    )
+
+
 def side_parameters(values: dict, side: str) -> dict:
     """The scalar model parameters of one side ("engine"/"vehicle"), without files and initial state."""
     return {
@@ -106,11 +132,14 @@ def side_parameters(values: dict, side: str) -> dict:
 
 
 def make_powertrain(data: PowertrainData) -> Powertrain:
+    """The monolithic model of a data set, in its initial gear (`Powertrain.in_gear` for another)."""
     values = asdict(data.parameters)
-    return Powertrain(
-        make_engine_side(data.full_load, data.characteristic, **side_parameters(values, "engine")),
-        make_vehicle_side(**side_parameters(values, "vehicle")),
-    )
+    transmission = make_transmission(**side_parameters(values, "vehicle"))
+    if values["initial_gear"] > transmission.count:
+        raise ParameterError(f"initial_gear = {values['initial_gear']}: must be <= gear_count = {transmission.count}")
+    gear = values["initial_gear"]
+    return Powertrain(make_engine_side(data.full_load, data.characteristic, **side_parameters(values, "engine")),
+                      transmission.side(gear), transmission, gear)
 
 
 def initial_pump_speed(

@@ -1,12 +1,13 @@
 """Loading and validating the TOML data files (the project's own schema, see docs/data-files.md).
 
-Three kinds of file, each with `[meta] kind = ...` and `schema_version = 1`:
+Four kinds of file, each with `[meta] kind = ...` and `schema_version = 1`:
 
 * ``hdtc-powertrain``: every scalar parameter (the `PARAMETERS` table), and the paths of the two
   curve files, relative to the powertrain file;
 * ``hdtc-full-load``: the engine's full-load torque curve, polynomial or table;
 * ``hdtc-converter``: the converter characteristic, in the paper's λ form or as SAE J643 test
-  data (speed ratio, torque ratio, capacity factor K = n_P/√M_P).
+  data (speed ratio, torque ratio, capacity factor K = n_P/√M_P);
+* ``hdtc-shift-schedule``: the automatic transmission's shift lines (`shift_control`).
 
 Every problem raises one `DataError` naming the file, the key, the value and what is allowed:
 unknown or missing keys, wrong types, non-finite numbers, values out of range, tables whose
@@ -25,7 +26,8 @@ from .converter import (
 )
 from .curves import Polynomial, Table
 from .engine import FullLoadCurve
-from .parameters import PARAMETERS, ParameterError, PowertrainParameters
+from .parameters import MAX_GEARS, PARAMETERS, ParameterError, PowertrainParameters
+from .shift_control import ShiftSchedule
 from .tomlfile import StrictTable, read_toml
 from .units import RAD_S_PER_REV_S, RAD_S_PER_RPM
 
@@ -64,15 +66,18 @@ def _read_toml(path: Union[str, Path], kind: str) -> Tuple[Path, dict]:
     return path, document
 
 
-def _top_sections(path: Path, document: dict, names: Sequence[str]):
+def _top_sections(path: Path, document: dict, names: Sequence[str], optional: Sequence[str] = ()):
     unknown = sorted(set(document) - set(names) - {"meta"})
     if unknown:
         raise DataError(f"{path}: unknown table [{unknown[0]}]; allowed tables: meta, {', '.join(names)}")
     sections = {}
     for name in names:
-        if name not in document or not isinstance(document[name], dict):
+        if name not in document and name in optional:
+            sections[name] = _section(path, name, {})
+        elif name not in document or not isinstance(document[name], dict):
             raise DataError(f"{path}: missing table [{name}]")
-        sections[name] = _section(path, name, document[name])
+        else:
+            sections[name] = _section(path, name, document[name])
     return sections
 
 
@@ -210,10 +215,15 @@ def load_powertrain(path: Union[str, Path]) -> PowertrainData:
     """Read an ``hdtc-powertrain`` file and the curve files it names."""
     path, document = _read_toml(path, "hdtc-powertrain")
     section_names = list(dict.fromkeys(spec.section for spec in PARAMETERS))
-    sections = _top_sections(path, document, section_names)
+    optional = [name for name in section_names
+                if all(spec.default is not None for spec in PARAMETERS if spec.section == name)]
+    sections = _top_sections(path, document, section_names, optional)
     values = {}
     for spec in PARAMETERS:
         section = sections[spec.section]
+        if spec.default is not None and spec.key not in section.table:
+            values[spec.name] = spec.default
+            continue
         raw = section.get(spec.key, what=f"{spec.description}, {spec.allowed()}")
         try:
             if spec.unit == "path":
@@ -270,3 +280,63 @@ def format_j643_file(
         "]",
         "",
     ])
+
+
+# -- the shift schedule ---------------------------------------------------------------------------
+MAX_SHIFT_SPEED_KMH = 500.0
+
+
+def load_shift_schedule(path: Union[str, Path]) -> ShiftSchedule:
+    """Read an ``hdtc-shift-schedule`` file: per gear pair, upshift and downshift speeds [km/h]
+    at the listed fuel supplies, the minimum time in gear and the kick-down fuel rise."""
+    path, document = _read_toml(path, "hdtc-shift-schedule")
+    section = _top_sections(path, document, ["schedule"])["schedule"]
+    gear_count = section.get("gear_count", what=f"the number of gears, 2 to {MAX_GEARS}")
+    if isinstance(gear_count, bool) or not isinstance(gear_count, int) or not 2 <= gear_count <= MAX_GEARS:
+        section.fail("gear_count", f"= {gear_count!r}: must be a whole number from 2 to {MAX_GEARS}")
+    fuel = section.numbers("fuel_supply", "fuel supplies in [0, 1], increasing, at which the speeds are given")
+    for k, value in enumerate(fuel):
+        if not 0.0 <= value <= 1.0 or (k and value <= fuel[k - 1]):
+            section.fail(f"fuel_supply[{k}]", f"= {value:g}: must be in [0, 1] and above the previous entry")
+    lines = {}
+    for key in ("upshift_kmh", "downshift_kmh"):
+        rows = section.get(key, what=f"{gear_count - 1} rows (gear pairs 1-2, 2-3, ...) of {len(fuel)} speeds [km/h]")
+        if not isinstance(rows, list) or len(rows) != gear_count - 1:
+            section.fail(key, f"must hold {gear_count - 1} rows, one per gear pair (1-2 first), for gear_count = "
+                              f"{gear_count}")
+        checked = []
+        for pair, row in enumerate(rows):
+            if not isinstance(row, list) or len(row) != len(fuel):
+                section.fail(f"{key}[{pair}]", f"= {row!r}: must hold {len(fuel)} speeds, one per fuel_supply entry")
+            checked.append(tuple(
+                section.check_number(f"{key}[{pair}][{p}]", v, lower=0.0, lower_open=True, upper=MAX_SHIFT_SPEED_KMH,
+                                     unit="km/h") / 3.6 for p, v in enumerate(row)))
+        lines[key] = tuple(checked)
+    schedule = ShiftSchedule(
+        fuel_supply=fuel, upshift=lines["upshift_kmh"], downshift=lines["downshift_kmh"],
+        min_time_in_gear=section.number("min_time_in_gear_s", 1.0, lower=0.0, upper=60.0, unit="s"),
+        kick_down_fuel_rise=section.number("kick_down_fuel_rise", 0.3, lower=0.0, lower_open=True, upper=1.0),
+        source=str(path))
+    section.finish()
+    problems = schedule.problems()
+    if problems:
+        raise DataError(f"{path}: [schedule] {problems[0]}")
+    return schedule
+
+
+def format_shift_schedule(schedule: ShiftSchedule, source: str) -> str:
+    """The ``hdtc-shift-schedule`` TOML text of a schedule (`load_shift_schedule` reads it back)."""
+    def rows(lines):
+        return "[\n" + "".join(f"    [{', '.join(f'{v * 3.6:.6g}' for v in row)}],  # gears {k}-{k + 1}\n"
+                               for k, row in enumerate(lines, start=1)) + "]"
+
+    return (
+        f'[meta]\nkind = "hdtc-shift-schedule"\nschema_version = {SCHEMA_VERSION}\nsource = {json.dumps(source)}\n\n'
+        f"[schedule]\ngear_count = {schedule.gear_count}\n"
+        f"fuel_supply = [{', '.join(f'{v:g}' for v in schedule.fuel_supply)}]\n"
+        f"# vehicle speeds [km/h] at those fuel supplies, one row per gear pair\n"
+        f"upshift_kmh = {rows(schedule.upshift)}\n"
+        f"downshift_kmh = {rows(schedule.downshift)}\n"
+        f"min_time_in_gear_s = {schedule.min_time_in_gear:g}\n"
+        f"kick_down_fuel_rise = {schedule.kick_down_fuel_rise:g}\n"
+    )

@@ -52,6 +52,17 @@ class Driveline:
             + self.wheels_inertia / (i_o**2 * i_m**2 * eta_o * eta_m)
         )
 
+    def output_rotating_mass_coefficient(self, mass: float, variant: str = "physical") -> float:
+        """δ_out [1]: the rotating-mass factor of the inertias downstream of the gearset only, the
+        same in every gear: 1 + (J_transm i_o² η_o + ΣJ_w)/(m r_d²) (the turbine left out; "paper"
+        counts the wheels twice, as eq. (44))."""
+        r2 = self.wheel_radius**2
+        coefficient = 1.0 + (self.transmission_inertia * self.final_drive_ratio**2 * self.final_drive_efficiency
+                             + self.wheels_inertia) / (mass * r2)
+        if variant == "paper":
+            coefficient += self.wheels_inertia / (mass * r2)
+        return coefficient
+
     def rotating_mass_coefficient(self, mass: float, variant: str = "physical") -> float:
         """δ_m [1]: 1 + J2 (i_o i_m)² η_o η_m /(m r_d²) ("physical", MODEL.md 2.4).
 

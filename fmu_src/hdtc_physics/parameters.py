@@ -9,7 +9,7 @@ range is an error that names where it came from, the value and the allowed range
 clamped.
 """
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, make_dataclass
 from typing import Optional, Tuple
 
 from .units import RAD_S_PER_RPM
@@ -41,6 +41,8 @@ class ParameterSpec:
     choices: Tuple[str, ...] = ()
     file_scale: float = 1.0
     display_unit: Optional[str] = None
+    integer: bool = False  # a whole number (an FMI Integer)
+    default: object = None  # the value where a data file leaves it out (None: the key is required)
 
     @property
     def is_text(self) -> bool:
@@ -78,10 +80,14 @@ class ParameterSpec:
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"{where} = {value!r}: must be a number {self.allowed(scale)}")
+        if self.integer:
+            if float(value) != int(value):
+                raise ParameterError(f"{where} = {value!r}: must be a whole number {self.allowed(scale)}")
+            value = int(value)
         given = float(value)
         if not math.isfinite(given):
             raise ParameterError(f"{where} = {given}: must be finite, {self.allowed(scale)}")
-        value = given * scale
+        value = int(given) if self.integer else given * scale
         low, high = self.lower, self.upper
         tolerance = 1e-12 * max(abs(low or 0.0), abs(high or 0.0))  # bounds given in another unit
         if (low is not None and (value < low - tolerance or (self.lower_open and value == low))) or (
@@ -97,6 +103,7 @@ def _spec(name, side, section, key, unit, description, **kw):
 
 EFFICIENCY = dict(lower=0.0, upper=1.0, lower_open=True)
 IDLE_RPM_RANGE = (100.0, 5000.0)
+MAX_GEARS = 6
 
 PARAMETERS: Tuple[ParameterSpec, ...] = (
     # vehicle body and road
@@ -155,40 +162,34 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     _spec("idle_speed", "engine", "initial_state", "idle_speed_rpm", "rad/s",
           "Engine speed at t = 0 in idle mode (100 to 5000 rpm)", file_scale=RAD_S_PER_RPM, display_unit="rpm",
           lower=IDLE_RPM_RANGE[0] * RAD_S_PER_RPM, upper=IDLE_RPM_RANGE[1] * RAD_S_PER_RPM),
+    # the automatic transmission (TRANSMISSION.md): gear 1 is the planetary ratio above; optional in data files
+    _spec("gear_count", "vehicle", "gearset", "gear_count", "1",
+          "Number of forward gears N (1: the planetary gearset alone, as the paper)", lower=1, upper=MAX_GEARS,
+          integer=True, default=1),
+    *(_spec(f"gear_ratio_{k}", "vehicle", "gearset", f"gear_ratio_{k}", "1",
+            f"Ratio i_{k} of gear {k} (turbine speed / propeller-shaft speed; used when gear_count >= {k})",
+            lower=0.2, upper=10.0, default=1.0) for k in range(2, MAX_GEARS + 1)),
+    *(_spec(f"gear_efficiency_{k}", "vehicle", "gearset", f"gear_efficiency_{k}", "1",
+            f"Efficiency eta_{k} of gear {k} (used when gear_count >= {k})", lower=0.0, upper=1.0, lower_open=True,
+            default=0.98) for k in range(2, MAX_GEARS + 1)),
+    _spec("upshift_torque_rise", "vehicle", "gearset", "upshift_torque_rise", "1",
+          "Upshift: the oncoming clutch carries T_s = M_T + max(kappa_up M_T, shift_min_torque)", lower=0.0,
+          upper=5.0, default=0.3),
+    _spec("downshift_torque_dip", "vehicle", "gearset", "downshift_torque_dip", "1",
+          "Downshift: the off-going clutch carries T_s = M_T - max(kappa_down M_T, shift_min_torque)", lower=0.0,
+          upper=1.0, default=0.5),
+    _spec("shift_min_torque", "vehicle", "gearset", "shift_min_torque_N_m", "N.m",
+          "Least torque difference that moves the turbine to its new speed in a shift, Delta T_min", lower=0.0,
+          upper=1000.0, default=20.0),
+    _spec("initial_gear", "vehicle", "initial_state", "gear", "1", "Gear engaged at t = 0", lower=1,
+          upper=MAX_GEARS, integer=True, default=1),
 )
 
 PARAMETERS_BY_NAME = {spec.name: spec for spec in PARAMETERS}
 
 
-@dataclass(frozen=True)
-class PowertrainParameters:
+class _Parameters:
     """All scalar parameters, SI (field names and meanings: `PARAMETERS`)."""
-
-    mass: float
-    wheel_radius: float
-    rolling_resistance_coefficient: float
-    aero_drag_factor: float
-    gravity: float
-    rotating_mass: str
-    planetary_ratio: float
-    planetary_efficiency: float
-    final_drive_ratio: float
-    final_drive_efficiency: float
-    turbine_inertia: float
-    transmission_inertia: float
-    wheels_inertia: float
-    full_load_curve_file: str
-    friction_torque: float
-    flywheel_inertia: float
-    reducer_ratio: float
-    reducer_efficiency: float
-    converter_file: str
-    active_diameter: float
-    fluid_density: float
-    coupling_start_speed_ratio: float
-    pump_inertia: float
-    initial_mode: str
-    idle_speed: float
 
     def replaced(self, overrides: dict, where: str) -> "PowertrainParameters":
         """A copy with `overrides` (name → SI value) checked and applied."""
@@ -201,3 +202,8 @@ class PowertrainParameters:
                 )
             values[name] = spec.check(value, f"{where} {name}")
         return PowertrainParameters(**values)
+
+
+PowertrainParameters = make_dataclass(
+    "PowertrainParameters", [(spec.name, object) for spec in PARAMETERS], bases=(_Parameters,), frozen=True)
+PowertrainParameters.__doc__ = _Parameters.__doc__

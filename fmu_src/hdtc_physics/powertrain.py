@@ -7,8 +7,8 @@
 * `Powertrain`: both coupled rigidly through ω_T = v i_o i_m / r_d, the monolithic model.
 """
 import math
-from dataclasses import dataclass
-from typing import NamedTuple, Tuple
+from dataclasses import dataclass, replace
+from typing import NamedTuple, Optional, Tuple
 
 from .converter import Converter
 from .driveline import Driveline
@@ -198,10 +198,19 @@ class VehicleSide:
 
 @dataclass(frozen=True)
 class Powertrain:
-    """The monolithic two-state model (ω_p, v): engine side and vehicle side coupled rigidly."""
+    """The monolithic two-state model (ω_p, v): engine side and vehicle side coupled rigidly, the
+    vehicle in one gear of its transmission (`gearset.Transmission`; None: a single gear)."""
 
     engine_side: EngineSide
     vehicle_side: VehicleSide
+    transmission: Optional[object] = None
+    gear: int = 1
+
+    def in_gear(self, gear: int) -> "Powertrain":
+        """The same powertrain with the turbine tied in `gear`."""
+        if gear == self.gear:
+            return self
+        return replace(self, vehicle_side=self.transmission.side(gear), gear=gear)
 
     def derivatives(
         self, pump_speed: float, vehicle_speed: float, fuel_supply: float, grade_angle: float,

@@ -6,11 +6,20 @@ side receives are held or ramped over the step as the co-simulation interface de
 * engine side: turbine speed ω_T(t) = ω_T0 + α (t − t0) (α = 0: zero-order hold);
 * vehicle side: turbine torque M_T(t) = M_T0 + J (ω_T(t) − ω_T0) + R (t − t0), where J = ∂M_T/∂ω_T
   and R = ∂M_T/∂ω_p · dω_p/dt come from the engine (J = R = 0: zero-order hold).
-"""
-from typing import Tuple
 
+With an N-speed gearset (`advance_transmission`) the vehicle side is tied in a gear, where it
+steps exactly as `advance_vehicle`, or in the inertia phase of a shift, where the turbine speed
+is a state of its own until the shift synchronises (found within the sub-step, see
+`gearset.Transmission`); the rest of the step then continues in the new gear.
+"""
+from typing import Callable, NamedTuple, Tuple
+
+from .gearset import Transmission
 from .numerics import rk4_step, substep_count
 from .powertrain import EngineSide, Powertrain, VehicleSide
+
+SYNC_TOLERANCE = 1e-9  # rad/s: the slip at which a shift counts as synchronised
+SYNC_ITERATIONS = 30
 
 
 def advance_engine(
@@ -103,3 +112,140 @@ def advance_powertrain(
         if model.vehicle_side.holds_at_rest(turbine_torque, grade_angle, brake_force):
             new_vehicle_speed = 0.0
     return new_pump_speed, new_vehicle_speed
+
+
+class GearboxState(NamedTuple):
+    """The vehicle side's state with an N-speed gearset."""
+
+    speed: float                # v [m/s]
+    distance: float             # [m]
+    gear: int                   # the gear engaged (during a shift: the one being left)
+    target_gear: int            # the gear a shift in progress goes to; 0: no shift
+    turbine_speed: float        # ω_T [rad/s]: a state during a shift, c_gear v otherwise
+    clutch_heat: float          # heat of all shift clutches so far [J]
+    shift_elapsed: float        # time since the shift in progress began [s]
+    last_shift_duration: float  # duration of the last completed shift [s]
+
+    @property
+    def shifting(self) -> bool:
+        return self.target_gear != 0
+
+
+def initial_gearbox_state(transmission: Transmission, gear: int, speed: float) -> GearboxState:
+    return GearboxState(speed, 0.0, gear, 0, transmission.turbine_speed(gear, speed), 0.0, 0.0, 0.0)
+
+
+def advance_transmission(
+    transmission: Transmission,
+    state: GearboxState,
+    gear_command: int,
+    turbine_torque: float,
+    torque_by_turbine_speed: float,
+    torque_rate: float,
+    grade_angle: float,
+    brake_force: float,
+    step: float,
+    max_substep: float,
+) -> GearboxState:
+    """The state at the end of a step. A `gear_command` other than the engaged gear starts a shift
+    at the beginning of the step when none is in progress (a command during a shift waits for its
+    end); a shift at rest synchronises at once."""
+    if not state.shifting and gear_command != state.gear:
+        if state.speed == 0.0:
+            state = state._replace(gear=gear_command, turbine_speed=0.0, last_shift_duration=0.0)
+        else:
+            state = state._replace(target_gear=gear_command, shift_elapsed=0.0)
+    if not state.shifting:
+        return _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle,
+                     brake_force, step, max_substep)
+    turbine_start = state.turbine_speed
+
+    def torque_at(elapsed: float, turbine_speed: float) -> float:
+        return turbine_torque + torque_by_turbine_speed * (turbine_speed - turbine_start) + torque_rate * elapsed
+
+    n = substep_count(step, max_substep)
+    h = step / n
+    for k in range(n):
+        state, synchronised_after = _shift_substep(transmission, state, k * h, h, torque_at, grade_angle,
+                                                   brake_force)
+        if synchronised_after is not None:
+            elapsed = k * h + synchronised_after
+            rest = step - elapsed
+            if rest <= 1e-12 * step:
+                return state
+            return _tied(transmission, state, torque_at(elapsed, state.turbine_speed), torque_by_turbine_speed,
+                         torque_rate, grade_angle, brake_force, rest, max_substep)
+    return state
+
+
+def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle, brake_force,
+          step, max_substep) -> GearboxState:
+    speed, distance = advance_vehicle(transmission.side(state.gear), state.speed, state.distance, turbine_torque,
+                                      torque_by_turbine_speed, torque_rate, grade_angle, brake_force, step,
+                                      max_substep)
+    return state._replace(speed=speed, distance=distance, turbine_speed=transmission.turbine_speed(state.gear, speed))
+
+
+ShiftVector = Tuple[float, float, float, float]  # (ω_T, v, distance, clutch heat)
+
+
+def _shift_rk4(transmission: Transmission, state: GearboxState, start: float, h: float,
+               torque_at: Callable[[float, float], float], grade_angle: float, brake_force: float) -> ShiftVector:
+    """One RK4 step of the inertia phase's four states from `start` (time since the step began)."""
+    from_gear, to_gear = state.gear, state.target_gear
+
+    def rates(elapsed, y):
+        turbine_speed, speed = y[0], y[1]
+        shift = transmission.shift_rates(from_gear, to_gear, turbine_speed, speed, torque_at(elapsed, turbine_speed),
+                                         grade_angle, brake_force)
+        return (shift.turbine_acceleration, shift.acceleration, speed, shift.clutch_torque * shift.slip)
+
+    y = (state.turbine_speed, state.speed, state.distance, state.clutch_heat)
+    k1 = rates(start, y)
+    k2 = rates(start + 0.5 * h, tuple(a + 0.5 * h * b for a, b in zip(y, k1)))
+    k3 = rates(start + 0.5 * h, tuple(a + 0.5 * h * b for a, b in zip(y, k2)))
+    k4 = rates(start + h, tuple(a + h * b for a, b in zip(y, k3)))
+    return tuple(a + h * (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0 for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4))
+
+
+def _shift_substep(transmission, state, start, h, torque_at, grade_angle, brake_force):
+    """(state after the sub-step, None) while the shift goes on; (state at synchronisation, time
+    into the sub-step) when the slip to the target gear passes zero within it, found by the
+    Illinois method on the length of the sub-step (each trial a fresh RK4 step from its start)."""
+    target = state.target_gear
+    slip_start = transmission.target_slip(target, state.turbine_speed, state.speed)
+
+    def advanced(length):
+        y = _shift_rk4(transmission, state, start, length, torque_at, grade_angle, brake_force)
+        return y, transmission.target_slip(target, y[0], y[1])
+
+    y, slip = advanced(h)
+    length = h
+    if slip * slip_start > 0.0 and abs(slip) > SYNC_TOLERANCE:
+        return _shifted(state, y, h), None
+    low, slip_low, high, slip_high = 0.0, slip_start, h, slip
+    kept = 0  # which end the last trial replaced: -1 high, +1 low (Illinois halves the other's slip)
+    for _ in range(SYNC_ITERATIONS):
+        if abs(slip) <= SYNC_TOLERANCE:
+            break
+        length = (low * slip_high - high * slip_low) / (slip_high - slip_low)
+        y, slip = advanced(length)
+        if slip * slip_high > 0.0:
+            high, slip_high = length, slip
+            if kept == -1:
+                slip_low *= 0.5
+            kept = -1
+        else:
+            low, slip_low = length, slip
+            if kept == 1:
+                slip_high *= 0.5
+            kept = 1
+    synchronised = _shifted(state, y, length)
+    return synchronised._replace(gear=target, target_gear=0,
+                                 turbine_speed=transmission.turbine_speed(target, synchronised.speed),
+                                 last_shift_duration=synchronised.shift_elapsed), length
+
+
+def _shifted(state: GearboxState, y: ShiftVector, length: float) -> GearboxState:
+    return state._replace(turbine_speed=y[0], speed=y[1], distance=y[2], clutch_heat=y[3],
+                          shift_elapsed=state.shift_elapsed + length)

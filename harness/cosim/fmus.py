@@ -181,17 +181,26 @@ class FmuInstance:
         return RealPort(self, names)
 
     def set_values(self, values: Dict[str, object]):
-        """Set parameters or inputs by name (Real or String, by the variable's type)."""
+        """Set parameters or inputs by name, each by its variable's type."""
         for name, value in values.items():
             variable = self.variables[name]
-            call = "fmi2SetString" if variable.type == "String" else "fmi2SetReal"
+            setter, convert = self._SETTERS[variable.type]
             try:
-                if variable.type == "String":
-                    self.slave.setString([variable.valueReference], [str(value)])
-                else:
-                    self.slave.setReal([variable.valueReference], [float(value)])
+                getattr(self.slave, setter)([variable.valueReference], [convert(value)])
             except FMICallException as error:
-                self.fail(call, error.status, detail=f"{name} = {value!r}")
+                self.fail(f"fmi2{setter[3:]}", error.status, detail=f"{name} = {value!r}")
+
+    _SETTERS = {"Real": ("setReal", float), "Integer": ("setInteger", int), "Boolean": ("setBoolean", bool),
+                "String": ("setString", str)}
+
+    def get_value(self, name: str):
+        """The value of one variable by name, of its own type."""
+        variable = self.variables[name]
+        getter = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean", "String": "getString"}
+        try:
+            return getattr(self.slave, getter[variable.type])([variable.valueReference])[0]
+        except FMICallException as error:
+            self.fail(f"fmi2{getter[variable.type][3:]}", error.status, detail=name)
 
     def get_real(self, name: str) -> float:
         return self.port([name]).read()[0]

@@ -21,7 +21,7 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from hdtc_physics.assembly import make_vehicle_side, side_parameters
+from hdtc_physics.assembly import make_powertrain, side_parameters
 from hdtc_physics.metrics import compute_metrics
 from hdtc_physics.outputs import INPUT_COLUMNS
 
@@ -102,7 +102,8 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
                       converter_file=parameters.converter_file, initial_mode=parameters.initial_mode,
                       idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep)
     else:
-        values.update(initial_speed=scenario.initial_speed, max_substep=coupling.vehicle_max_substep)
+        values.update(initial_speed=scenario.initial_speed, initial_gear=parameters.initial_gear,
+                      max_substep=coupling.vehicle_max_substep)
     return values
 
 
@@ -138,7 +139,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(columns)}
     metrics = {}
     if len(rows) >= 3:
-        vehicle_side = make_vehicle_side(**side_parameters(scenario.model_parameters.__dict__, "vehicle"))
+        vehicle_side = make_powertrain(scenario.model_data).transmission.side(1)
         metrics = compute_metrics(
             series,
             rolling_resistance_coefficient=vehicle_side.rolling_resistance_coefficient,

@@ -40,11 +40,11 @@ FMU_SOURCES = ROOT / "fmu_src"
 DEFAULT_DATA = ROOT / "data" / "paper"
 PACKAGES = ("hdtc_physics", "hdtc_fmi")
 DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_table.toml",
-              "converter_lambda.toml", "converter_j643.toml")
+              "converter_lambda.toml", "converter_j643.toml", "shift_schedule.toml")
 FIXED_TIMESTAMP = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c2a52-3b55-4f0e-9a4c-8d3e2b7a91c0")
 PROJECT_VERSION = version()
-MODELS = ("Engine", "Vehicle")
+MODELS = ("Engine", "Vehicle", "ShiftControl")
 STAMP_NAME = ".build-inputs"  # digest of the inputs of the last successful build
 
 
@@ -146,10 +146,12 @@ def complete_model_description(xml_bytes: bytes, model: str, guid: str) -> bytes
             typed.set("unit", spec.unit)
             if spec.display_unit:
                 typed.set("displayUnit", spec.display_unit)
+        if spec.type in ("Real", "Integer"):
+            number = _format_number if spec.type == "Real" else lambda value: str(int(value))
             if spec.min is not None:
-                typed.set("min", _format_number(spec.min))
+                typed.set("min", number(spec.min))
             if spec.max is not None:
-                typed.set("max", _format_number(spec.max))
+                typed.set("max", number(spec.max))
     missing = set(variables) - set(index_of)
     if missing:
         raise BuildError(f"{model}: variables not registered by the FMU: {sorted(missing)}")

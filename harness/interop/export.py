@@ -68,6 +68,17 @@ def _typed(role: str, name: str) -> str:
     return VARIABLES[role][name].type
 
 
+def _value_text(kind: str, value) -> str:
+    """A start value as SSP and OSP write it for a variable of type `kind`."""
+    if kind == "String":
+        return str(value)
+    if kind == "Integer":
+        return str(int(value))
+    if kind == "Boolean":
+        return "true" if value else "false"
+    return repr(float(value))
+
+
 def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`)."""
     ElementTree.register_namespace("", OSP_NAMESPACE)
@@ -89,7 +100,7 @@ def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
         initial = element(simulator, "InitialValues")
         for name, value in values.items():
             entry = element(initial, "InitialValue", variable=name)
-            element(entry, _typed(role, name), value=str(value) if _typed(role, name) == "String" else repr(float(value)))
+            element(entry, _typed(role, name), value=_value_text(_typed(role, name), value))
     links = element(root, "Connections")
     for source_role, source, target_role, target in POWER_BOND:
         link = element(links, "VariableConnection")
@@ -129,7 +140,7 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
         for name, value in values.items():
             parameter = element(parameters, SSV, "Parameter", name=name)
             kind = _typed(role, name)
-            element(parameter, SSV, kind, value=str(value) if kind == "String" else repr(float(value)))
+            element(parameter, SSV, kind, value=_value_text(kind, value))
     wires = element(system, SSD, "Connections")
     for source_role, source, target_role, target in links:
         element(wires, SSD, "Connection", startElement=source_role, startConnector=source,

@@ -91,8 +91,53 @@
         <InitialValue variable="wheels_inertia">
           <Real value="5.0"/>
         </InitialValue>
+        <InitialValue variable="gear_count">
+          <Integer value="1"/>
+        </InitialValue>
+        <InitialValue variable="gear_ratio_2">
+          <Real value="1.0"/>
+        </InitialValue>
+        <InitialValue variable="gear_ratio_3">
+          <Real value="1.0"/>
+        </InitialValue>
+        <InitialValue variable="gear_ratio_4">
+          <Real value="1.0"/>
+        </InitialValue>
+        <InitialValue variable="gear_ratio_5">
+          <Real value="1.0"/>
+        </InitialValue>
+        <InitialValue variable="gear_ratio_6">
+          <Real value="1.0"/>
+        </InitialValue>
+        <InitialValue variable="gear_efficiency_2">
+          <Real value="0.98"/>
+        </InitialValue>
+        <InitialValue variable="gear_efficiency_3">
+          <Real value="0.98"/>
+        </InitialValue>
+        <InitialValue variable="gear_efficiency_4">
+          <Real value="0.98"/>
+        </InitialValue>
+        <InitialValue variable="gear_efficiency_5">
+          <Real value="0.98"/>
+        </InitialValue>
+        <InitialValue variable="gear_efficiency_6">
+          <Real value="0.98"/>
+        </InitialValue>
+        <InitialValue variable="upshift_torque_rise">
+          <Real value="0.3"/>
+        </InitialValue>
+        <InitialValue variable="downshift_torque_dip">
+          <Real value="0.5"/>
+        </InitialValue>
+        <InitialValue variable="shift_min_torque">
+          <Real value="20.0"/>
+        </InitialValue>
         <InitialValue variable="initial_speed">
           <Real value="0.0"/>
+        </InitialValue>
+        <InitialValue variable="initial_gear">
+          <Integer value="1"/>
         </InitialValue>
         <InitialValue variable="max_substep">
           <Real value="0.05"/>

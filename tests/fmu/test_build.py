@@ -69,8 +69,8 @@ def test_same_sources_give_the_same_bytes(tmp_path):
     second = build_all(tmp_path / "b", validate=False, out=lambda m: None)
     for a, b in zip(first, second):
         assert hashlib.sha256(a.read_bytes()).hexdigest() == hashlib.sha256(b.read_bytes()).hexdigest(), a.name
-    engine, vehicle = (model_description(p) for p in first)
-    assert engine.get("guid") != vehicle.get("guid")
+    guids = [model_description(p).get("guid") for p in first]
+    assert len(set(guids)) == len(guids) == 3, guids
 
 
 def altered_copy(source, target, edit):

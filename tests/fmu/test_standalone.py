@@ -8,7 +8,7 @@ import pytest
 
 from hdtc_physics.equilibrium import stall_pump_speed
 
-from support import build_paper_model, relative_error
+from support import build_paper_model, csv_number, relative_error
 
 FMPY = str(Path(sys.executable).with_name("fmpy"))
 
@@ -20,7 +20,7 @@ def simulate(fmu: Path, output: Path, *options) -> dict:
     assert completed.returncode == 0, completed.stderr
     with open(output, newline="") as handle:
         rows = list(csv.DictReader(handle))
-    return {k: float(v) for k, v in rows[-1].items()}
+    return {k: csv_number(v) for k, v in rows[-1].items()}
 
 
 @pytest.mark.parametrize("mode", ["stall", "idle"])

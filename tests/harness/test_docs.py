@@ -8,6 +8,7 @@ from support import ROOT
 
 
 @pytest.mark.parametrize("name, page", [("engine-variables", "fmus.md"), ("vehicle-variables", "fmus.md"),
+                                        ("shift-control-variables", "fmus.md"),
                                         ("parameter-ranges", "data-files.md")])
 def test_variable_tables_are_current(name, page):
     blocks = generated_blocks(DOCS / page)

@@ -19,7 +19,7 @@ from hdtc.results.runs import solve
 from hdtc.scenarios.scenario import load_scenario
 from hdtc_physics.metrics import compute_metrics
 
-from support import ROOT, build_paper_model, built_container, relative_error
+from support import ROOT, build_paper_model, built_container, csv_number, relative_error
 
 FMPY = str(Path(sys.executable).with_name("fmpy"))
 
@@ -27,7 +27,7 @@ FMPY = str(Path(sys.executable).with_name("fmpy"))
 def read_csv(path):
     with open(path, newline="") as handle:
         rows = list(csv.DictReader(handle))
-    return {name: np.array([float(row[name]) for row in rows]) for name in rows[0]}
+    return {name: np.array([csv_number(row[name]) for row in rows]) for name in rows[0]}
 
 
 PAPER_CASES = ("fuel100_im1", "fuel50_im1", "fuel75_im1", "fuel100_im1.5", "fuel75_im1.5", "fuel50_im1.5")

@@ -1,0 +1,50 @@
+"""The ShiftControl FMU: the transmission control unit's shift schedule, discrete-time.
+
+It samples its inputs at t = m T (T = `sample_period`) and puts each decision on its output one
+sample later (`hdtc_physics.shift_control`). A communication step may be of any length: samples
+within a step see the inputs of the step's start (held), and an output changes only at a
+sample instant, so a master that hits every sample instant sees every decision when it is made.
+"""
+from pythonfmu.default_experiment import DefaultExperiment
+
+from hdtc_physics.data import load_shift_schedule
+from hdtc_physics.parameters import ParameterError
+from hdtc_physics.shift_control import ControllerState, ShiftController, initial_controller_state
+
+from .slave import HdtcSlave
+from .variables import SHIFT_CONTROL_VARIABLES
+
+
+class ShiftControlSlave(HdtcSlave):
+    """Inputs vehicle speed, fuel supply and the plant's shift and lock-up state; output the gear
+    command. Alone, with a vehicle-speed input, it shows the schedule's shift points."""
+
+    VARIABLES = SHIFT_CONTROL_VARIABLES
+    STATE_NAMES = ("state",)
+    STATE_TYPES = {"state": ControllerState}
+    description = ("Automatic transmission shift control (TRANSMISSION.md): shift schedule with hysteresis, "
+                   "minimum time in gear and kick-down; output gear command")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.1)
+
+    def build_model(self, parameters: dict):
+        schedule = load_shift_schedule(parameters["schedule_file"])
+        if parameters["initial_gear"] > schedule.gear_count:
+            raise ParameterError(f"initial_gear = {parameters['initial_gear']}: the schedule "
+                                 f"{parameters['schedule_file']} has {schedule.gear_count} gears")
+        return ShiftController(schedule, parameters["sample_period"])
+
+    def initial_state(self) -> tuple:
+        return (initial_controller_state(self.initial_gear),)
+
+    def advance(self, step: float) -> None:
+        end = self.time + step
+        controller, state = self.model, self.state
+        while controller.sample_time(state.sample) < end - 1e-9 * max(1.0, end):
+            state = controller.sample(state, self.vehicle_speed, self.fuel_supply, bool(self.shift_in_progress),
+                                      self.lockup_engagement)
+        self.state = controller.finish_step(state, end)
+
+    def compute_outputs(self) -> dict:
+        return {"gear_command": self.state.output_gear, "lockup_command": 0.0}
+
+    compute_state_outputs = compute_outputs

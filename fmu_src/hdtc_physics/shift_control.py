@@ -1,0 +1,154 @@
+"""The transmission control unit's shift logic (TRANSMISSION.md §2), pure and discrete-time.
+
+The ShiftControl FMU and the monolithic reference run this same code at the same sample
+instants s_m = m T (T = `sample_period`), so both decide the same shifts at the same times.
+
+At each sample the controller reads vehicle speed v, fuel supply φ, `shift_in_progress` and the
+lock-up engagement, and decides a gear; the decision reaches its output one sample later, at
+s_m+1 (the computation delay of a real TCU, and what makes the output independent of the
+order in which a master steps the FMUs). The decision, from the gear last decided, k:
+
+* kick-down: φ rose by at least `kick_down_fuel_rise` since the previous sample, and v is below
+  the downshift line of gear k: shift down at once, past the minimum time in gear, to the
+  highest gear j < k with v ≥ v_down,j−1(φ) (gear 1 at the bottom);
+* otherwise, once the last shift has ended (the first sample at which the vehicle no longer
+  reports it in progress) at least `min_time_in_gear` ago: up to k+1 if v > v_up,k(φ), down to
+  k−1 if v < v_down,k−1(φ);
+* no decision while a shift is commanded or in progress, nor while the lock-up clutch still
+  has capacity (a shift starts with the lock-up open).
+
+The lines v_up,k(φ) > v_down,k(φ) (hysteresis) are piecewise linear in φ, held beyond the ends.
+"""
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Optional, Sequence, Tuple
+
+
+@dataclass(frozen=True)
+class ShiftSchedule:
+    """Upshift and downshift lines per gear pair (k, k+1), SI speeds against fuel supply."""
+
+    fuel_supply: Tuple[float, ...]              # φ points, strictly increasing in [0, 1]
+    upshift: Tuple[Tuple[float, ...], ...]      # [k − 1][p]: v_up,k at φ_p [m/s], k = 1..N−1
+    downshift: Tuple[Tuple[float, ...], ...]    # [k − 1][p]: v_down,k at φ_p [m/s]
+    min_time_in_gear: float = 1.0               # s, counted from the end of the last shift
+    kick_down_fuel_rise: float = 0.3            # rise of φ within one sample that kicks down
+    source: str = ""
+
+    @property
+    def gear_count(self) -> int:
+        return len(self.upshift) + 1
+
+    def _line(self, rows, pair: int, fuel: float) -> float:
+        values, points = rows[pair - 1], self.fuel_supply
+        if fuel <= points[0]:
+            return values[0]
+        for p in range(1, len(points)):
+            if fuel <= points[p]:
+                s = (fuel - points[p - 1]) / (points[p] - points[p - 1])
+                return values[p - 1] + s * (values[p] - values[p - 1])
+        return values[-1]
+
+    def upshift_speed(self, gear: int, fuel: float) -> float:
+        """v_up,gear(φ) [m/s]: above it, shift from `gear` to gear + 1."""
+        return self._line(self.upshift, gear, fuel)
+
+    def downshift_speed(self, gear: int, fuel: float) -> float:
+        """v_down,gear(φ) [m/s]: below it, shift from gear + 1 to `gear`."""
+        return self._line(self.downshift, gear, fuel)
+
+    def scaled(self, factor: float) -> "ShiftSchedule":
+        """Every line's speeds times `factor` (uniformly earlier or later shifts)."""
+        scale = lambda rows: tuple(tuple(v * factor for v in row) for row in rows)  # noqa: E731
+        return ShiftSchedule(self.fuel_supply, scale(self.upshift), scale(self.downshift), self.min_time_in_gear,
+                             self.kick_down_fuel_rise, self.source)
+
+    def problems(self) -> Sequence[str]:
+        """What makes the lines unusable: hysteresis and ordering between gear pairs."""
+        found = []
+        for pair in range(1, self.gear_count):
+            for p, fuel in enumerate(self.fuel_supply):
+                up, down = self.upshift[pair - 1][p], self.downshift[pair - 1][p]
+                if not down < up:
+                    found.append(f"gear pair {pair}-{pair + 1} at fuel supply {fuel:g}: the downshift speed "
+                                 f"{down * 3.6:g} km/h must be below the upshift speed {up * 3.6:g} km/h (hysteresis)")
+                if pair > 1 and not self.upshift[pair - 2][p] < up:
+                    found.append(f"gear pair {pair}-{pair + 1} at fuel supply {fuel:g}: the upshift speed "
+                                 f"{up * 3.6:g} km/h must be above that of pair {pair - 1}-{pair} "
+                                 f"({self.upshift[pair - 2][p] * 3.6:g} km/h)")
+                if pair > 1 and not self.downshift[pair - 2][p] < down:
+                    found.append(f"gear pair {pair}-{pair + 1} at fuel supply {fuel:g}: the downshift speed "
+                                 f"{down * 3.6:g} km/h must be above that of pair {pair - 1}-{pair} "
+                                 f"({self.downshift[pair - 2][p] * 3.6:g} km/h)")
+        return found
+
+
+class ControllerState(NamedTuple):
+    """The controller between samples."""
+
+    sample: int                # index m of the next sample
+    output_gear: int           # on the gear_command output now
+    decided_gear: int          # decided at the last sample; on the output from the next one
+    awaiting_shift_end: bool   # a commanded shift has not been seen to end yet
+    commanded_at: int          # sample index of the last shift decision
+    last_shift_end: float      # s; −inf before the first shift
+    previous_fuel: Optional[float]
+
+
+def initial_controller_state(gear: int) -> ControllerState:
+    return ControllerState(0, gear, gear, False, 0, -math.inf, None)
+
+
+@dataclass(frozen=True)
+class ShiftController:
+    schedule: ShiftSchedule
+    sample_period: float = 0.1
+
+    def sample_time(self, index: int) -> float:
+        return index * self.sample_period
+
+    def sample(self, state: ControllerState, vehicle_speed: float, fuel_supply: float, shift_in_progress: bool,
+               lockup_engagement: float = 0.0) -> ControllerState:
+        """The controller at sample `state.sample`: the last decision reaches the output, a new one is made."""
+        m = state.sample
+        time = self.sample_time(m)
+        previous_fuel = state.previous_fuel
+        state = state._replace(sample=m + 1, output_gear=state.decided_gear, previous_fuel=fuel_supply)
+        if state.awaiting_shift_end:
+            # the command reaches the vehicle at the next sample and its shift starts there: the
+            # shift has ended at the first later sample that finds it no longer in progress
+            if m >= state.commanded_at + 2 and not shift_in_progress:
+                state = state._replace(awaiting_shift_end=False, last_shift_end=time)
+            else:
+                return state
+        if shift_in_progress or lockup_engagement > 0.0:
+            return state
+        gear = self.target_gear(state.decided_gear, vehicle_speed, fuel_supply, time - state.last_shift_end,
+                                previous_fuel)
+        if gear == state.decided_gear:
+            return state
+        return state._replace(decided_gear=gear, awaiting_shift_end=True, commanded_at=m)
+
+    def target_gear(self, gear: int, speed: float, fuel: float, time_in_gear: float,
+                    previous_fuel: Optional[float]) -> int:
+        schedule = self.schedule
+        kick = previous_fuel is not None and fuel - previous_fuel >= schedule.kick_down_fuel_rise - 1e-12
+        if kick and gear > 1 and speed < schedule.downshift_speed(gear - 1, fuel):
+            target = gear - 1
+            while target > 1 and speed < schedule.downshift_speed(target - 1, fuel):
+                target -= 1
+            return target
+        if time_in_gear < schedule.min_time_in_gear - 1e-9:
+            return gear
+        if gear < schedule.gear_count and speed > schedule.upshift_speed(gear, fuel):
+            return gear + 1
+        if gear > 1 and speed < schedule.downshift_speed(gear - 1, fuel):
+            return gear - 1
+        return gear
+
+    def finish_step(self, state: ControllerState, end_time: float) -> ControllerState:
+        """At the end of a communication step that reaches the next sample instant, the decision
+        of the last sample is on the output (its switch belongs to that instant)."""
+        if end_time >= self.sample_time(state.sample) - 1e-9 * max(1.0, end_time):
+            return state._replace(output_gear=state.decided_gear)
+        return state
