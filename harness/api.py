@@ -161,6 +161,19 @@ def j643(converter: PathLike, out: PathLike, *, diameter: float, density: float,
                       speed_ratio_step=speed_ratio_step)
 
 
+def shift_map(data: PathLike, out: PathLike, *, gear_ratios: Optional[Sequence[float]] = None,
+              gear_efficiencies: Optional[Sequence[float]] = None,
+              fuel_supplies: Sequence[float] = (0.25, 0.5, 0.75, 1.0), downshift_fraction: float = 0.8,
+              plot: Optional[PathLike] = None):
+    """The acceleration-optimal shift schedule of a data set (its gears, or `gear_ratios`), written
+    to `out` as a schedule file (replaced only once the new one loads) and drawn to `plot`."""
+    from .studies.shift_map import write_shift_map
+
+    return write_shift_map(Path(data), Path(out), ratios=gear_ratios, efficiencies=gear_efficiencies,
+                           fuel_supplies=fuel_supplies, downshift_fraction=downshift_fraction,
+                           plot=None if plot is None else Path(plot))
+
+
 def coupling_study(scenario: PathLike, steps: Sequence[float], repeats: int = 3, out=print) -> List[dict]:
     """Metric error against communication step for each coupling scheme."""
     from .studies.coupling_study import coupling_study as study

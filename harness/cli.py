@@ -360,6 +360,29 @@ def command_j643(args) -> int:
     return EXIT_OK
 
 
+def command_shift_map(args) -> int:
+    from . import api
+    from .core.files import check_output_file
+
+    check_output_file(args.out, inputs=[args.data], what="--out")
+    plot = args.plot or str(Path(args.out).with_suffix(".png"))
+    check_output_file(plot, inputs=[args.data, args.out], what="--plot")
+    schedule = api.shift_map(args.data, args.out, gear_ratios=args.gear_ratios,
+                             gear_efficiencies=args.gear_efficiencies, fuel_supplies=args.fuel,
+                             downshift_fraction=args.downshift_fraction, plot=plot)
+    lines = {"schedule": str(Path(args.out)), "plot": plot, "fuel_supply": list(schedule.fuel_supply),
+             "upshift_kmh": [[round(v * 3.6, 4) for v in row] for row in schedule.upshift],
+             "downshift_kmh": [[round(v * 3.6, 4) for v in row] for row in schedule.downshift]}
+    if args.json:
+        _print_json(lines)
+        return EXIT_OK
+    print("upshift speeds [km/h] at fuel supply " + ", ".join(f"{f:g}" for f in schedule.fuel_supply))
+    for pair, row in enumerate(lines["upshift_kmh"], start=1):
+        print(f"  {pair}->{pair + 1}: " + ", ".join(f"{v:.1f}" for v in row))
+    print(f"wrote {args.out} and {plot}")
+    return EXIT_OK
+
+
 def command_libcosim(args) -> int:
     from . import api
     from .core.files import check_output_file
@@ -492,6 +515,21 @@ def parser() -> argparse.ArgumentParser:
                       help="fluid density of the test [kg/m3], %g to %g" % DENSITY_RANGE)
     j643.add_argument("--speed-ratio-step", type=within(*STEP_RANGE), default=0.05,
                       help="spacing of the rows, %g to %g (default 0.05)" % STEP_RANGE)
+
+    shift_map = command("shift-map", command_shift_map,
+                        "acceleration-optimal shift schedule from the crossings of the gears' D curves")
+    shift_map.add_argument("data", help="hdtc-powertrain data file")
+    shift_map.add_argument("--gear-ratios", type=within(0.2, 10.0), nargs="+",
+                           help="ratio of each gear, gear 1 first (default: the data file's gearset)")
+    shift_map.add_argument("--gear-efficiencies", type=within(0.01, 1.0), nargs="+",
+                           help="efficiency of each gear (default: the data's planetary efficiency for all)")
+    shift_map.add_argument("--fuel", type=fraction, nargs="+", default=[0.25, 0.5, 0.75, 1.0],
+                           help="fuel supplies of the schedule's lines (default: %(default)s)")
+    shift_map.add_argument("--downshift-fraction", type=within(0.3, 0.99), default=0.8,
+                           help="downshift speed as a fraction of the upshift speed (default: %(default)s)")
+    shift_map.add_argument("--out", required=True, help="schedule file to write (TOML; replaced only when whole)")
+    shift_map.add_argument("--plot", help="PNG of every gear's D curve (default: --out with .png)")
+    shift_map.add_argument("--json", action="store_true", help="print the schedule as JSON")
 
     libcosim = command("libcosim", command_libcosim, "run an exported system structure in libcosim (docs/interop.md)")
     libcosim.add_argument("system", help="folder of an OspSystemStructure.xml, or a .ssd/.ssp file")

@@ -23,5 +23,5 @@ def model_im15():
 
 @pytest.fixture(scope="session")
 def fmus():
-    """(Engine.fmu, Vehicle.fmu) in build/fmus, up to date with the sources."""
+    """(Engine.fmu, Vehicle.fmu, ShiftControl.fmu) in build/fmus, up to date with the sources."""
     return built_fmus()

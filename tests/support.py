@@ -22,8 +22,8 @@ def relative_error(got: float, expected: float) -> float:
 
 
 def built_fmus():
-    """build/fmus/Engine.fmu and Vehicle.fmu, rebuilt first if missing or not built from the
-    current sources (so no test runs against stale FMUs; `make test` builds them anyway)."""
+    """build/fmus/Engine.fmu, Vehicle.fmu and ShiftControl.fmu, rebuilt first if missing or not built
+    from the current sources (so no test runs against stale FMUs; `make test` builds them anyway)."""
     import fcntl
 
     from hdtc.fmu.build import BUILD_DIR, build_all, is_up_to_date
@@ -33,7 +33,7 @@ def built_fmus():
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not is_up_to_date(BUILD_DIR):
             build_all(BUILD_DIR, out=lambda message: None)
-    return BUILD_DIR / "Engine.fmu", BUILD_DIR / "Vehicle.fmu"
+    return BUILD_DIR / "Engine.fmu", BUILD_DIR / "Vehicle.fmu", BUILD_DIR / "ShiftControl.fmu"
 
 
 def built_container():
@@ -42,7 +42,7 @@ def built_container():
 
     import fcntl
 
-    engine, vehicle = built_fmus()
+    engine, vehicle, _ = built_fmus()
     container = BUILD_DIR / "Powertrain.fmu"
     with open(BUILD_DIR / ".test-build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

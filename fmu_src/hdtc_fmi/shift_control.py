@@ -34,7 +34,7 @@ class ShiftControlSlave(HdtcSlave):
         return ShiftController(schedule, parameters["sample_period"])
 
     def initial_state(self) -> tuple:
-        return (initial_controller_state(self.initial_gear),)
+        return (initial_controller_state(self.initial_gear, self.fuel_supply),)
 
     def advance(self, step: float) -> None:
         end = self.time + step

@@ -25,9 +25,10 @@ PEAK_POINTS = 5  # samples around the largest one that define the interpolating 
 
 
 def input_breaks(series: Mapping[str, np.ndarray]) -> Tuple[int, ...]:
-    """Sample indices k at which an input changed since sample k−1 (the series is not smooth there)."""
+    """Sample indices k at which an input or the gearset's state changed since sample k−1 (the series
+    is not smooth there)."""
     changed = np.zeros(len(series["time"]), dtype=bool)
-    for name in INPUT_COLUMNS:
+    for name in INPUT_COLUMNS + ("gear", "shift_in_progress"):  # a shift's start and end break it too
         if name in series and len(series[name]) > 1:
             changed[1:] |= np.diff(np.asarray(series[name], dtype=float)) != 0.0
     return tuple(int(k) for k in np.nonzero(changed)[0])

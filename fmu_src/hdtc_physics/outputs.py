@@ -34,9 +34,22 @@ SERIES_COLUMNS: Tuple[Quantity, ...] = (
     Quantity("torque_ratio", "1", "Converter torque ratio k"),
     Quantity("converter_efficiency", "1", "Converter efficiency k*i (1/i in overrun)"),
     Quantity("pump_acceleration", "rad/s2", "Pump acceleration d(omega_p)/dt (eq. 16)"),
+    Quantity("gear", "1", "Gear engaged (during a shift: the gear being left)"),
+    Quantity("shift_in_progress", "1", "1 during the inertia phase of a shift, else 0"),
+    Quantity("clutch_heat", "J", "Heat of the shift clutches since t = 0"),
 )
 SERIES_NAMES: Tuple[str, ...] = tuple(q.name for q in SERIES_COLUMNS)
 INPUT_COLUMNS: Tuple[str, ...] = ("fuel_supply", "road_grade", "brake_force")
+GEARBOX_COLUMNS: Tuple[str, ...] = ("gear", "shift_in_progress", "clutch_heat")
+# A shift, as `shifts` lists it in the run's results.
+SHIFT_FIELDS: Tuple[Quantity, ...] = (
+    Quantity("time", "s", "Start of the shift (the sample at which the command reached the gearset)"),
+    Quantity("from", "1", "Gear left"),
+    Quantity("to", "1", "Gear engaged"),
+    Quantity("vehicle_speed", "m/s", "Vehicle speed at the start of the shift"),
+    Quantity("duration", "s", "Duration of the inertia phase, to synchronisation"),
+    Quantity("clutch_heat", "J", "Heat of the slipping clutch over the shift"),
+)
 
 PAPER_METRICS: Tuple[Quantity, ...] = (
     Quantity("dynamic_factor_max", "1", "Largest dynamic factor D_max along the run", "D_max"),

@@ -5,10 +5,14 @@ implicit or automatic-stiffness method (LSODA by default, Radau as the cross-che
 input events as segment boundaries, standstill as a state machine (the vehicle stops when v
 crosses zero and rolling resistance can hold it, and breaks away when it no longer can), and the
 steady-state stop of `RunSettings`. Distance is integrated as a third state.
+
+With an automatic transmission the run is hybrid (TRANSMISSION.md §5): the shift controller's
+samples on the dense output, and the inertia phase of each shift as its own segment with the
+turbine speed and the clutch heat as states, ended by the synchronisation event.
 """
 import time as wallclock
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
@@ -19,10 +23,12 @@ from .metrics import compute_metrics
 from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
 from .run import RunSettings
+from .shift_control import ShiftController, initial_controller_state
 
 PROGRESS_EVERY = 256
 MAX_EVALUATIONS = 5_000_000  # of the right-hand side per run: a plausible run takes < 100 000
 STOP_SPEED = 1e-12  # m/s: how far v must pass through zero for the stop event (then v is set to 0)
+SAMPLE_TOLERANCE = 1e-9  # s: a controller sample this close to a segment's end belongs to the next segment
 
 
 @dataclass
@@ -34,17 +40,42 @@ class ReferenceResult:
     wall_time: float
     solver: str
     function_evaluations: int
+    shifts: List[dict] = field(default_factory=list)
 
 
-def sample_row(model: Powertrain, t: float, state, inputs: tuple) -> tuple:
+def sample_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float = 0.0) -> tuple:
+    """A row of the series with the turbine tied in `model.gear`; `state` = (ω_p, v, distance)."""
     engine, vehicle = model.outputs(float(state[0]), float(state[1]), *inputs)
     return (
         t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
         vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
         engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
         engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
-        engine.pump_acceleration,
+        engine.pump_acceleration, float(model.gear), 0.0, clutch_heat,
     )
+
+
+def shift_row(model: Powertrain, target: int, t: float, state, inputs: tuple) -> tuple:
+    """A row in the inertia phase of a shift from `model.gear` to `target`; `state` =
+    (ω_p, v, distance, ω_T, clutch heat)."""
+    pump_speed, speed, distance, turbine_speed, heat = (float(x) for x in state)
+    engine = model.engine_side.outputs(pump_speed, turbine_speed, inputs[0])
+    vehicle = model.transmission.shift_outputs(model.gear, target, turbine_speed, speed, engine.turbine_torque,
+                                               inputs[1], inputs[2])
+    return (
+        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
+        vehicle.tractive_force, vehicle.aero_drag, distance, turbine_speed,
+        engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
+        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
+        engine.pump_acceleration, float(model.gear), 1.0, heat,
+    )
+
+
+class _Shift:
+    """A shift in progress: where it goes and how it began."""
+
+    def __init__(self, target: int, time: float, speed: float, heat: float):
+        self.target, self.time, self.speed, self.heat = target, time, speed, heat
 
 
 def solve_reference(
@@ -53,27 +84,40 @@ def solve_reference(
     *,
     initial_mode: str,
     idle_speed: float,
+    controller: Optional[ShiftController] = None,
     method: str = "LSODA",
     rtol: float = 1e-10,
     atol: float = 1e-9,
     progress: Optional[Callable[[float, float, float], None]] = None,
 ) -> ReferenceResult:
     """Integrate one run; returns its series (the columns of `outputs.SERIES_COLUMNS`) and metrics.
-    `progress(t, dv/dt, dω_p/dt)` is called every PROGRESS_EVERY evaluations of the right-hand side."""
+    `progress(t, dv/dt, dω_p/dt)` is called every PROGRESS_EVERY evaluations of the right-hand side.
+
+    With a multi-speed transmission and its `controller`, the run is hybrid: the controller is
+    evaluated at its sample instants on the dense output; a new gear command ends the segment
+    there and starts the inertia phase of the shift, a state of its own (ω_p, v, distance, ω_T,
+    clutch heat) until the synchronisation event ties the turbine in the new gear again."""
     started = wallclock.perf_counter()
-    vehicle = model.vehicle_side
     inputs = settings.inputs_at(0.0)
-    turbine_speed0 = vehicle.driveline.turbine_speed(settings.initial_speed)
+    turbine_speed0 = model.vehicle_side.driveline.turbine_speed(settings.initial_speed)
     pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, settings.fuel_supply_at_start,
                                      turbine_speed0)
     state = np.array([pump_speed0, settings.initial_speed, 0.0])
     boundaries = [0.0, *settings.segment_times(), settings.max_time]
     interval = settings.output_interval
     rows: List[tuple] = []
+    shifts: List[dict] = []
     evaluations = 0
     steady = False
     t = 0.0
     next_output = 0  # index k of the next output time k·interval
+    control = (initial_controller_state(model.gear, settings.fuel_supply_at_start) if controller is not None
+               else None)
+    shift: Optional[_Shift] = None
+    heat = 0.0  # clutch heat of the shifts so far [J]
+
+    def row(t_out, y):
+        return shift_row(model, shift.target, t_out, y, inputs) if shift else sample_row(model, t_out, y, inputs, heat)
 
     def emit_until(solution, end: float, inclusive: bool):
         nonlocal next_output
@@ -81,33 +125,78 @@ def solve_reference(
             t_out = next_output * interval
             if t_out > end + 1e-12 or (not inclusive and t_out >= end - 1e-12):
                 return
-            rows.append(sample_row(model, t_out, solution(t_out), inputs))
+            rows.append(row(t_out, solution(t_out)))
             next_output += 1
+
+    def sample_controller(until: float, inclusive: bool, state_at) -> Optional[float]:
+        """Run the controller's samples up to `until`; the time of one that commands a shift."""
+        nonlocal control
+        while True:
+            s = controller.sample_time(control.sample)
+            if s > until + SAMPLE_TOLERANCE or (not inclusive and s >= until - SAMPLE_TOLERANCE):
+                return None
+            y = state_at(s)
+            control = controller.sample(control, float(y[1]), settings.inputs_at(s)[0], shift is not None)
+            if shift is None and control.output_gear != model.gear:
+                return s
 
     segment = 0
     broke_away = False
     calls = [0]
     stopped = False
+
+    def counted(t, acceleration, pump_acceleration):
+        calls[0] += 1
+        if calls[0] % PROGRESS_EVERY == 0:
+            if calls[0] > MAX_EVALUATIONS:
+                raise ArithmeticError(f"no progress: {MAX_EVALUATIONS:,} evaluations of the model by "
+                                      f"t = {t:.6g} s (the model is too stiff for the solver there)")
+            if progress is not None:
+                progress(t, acceleration, pump_acceleration)
+
     while t < settings.max_time and not stopped:
         while boundaries[segment + 1] <= t:
             segment += 1
         end = boundaries[segment + 1]
         inputs = settings.inputs_at(t)
+        if controller is not None and shift is None:
+            sample_controller(t, True, lambda _s: state)
+            if control.output_gear != model.gear:
+                if state[1] == 0.0:  # at rest the new gear is engaged at once
+                    shifts.append(_shift_record(t, model.gear, control.output_gear, 0.0, 0.0, 0.0))
+                    model = model.in_gear(control.output_gear)
+                else:
+                    shift = _Shift(control.output_gear, t, float(state[1]), heat)
+                    state = np.array([*state, model.vehicle_side.driveline.turbine_speed(state[1]), heat])
+        if shift is not None:
+            solution = _solve_shift(model, shift, settings, inputs, state, t, end, method, rtol, atol, counted)
+            evaluations += solution.nfev
+            t_end = float(solution.t[-1])
+            emit_until(solution.sol, t_end, inclusive=False)
+            if controller is not None:
+                sample_controller(t_end, False, solution.sol)
+            state = solution.y[:, -1].copy()
+            if solution.status == 1:
+                if solution.t_events[0].size:  # synchronised: tied in the new gear again
+                    heat = float(state[4])
+                    shifts.append(_shift_record(shift.time, model.gear, shift.target, shift.speed,
+                                                t_end - shift.time, heat - shift.heat))
+                    model = model.in_gear(shift.target)
+                    shift = None
+                    state = state[:3]
+                else:  # the stop speed
+                    stopped = True
+            t = t_end
+            continue
         motion = _motion(model, state, inputs, broke_away)
         broke_away = False
 
-        def rhs(t, y, inputs=inputs, motion=motion):
+        def rhs(t, y, inputs=inputs, motion=motion, model=model):
             if motion == 0:
                 pump_acceleration, acceleration = model.engine_side.pump_acceleration(y[0], 0.0, inputs[0]), 0.0
             else:
                 pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
-            calls[0] += 1
-            if calls[0] % PROGRESS_EVERY == 0:
-                if calls[0] > MAX_EVALUATIONS:
-                    raise ArithmeticError(f"no progress: {MAX_EVALUATIONS:,} evaluations of the model by "
-                                          f"t = {t:.6g} s (the model is too stiff for the solver there)")
-                if progress is not None:
-                    progress(t, acceleration, pump_acceleration)
+            counted(t, acceleration, pump_acceleration)
             return [pump_acceleration, acceleration, y[1] if motion else 0.0]
 
         events = [_motion_event(model, inputs, motion)]
@@ -132,6 +221,11 @@ def solve_reference(
         if solution.status < 0:
             raise ArithmeticError(f"at t = {float(solution.t[-1]):.6g} s: {solution.message}")
         t_end = float(solution.t[-1])
+        commanded = sample_controller(t_end, False, solution.sol) if controller is not None else None
+        if commanded is not None:  # a shift starts at that sample: the rest of the segment is void
+            emit_until(solution.sol, commanded, inclusive=False)
+            state, t = solution.sol(commanded).copy(), commanded
+            continue
         emit_until(solution.sol, t_end, inclusive=False)
         state = solution.y[:, -1].copy()
         if solution.status == 1:  # an event ended the segment
@@ -146,15 +240,54 @@ def solve_reference(
             pump_acceleration, acceleration = model.derivatives(state[0], state[1], *inputs)
             steady = stopped = settings.is_steady(t_end, acceleration, pump_acceleration)
         t = t_end
-    rows.append(sample_row(model, t, state, inputs))
-    series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(SERIES_NAMES)}
+    rows.append(row(t, state))
+    series = {name: np.array([r[k] for r in rows]) for k, name in enumerate(SERIES_NAMES)}
+    first_gear = model.in_gear(1).vehicle_side if model.transmission is not None else model.vehicle_side
     metrics = compute_metrics(
         series,
-        rolling_resistance_coefficient=vehicle.rolling_resistance_coefficient,
-        rotating_mass_coefficient=vehicle.rotating_mass_coefficient,
-        gravity=vehicle.gravity,
+        rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
+        rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
+        gravity=first_gear.gravity,
     )
-    return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations)
+    return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations,
+                           shifts)
+
+
+def _shift_record(time: float, from_gear: int, to_gear: int, speed: float, duration: float, heat: float) -> dict:
+    """A shift as `outputs.SHIFT_FIELDS` describes it."""
+    return {"time": time, "from": from_gear, "to": to_gear, "vehicle_speed": speed, "duration": duration,
+            "clutch_heat": heat}
+
+
+def _solve_shift(model: Powertrain, shift: _Shift, settings: RunSettings, inputs: tuple, state, t: float, end: float,
+                 method: str, rtol: float, atol: float, counted):
+    """The inertia phase from t to `end`, or to its synchronisation (event 0) or the stop speed."""
+    engine, transmission = model.engine_side, model.transmission
+    fuel, grade, brake = inputs
+    from_gear, target = model.gear, shift.target
+
+    def rhs(t, y):
+        pump_acceleration, turbine_torque = engine.pump_acceleration_and_turbine_torque(y[0], y[3], fuel)
+        rates = transmission.shift_rates(from_gear, target, y[3], y[1], turbine_torque, grade, brake)
+        counted(t, rates.acceleration, pump_acceleration)
+        return [pump_acceleration, rates.acceleration, y[1], rates.turbine_acceleration,
+                rates.clutch_torque * rates.slip]
+
+    def synchronised(_t, y):
+        return transmission.target_slip(target, y[3], y[1])
+
+    synchronised.terminal = True
+    synchronised.direction = -1.0 if transmission.is_upshift(from_gear, target) else 1.0
+    events = [synchronised]
+    if settings.stop_speed is not None:
+        events.append(_speed_event(settings.stop_speed))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        solution = solve_ivp(rhs, (t, end), state, method=method, rtol=rtol, atol=atol, dense_output=True,
+                             events=events)
+    if solution.status < 0:
+        raise ArithmeticError(f"at t = {float(solution.t[-1]):.6g} s, in a shift: {solution.message}")
+    return solution
 
 
 def _motion(model: Powertrain, state, inputs: tuple, broke_away: bool) -> int:

@@ -15,7 +15,7 @@ harness runs it with the same solver and reads its crossing with `first_crossing
 """
 from typing import List, NamedTuple, Optional, Sequence
 
-from .equilibrium import NoEquilibriumError, pump_equilibrium_speed
+from .equilibrium import NoEquilibriumError, pump_equilibrium_speed, steady_state
 from .numerics import NoRootError, brent_root
 from .powertrain import Powertrain
 from .road import exact_grade_percent
@@ -107,12 +107,14 @@ class GradePoint(NamedTuple):
     grade_percent: float    # 100 tan u, the steepest grade held at that steady speed
 
 
-def gradeability(model: Powertrain, fuel_supply: float, speeds: Sequence[float]) -> List[GradePoint]:
-    """The gradeability curve: at each steady speed, D_ss(v) and the grade it holds."""
+def gradeability(model: Powertrain, fuel_supply: float, speeds: Sequence[float], schedule=None) -> List[GradePoint]:
+    """The gradeability curve: at each steady speed, D_ss(v) and the grade it holds (with a shift
+    schedule, in the gear that holds the steepest: the envelope over the gears)."""
     f = model.vehicle_side.rolling_resistance_coefficient
+    candidates = gears(model, schedule)
     points = []
     for speed in speeds:
-        d = steady_dynamic_factor(model, fuel_supply, speed)
+        d = max(steady_dynamic_factor(candidate, fuel_supply, speed) for candidate in candidates)
         points.append(GradePoint(speed, d, exact_grade_percent(d, f)))
     return points
 
@@ -123,11 +125,52 @@ def max_start_grade_percent(model: Powertrain, fuel_supply: float) -> float:
     return gradeability(model, fuel_supply, [0.0])[0].grade_percent
 
 
-def model_figures(model: Powertrain, fuel_supply: float, grade_angle: float = 0.0) -> dict:
-    """The figures that need no run: cruise_fuel_supply_80_kmh (None where no fuel supply holds
-    80 km/h on the road) and max_start_grade_percent."""
+def gears(model: Powertrain, schedule) -> List[Powertrain]:
+    """The powertrain in each gear a run can use: every gear with a shift schedule, else the one
+    engaged (a gear that no controller changes is held)."""
+    if schedule is None or model.transmission is None:
+        return [model]
+    return [model.in_gear(k) for k in range(1, model.transmission.count + 1)]
+
+
+def cruise_gear(model: Powertrain, speed: float, grade_angle: float = 0.0, schedule=None) -> Powertrain:
+    """The powertrain in the gear it cruises at `speed` in: with a shift schedule, the highest gear
+    whose cruise fuel holds the speed and keeps it above that gear's downshift line; without one,
+    the gear engaged."""
+    if schedule is None or model.transmission is None:
+        return model
+    for gear in range(model.transmission.count, 1, -1):
+        candidate = model.in_gear(gear)
+        try:
+            fuel = cruise_fuel_supply(candidate, speed, grade_angle)
+        except NoEquilibriumError:
+            continue
+        if speed >= schedule.downshift_speed(gear - 1, fuel):
+            return candidate
+    return model.in_gear(1)
+
+
+def top_speed(model: Powertrain, fuel_supply: float, grade_angle: float = 0.0, schedule=None) -> float:
+    """The highest steady speed [m/s] in any gear the run can use (NoEquilibriumError if none)."""
+    speeds = []
+    for candidate in gears(model, schedule):
+        try:
+            speeds.append(steady_state(candidate, fuel_supply, grade_angle).vehicle_speed)
+        except NoEquilibriumError:
+            pass
+    if not speeds:
+        raise NoEquilibriumError(f"no steady speed at fuel supply {fuel_supply:g} in any gear")
+    return max(speeds)
+
+
+def model_figures(model: Powertrain, fuel_supply: float, grade_angle: float = 0.0, schedule=None) -> dict:
+    """The figures that need no run: cruise_fuel_supply_80_kmh (in the gear it cruises in; None
+    where no fuel supply holds 80 km/h on the road) and max_start_grade_percent (in the gear it
+    moves off in: gear 1 with a shift schedule)."""
     try:
-        cruise = cruise_fuel_supply(model, SPEED_80_KMH, grade_angle)
+        cruise = cruise_fuel_supply(cruise_gear(model, SPEED_80_KMH, grade_angle, schedule), SPEED_80_KMH,
+                                    grade_angle)
     except NoEquilibriumError:
         cruise = None
-    return {"cruise_fuel_supply_80_kmh": cruise, "max_start_grade_percent": max_start_grade_percent(model, fuel_supply)}
+    start = model.in_gear(1) if schedule is not None and model.transmission is not None else model
+    return {"cruise_fuel_supply_80_kmh": cruise, "max_start_grade_percent": max_start_grade_percent(start, fuel_supply)}

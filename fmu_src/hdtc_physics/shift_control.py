@@ -95,8 +95,10 @@ class ControllerState(NamedTuple):
     previous_fuel: Optional[float]
 
 
-def initial_controller_state(gear: int) -> ControllerState:
-    return ControllerState(0, gear, gear, False, 0, -math.inf, None)
+def initial_controller_state(gear: int, fuel_supply: Optional[float] = None) -> ControllerState:
+    """Before the first sample, in `gear`, the fuel supply last seen `fuel_supply` (a run from a
+    steady state: the cruise fuel, so that a step at t = 0 is a kick-down)."""
+    return ControllerState(0, gear, gear, False, 0, -math.inf, fuel_supply)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator, Optional
 
 from .errors import OutputError, describe_os_error
 
@@ -126,8 +126,10 @@ def make_folder(path: Path) -> Path:
     return path
 
 
-def atomic_write(path: Path, data: bytes) -> Path:
-    """Write `data` to `path` through a temporary file in the same folder and a rename."""
+def atomic_write(path: Path, data: bytes, check: Optional[Callable[[Path], object]] = None) -> Path:
+    """Write `data` to `path` through a temporary file in the same folder and a rename; with
+    `check`, the temporary file must pass `check(temporary)` first (what it raises propagates,
+    and `path` is unchanged)."""
     path = Path(path)
     make_folder(path.parent)
     if path.exists() and not path.is_file():  # a device or a pipe would be replaced by a file
@@ -138,6 +140,8 @@ def atomic_write(path: Path, data: bytes) -> Path:
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
         os.chmod(temporary, file_mode())
+        if check is not None:
+            check(Path(temporary))
         os.replace(temporary, path)
         temporary = None
     except OSError as error:

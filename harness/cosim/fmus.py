@@ -1,7 +1,7 @@
 """Driving one FMU instance through fmpy's FMI 2.0 bindings, with the master's fast paths.
 
 `FmuInstance` wraps `fmpy.fmi2.FMU2Slave`: it keeps the FMU's log messages (so an error names
-what the FMU said), checks every status, and offers `RealPort`s, value-reference groups with
+what the FMU said), checks every status, and offers `Port`s, value-reference groups of one type with
 preallocated ctypes buffers, so a get or set in the master loop costs one C call.
 
 Log messages reach the instance that logged them: every instance registers the same logger,
@@ -26,7 +26,9 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Boolean,
     fmi2FMUstate,
+    fmi2Integer,
     fmi2Real,
     fmi2True,
     fmi2ValueReference,
@@ -69,24 +71,28 @@ def _dispatch_log(environment, _instance_name, status, _category, message):
         instance.note(status, message.decode("utf-8", "replace").replace("%%", "%") if message else "")
 
 
-class RealPort:
-    """A fixed group of Real variables with preallocated value buffers."""
+class Port:
+    """A fixed group of variables of one type with preallocated value buffers."""
 
-    def __init__(self, instance: "FmuInstance", names: Sequence[str]):
+    _BUFFERS = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+
+    def __init__(self, instance: "FmuInstance", names: Sequence[str], kind: str = "Real"):
         self.names = tuple(names)
         self.instance = instance
+        self.kind = kind
         count = len(self.names)
         self.references = (fmi2ValueReference * count)(*(instance.value_reference(n) for n in self.names))
-        self.values = (fmi2Real * count)()
+        self.values = (self._BUFFERS[kind] * count)()
         self.count = count
-        self._get = instance.slave._functions["fmi2GetReal"]
-        self._set = instance.slave._functions["fmi2SetReal"]
+        self._get_name, self._set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
+        self._get = instance.slave._functions[self._get_name]
+        self._set = instance.slave._functions[self._set_name]
 
     def read(self):
         """The current values (the buffer itself: copy what you keep)."""
         status = self._get(self.instance.component, self.references, self.count, self.values)
         if status > WARNING_STATUS:
-            self.instance.fail("fmi2GetReal", status)
+            self.instance.fail(self._get_name, status)
         return self.values
 
     def write(self, values: Iterable[float]):
@@ -95,7 +101,7 @@ class RealPort:
             buffer[k] = value
         status = self._set(self.instance.component, self.references, self.count, buffer)
         if status > WARNING_STATUS:
-            self.instance.fail("fmi2SetReal", status)
+            self.instance.fail(self._set_name, status)
 
 
 _FINALIZED: set = set()  # the FMU libraries whose pythonfmu bridge is reset at exit
@@ -177,8 +183,8 @@ class FmuInstance:
             raise KeyError(f"{self.path.name} has no variable {name!r}")
         return self.variables[name].valueReference
 
-    def port(self, names: Sequence[str]) -> RealPort:
-        return RealPort(self, names)
+    def port(self, names: Sequence[str], kind: str = "Real") -> Port:
+        return Port(self, names, kind)
 
     def set_values(self, values: Dict[str, object]):
         """Set parameters or inputs by name, each by its variable's type."""

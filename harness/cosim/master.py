@@ -1,6 +1,12 @@
-"""The co-simulation master: steps the Engine and Vehicle FMUs together (docs/coupling.md).
+"""The co-simulation master: steps a system of FMUs together (docs/coupling.md).
 
-Torque forward, speed back: the vehicle's `turbine_speed` (no direct feedthrough) feeds the
+The system (`system.System`) is the Engine and Vehicle FMUs joined by the power bond, and for
+an automatic transmission the ShiftControl FMU. An FMU with a sample period is stepped once per
+period, from each of its sample instants: there its outputs (which hold from that instant on)
+are passed to their targets, then its inputs are set from the outputs of that instant, then it
+steps. Recording (`Recorder`, libcosim's observer) is separate from stepping (`Master`).
+
+The power bond, torque forward, speed back: the vehicle's `turbine_speed` (no direct feedthrough) feeds the
 engine, the engine's `turbine_torque` (direct feedthrough on turbine speed) feeds the vehicle.
 Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k → t_k+1:
 
@@ -16,36 +22,30 @@ Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k
   torque and speed ramps of the previous pass, until the turbine torque at t_k+1 settles.
 """
 import time as wallclock
-from dataclasses import dataclass
-from typing import Callable, Dict, List, Optional
+from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from hdtc_physics.assembly import make_powertrain, side_parameters
+from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics
-from hdtc_physics.outputs import INPUT_COLUMNS
+from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS
 
 from ..core import interrupts
 from ..core.progress import RunProgress
 from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
 from .fmus import FmuInstance
+from .system import BOND_RAMP, BOND_TORQUE, System, scenario_system
 
 VEHICLE_RECORD = ("vehicle_speed", "acceleration", "dynamic_factor", "tractive_force", "aero_drag",
                   "distance", "turbine_speed")
 ENGINE_RECORD = ("turbine_torque", "pump_speed", "engine_speed", "engine_torque", "pump_torque",
                  "speed_ratio", "torque_ratio", "converter_efficiency", "pump_acceleration")
-COLUMNS = ("time",) + INPUT_COLUMNS + VEHICLE_RECORD + ENGINE_RECORD  # = outputs.SERIES_NAMES (a test checks)
-ACCELERATION_COLUMN = VEHICLE_RECORD.index("acceleration")
-# The exchanged variables: (from FMU, output) → (to FMU, input), and the inputs the master drives.
-CONNECTIONS = (
-    ("vehicle", "turbine_speed", "engine", "turbine_speed"),
-    ("engine", "turbine_torque", "vehicle", "turbine_torque"),
-    ("engine", "turbine_torque_speed_derivative", "vehicle", "turbine_torque_speed_derivative"),
-    ("engine", "turbine_torque_rate", "vehicle", "turbine_torque_rate"),
-)
-DRIVEN_INPUTS = (("engine", "fuel_supply", "1"), ("engine", "turbine_acceleration", "rad/s2"),
-                 ("vehicle", "road_grade", "rad"), ("vehicle", "brake_force", "N"))
+# = outputs.SERIES_NAMES (a test checks): (instance, output) of each recorded column after the inputs
+RECORD = tuple(("vehicle", n) for n in VEHICLE_RECORD) + tuple(("engine", n) for n in ENGINE_RECORD) + tuple(
+    ("vehicle", n) for n in GEARBOX_COLUMNS)
+COLUMNS = ("time",) + INPUT_COLUMNS + tuple(name for _, name in RECORD)
 
 
 @dataclass
@@ -61,11 +61,12 @@ class CosimResult:
     wall_time: float
     iterations: int
     warnings: List[str]
+    shifts: List[dict] = field(default_factory=list)
 
 
-def connection_problems(engine: FmuInstance, vehicle: FmuInstance) -> List[str]:
-    """What the two FMU files lack for the master's connections (names, causality, units)."""
-    fmus = {"engine": engine, "vehicle": vehicle}
+def connection_problems(system: System, fmus: Dict[str, FmuInstance],
+                        recorded: Sequence[Tuple[str, str]] = RECORD) -> List[str]:
+    """What the FMU files lack for the system's connections (names, causality, types, units)."""
     problems = []
 
     def variable(role, name, causality):
@@ -78,123 +79,208 @@ def connection_problems(engine: FmuInstance, vehicle: FmuInstance) -> List[str]:
             return found
         return None
 
-    for source_role, source, target_role, target in CONNECTIONS:
-        a, b = variable(source_role, source, "output"), variable(target_role, target, "input")
-        if a is not None and b is not None and a.unit != b.unit:
-            problems.append(f"{source_role}.{source} [{a.unit}] -> {target_role}.{target} [{b.unit}]: units differ")
-    for role, name, unit in DRIVEN_INPUTS:
+    for link in system.bond.connections() + system.connections:
+        a, b = variable(link.source, link.output, "output"), variable(link.target, link.input, "input")
+        if a is not None and b is not None and (a.type, a.unit) != (b.type, b.unit):
+            problems.append(f"{link.source}.{link.output} [{a.type}, {a.unit or '-'}] -> {link.target}.{link.input} "
+                            f"[{b.type}, {b.unit or '-'}]: types or units differ")
+    driven = [(role, name, unit) for _, role, name, unit in system.driven] + [
+        (system.bond.engine, name, "rad/s2") for name in BOND_RAMP]
+    for role, name, unit in driven:
         found = variable(role, name, "input")
         if found is not None and found.unit != unit:
             problems.append(f"{role}.{name} has unit {found.unit!r}, the master drives it in {unit!r}")
-    for role, names in (("vehicle", VEHICLE_RECORD), ("engine", ENGINE_RECORD)):
-        for name in names:
-            variable(role, name, "output")
+    for role, name in recorded:
+        variable(role, name, "output")
     return problems
-
-
-def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
-    """Values of the scenario's data set and overrides for the parameters of one FMU."""
-    parameters = scenario.model_parameters
-    values = {name: getattr(parameters, name) for name in side_parameters(parameters.__dict__, role)}
-    coupling = scenario.coupling
-    if role == "engine":
-        values.update(full_load_curve_file=parameters.full_load_curve_file,
-                      converter_file=parameters.converter_file, initial_mode=parameters.initial_mode,
-                      idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep)
-    else:
-        values.update(initial_speed=scenario.initial_speed, initial_gear=parameters.initial_gear,
-                      max_substep=coupling.vehicle_max_substep)
-    return values
 
 
 def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                      step_callback: Optional[Callable[[float], None]] = None,
-                     instances: Optional[tuple] = None) -> CosimResult:
-    """Co-simulate one scenario with fresh FMU instances (or the given (engine, vehicle) pair,
-    anything with `FmuInstance`'s interface)."""
+                     instances: Optional[object] = None) -> CosimResult:
+    """Co-simulate one scenario with fresh FMU instances (or the given ones: a dict by instance name,
+    or an (engine, vehicle) pair, anything with `FmuInstance`'s interface)."""
     started = wallclock.perf_counter()
-    engine, vehicle = instances or (FmuInstance(scenario.engine_fmu, f"engine[{scenario.name}]"),
-                                    FmuInstance(scenario.vehicle_fmu, f"vehicle[{scenario.name}]"))
+    system = scenario_system(scenario)
+    if isinstance(instances, tuple):
+        instances = dict(zip(("engine", "vehicle"), instances))
+    fmus = instances or {}
+    try:
+        for instance in system.instances:
+            if instance.name not in fmus:
+                fmus[instance.name] = FmuInstance(instance.fmu, f"{instance.name}[{scenario.name}]")
+    except FmuFileError:
+        for fmu in fmus.values():
+            fmu.close()
+        raise
     rows: List[tuple] = []
     error = None
     steps = 0
     steady = False
     iterations = 0
-    problems = connection_problems(engine, vehicle)
+    recorded = RECORD + scenario.record_variables
+    problems = connection_problems(system, fmus, recorded)
     if problems:
+        for fmu in fmus.values():
+            fmu.close()
         raise FmuFileError(f"{scenario.path}: the FMUs do not fit the master's connections: {'; '.join(problems)}")
     bar = RunProgress(progress, scenario.name, scenario.run, "co-simulation")
+    master = None
     try:
         with interrupts.deferred():  # a signal stops the run at the next communication point
-            master = Master(scenario, engine, vehicle, rows)
+            master = Master(scenario, system, fmus, Recorder(fmus, recorded, rows))
             steps, steady, iterations = master.run(bar, step_callback)
     except SimulationError as failure:
         error = str(failure)
     finally:
         bar.close()
-        warnings = engine.warnings + vehicle.warnings
-        engine.close()
-        vehicle.close()
-    columns = COLUMNS + tuple(name for _, name in scenario.record_variables)
-    series = {name: np.array([row[k] for row in rows]) for k, name in enumerate(columns)}
+        warnings = [w for fmu in fmus.values() for w in fmu.warnings]
+        for fmu in fmus.values():
+            fmu.close()
+    columns = ("time",) + INPUT_COLUMNS + tuple(name for _, name in recorded)
+    series = {name: np.array([row[k] for row in rows], dtype=float) for k, name in enumerate(columns)}
     metrics = {}
     if len(rows) >= 3:
-        vehicle_side = make_powertrain(scenario.model_data).transmission.side(1)
+        first_gear = make_powertrain(scenario.model_data).in_gear(1).vehicle_side
         metrics = compute_metrics(
             series,
-            rolling_resistance_coefficient=vehicle_side.rolling_resistance_coefficient,
-            rotating_mass_coefficient=vehicle_side.rotating_mass_coefficient,
-            gravity=vehicle_side.gravity,
+            rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
+            rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
+            gravity=first_gear.gravity,
         )
     end_time = float(series["time"][-1]) if rows else 0.0
+    shifts = master.shifts.records if master is not None and master.shifts is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
-                       wallclock.perf_counter() - started, iterations, warnings)
+                       wallclock.perf_counter() - started, iterations, warnings, shifts)
+
+
+class Recorder:
+    """The observer: reads the recorded outputs, one port per instance and type, into rows."""
+
+    def __init__(self, fmus: Dict[str, FmuInstance], recorded: Sequence[Tuple[str, str]], rows: List[tuple]):
+        self.rows = rows
+        groups: Dict[Tuple[str, str], List[str]] = {}
+        for role, name in recorded:
+            groups.setdefault((role, fmus[role].variables[name].type), []).append(name)
+        self.ports = [fmus[role].port(names, kind) for (role, kind), names in groups.items()]
+        where = {(role, name): (k, names.index(name)) for k, ((role, _), names) in enumerate(groups.items())
+                 for name in names}
+        self.positions = [where[column] for column in recorded]
+        self.acceleration = where[("vehicle", "acceleration")]
+
+    def record(self, time: float, inputs) -> float:
+        """Append a row; returns the vehicle's acceleration (for the stop test)."""
+        values = [tuple(port.read()) for port in self.ports]
+        self.rows.append((time, *inputs, *(values[k][j] for k, j in self.positions)))
+        group, index = self.acceleration
+        return values[group][index]
+
+
+class ShiftLog:
+    """The shifts of a run, from what the master passes to the vehicle and what the vehicle reports."""
+
+    def __init__(self, vehicle: FmuInstance):
+        self.gear = vehicle.port(["gear"], "Integer")
+        self.state = vehicle.port(["vehicle_speed", "clutch_heat", "last_shift_duration"])
+        self.records: List[dict] = []
+        self.pending: Optional[dict] = None
+
+    def commanded(self, time: float, command: int):
+        """The gear command reaching the vehicle at `time` (a communication point)."""
+        gear = self.gear.read()[0]
+        if self.pending is None and command not in (0, gear):
+            speed, heat, _ = self.state.read()
+            self.pending = {"time": time, "from": gear, "to": command, "vehicle_speed": speed, "heat": heat}
+
+    def stepped(self):
+        """After a step: a pending shift that has synchronised is complete."""
+        if self.pending is not None and self.gear.read()[0] == self.pending["to"]:
+            _, heat, duration = self.state.read()
+            shift = self.pending
+            self.records.append({"time": shift["time"], "from": shift["from"], "to": shift["to"],
+                                 "vehicle_speed": shift["vehicle_speed"], "duration": duration,
+                                 "clutch_heat": heat - shift["heat"]})
+            self.pending = None
+
+
+class Sampled:
+    """An FMU stepped once per sample period, with the ports of its connections."""
+
+    def __init__(self, instance, fmu: FmuInstance, fmus: Dict[str, FmuInstance], connections, step: float):
+        self.instance, self.fmu, self.period = instance, fmu, instance.sample_period
+        self.every = int(round(instance.sample_period / step))
+        self.inputs = [(fmus[c.source].port([c.output], fmu.variables[c.input].type), fmu.port([c.input],
+                        fmu.variables[c.input].type)) for c in connections if c.target == instance.name]
+        self.outputs = [(fmu.port([c.output], fmu.variables[c.output].type),
+                         fmus[c.target].port([c.input], fmu.variables[c.output].type), c)
+                        for c in connections if c.source == instance.name]
+
+    def deliver(self, shifts: Optional[ShiftLog], time: float):
+        """Its outputs, which hold from this sample instant on, to their targets."""
+        for source, target, connection in self.outputs:
+            value = source.read()[0]
+            if shifts is not None and connection.input == "gear_command":
+                shifts.commanded(time, value)
+            target.write((value,))
+
+    def sample(self, time: float):
+        for source, target in self.inputs:
+            target.write((source.read()[0],))
+        self.fmu.do_step(time, self.period)
 
 
 class Master:
-    """The stepping loop; one instance per run."""
+    """The stepping loop (libcosim's algorithm role); one instance per run."""
 
-    def __init__(self, scenario: Scenario, engine: FmuInstance, vehicle: FmuInstance, rows: List[tuple]):
-        self.scenario, self.engine, self.vehicle, self.rows = scenario, engine, vehicle, rows
+    def __init__(self, scenario: Scenario, system: System, fmus: Dict[str, FmuInstance], recorder: Recorder):
+        self.scenario, self.system, self.recorder = scenario, system, recorder
+        self.fmus = fmus
+        self.engine, self.vehicle = engine, vehicle = fmus[system.bond.engine], fmus[system.bond.vehicle]
         self.step = scenario.coupling.communication_step
-        self.scheme = scenario.coupling.scheme
+        self.scheme = system.bond.scheme
         self.engine_speed_in = engine.port(["turbine_speed"])
-        self.engine_ramp_in = engine.port(["turbine_acceleration"])
-        self.engine_fuel_in = engine.port(["fuel_supply"])
-        self.engine_out = engine.port(["turbine_torque", "turbine_torque_speed_derivative",
-                                       "turbine_torque_rate", "pump_acceleration"])
-        self.engine_record = engine.port(ENGINE_RECORD)
-        self.vehicle_torque_in = vehicle.port(["turbine_torque", "turbine_torque_speed_derivative",
-                                               "turbine_torque_rate"])
-        self.vehicle_road_in = vehicle.port(["road_grade", "brake_force"])
+        self.engine_ramp_in = engine.port(list(BOND_RAMP))
+        self.engine_out = engine.port(list(BOND_TORQUE) + ["pump_acceleration"])
+        self.vehicle_torque_in = vehicle.port(list(BOND_TORQUE))
         self.vehicle_speed_out = vehicle.port(["turbine_speed"])
         self.vehicle_state_out = vehicle.port(["vehicle_speed"])
         self.vehicle_acceleration_out = vehicle.port(["acceleration"])
-        self.vehicle_record = vehicle.port(VEHICLE_RECORD)
-        # extra recorded outputs: one port per FMU, read back in the scenario's order
-        extra = scenario.record_variables
-        names = {role: [n for r, n in extra if r == role] for role in ("engine", "vehicle")}
-        self.extra_ports = {role: fmu.port(names[role]) for role, fmu in (("engine", engine), ("vehicle", vehicle))
-                            if names[role]}
-        self.extra_positions = [(role, names[role].index(name)) for role, name in extra]
+        # the run's inputs: one port per (input, FMU) they drive
+        self.driven = {}
+        for input_name, role, name, _ in system.driven:
+            self.driven.setdefault(input_name, []).append(fmus[role].port([name]))
+        self.sampled = [Sampled(i, fmus[i.name], fmus, system.connections, self.step) for i in system.sampled]
+        self.shifts = ShiftLog(vehicle) if self.sampled else None
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
 
     # -- initialization -------------------------------------------------------------------------
+    def write_input(self, name: str, value: float):
+        for port in self.driven[name]:
+            port.write((value,))
+
     def initialize(self, inputs):
-        scenario, engine, vehicle = self.scenario, self.engine, self.vehicle
+        scenario, engine, vehicle, system = self.scenario, self.engine, self.vehicle, self.system
         fuel, grade, brake = inputs
-        vehicle.instantiate(fmu_parameters(scenario, "vehicle"))
-        self.vehicle_road_in.write((grade, brake))
+        vehicle.instantiate(system.instance(system.bond.vehicle).parameters)
+        self.write_input("road_grade", grade)
+        self.write_input("brake_force", brake)
         vehicle.exit_initialization()
         turbine_speed = self.vehicle_speed_out.read()[0]
-        engine.instantiate(fmu_parameters(scenario, "engine"))
-        # the pump's initial state is found at the fuel of the start (a steady start: the cruise fuel)
-        self.engine_fuel_in.write((scenario.run.fuel_supply_at_start,))
+        engine.instantiate(system.instance(system.bond.engine).parameters)
+        for sampled in self.sampled:
+            sampled.fmu.instantiate(sampled.instance.parameters)
+        # the pump's initial state (and a controller's last fuel) is found at the fuel of the start
+        # (a steady start: the cruise fuel)
+        self.write_input("fuel_supply", scenario.run.fuel_supply_at_start)
         self.engine_speed_in.write((turbine_speed,))  # a stall start settles the pump at this speed
         self.engine_ramp_in.write((0.0,))  # plain schemes hold the turbine speed over each step
         engine.exit_initialization()
+        for sampled in self.sampled:
+            for source, target in sampled.inputs:
+                target.write((source.read()[0],))
+            sampled.fmu.exit_initialization()
         if fuel != scenario.run.fuel_supply_at_start:
-            self.engine_fuel_in.write((fuel,))
+            self.write_input("fuel_supply", fuel)
         self.turbine_speed = turbine_speed
         self.exchange_torque()
 
@@ -209,15 +295,6 @@ class Master:
             self.vehicle_torque_in.write((torque, 0.0, 0.0))
         self.pump_acceleration = pump_acceleration
 
-    def record(self, time: float, inputs):
-        """Append a row of the series; returns the vehicle's acceleration (for the stop test)."""
-        vehicle_values = tuple(self.vehicle_record.read())
-        engine_values = tuple(self.engine_record.read())
-        extra = {role: tuple(port.read()) for role, port in self.extra_ports.items()}
-        self.rows.append((time, *inputs, *vehicle_values, *engine_values,
-                          *(extra[role][k] for role, k in self.extra_positions)))
-        return vehicle_values[ACCELERATION_COLUMN]
-
     # -- stepping -------------------------------------------------------------------------------
     def run(self, bar: RunProgress, step_callback) -> tuple:
         scenario, settings = self.scenario, self.scenario.run
@@ -226,7 +303,8 @@ class Master:
         self.initialize(inputs)
         event_steps = {int(round(e.time / h)) for e in settings.sorted_events}
         record_every = scenario.record_every
-        self.record(0.0, inputs)
+        record = self.recorder.record
+        record(0.0, inputs)
         take_step = {"gauss-seidel": self._gauss_seidel, "jacobi": self._jacobi,
                      "interface-jacobian": self._interface_jacobian, "iterative": self._iterative}[self.scheme]
         iterations = 0
@@ -235,19 +313,25 @@ class Master:
         k = 0
         while k < last:
             t = k * h
+            for sampled in self.sampled:
+                if k % sampled.every == 0:
+                    sampled.deliver(self.shifts, t)
+                    sampled.sample(t)
             iterations += take_step(t, h)
             k += 1
             t_next = k * h
             self.engine.time = self.vehicle.time = t_next
+            if self.shifts is not None:
+                self.shifts.stepped()
             if k in event_steps:
                 inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
             recorded = k % record_every == 0
-            acceleration = self.record(t_next, inputs) if recorded else self.vehicle_acceleration_out.read()[0]
+            acceleration = record(t_next, inputs) if recorded else self.vehicle_acceleration_out.read()[0]
             steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
             stop = steady or (settings.stop_speed is not None
                               and settings.reached_stop_speed(self.vehicle_state_out.read()[0]))
             if not recorded and (stop or k == last):
-                self.record(t_next, inputs)
+                record(t_next, inputs)
             if step_callback is not None:
                 step_callback(t_next)
             bar.update(t_next, acceleration, self.pump_acceleration)
@@ -258,10 +342,12 @@ class Master:
 
     def apply_inputs(self, new, old):
         if new[0] != old[0]:
-            self.engine_fuel_in.write((new[0],))
+            self.write_input("fuel_supply", new[0])
             self.exchange_torque()  # engine outputs depend on the fuel supply
-        if new[1:] != old[1:]:
-            self.vehicle_road_in.write(new[1:])
+        if new[1] != old[1]:
+            self.write_input("road_grade", new[1])
+        if new[2] != old[2]:
+            self.write_input("brake_force", new[2])
         return new
 
     def _gauss_seidel(self, t: float, h: float) -> int:

@@ -1,13 +1,15 @@
 """System structure files for other FMI tools, generated from a scenario (docs/interop.md).
 
-* ``OspSystemStructure.xml`` for the Open Simulation Platform's libcosim: both FMUs with their
-  start values, the connections, the fixed-step algorithm and the scenario's communication step;
+* ``OspSystemStructure.xml`` for the Open Simulation Platform's libcosim: the FMUs (two, or three
+  with an automatic transmission's ShiftControl, stepped at its sample period) with their start
+  values, the connections, the fixed-step algorithm and the scenario's communication step;
 * SSP 1.0: ``SystemStructure.ssd`` referencing the FMUs, and a zipped ``<name>.ssp`` that holds
   the .ssd and the FMUs themselves (``resources/``).
 
 The connections are the power bond, torque forward and speed back (the interface Jacobian and
 torque rate of the harness's default scheme need its turbine-speed ramp to pay off, which a
-fixed-step master cannot send: docs/interop.md). Start values are every FMU
+fixed-step master cannot send: docs/interop.md), and the shift control's signals
+(`cosim.system.SHIFT_CONNECTIONS`, Integer and Boolean among them). Start values are every FMU
 parameter of the scenario (its data set with its overrides) and the inputs at t = 0. A scenario
 with timed events cannot be exported (these files hold start values only).
 """
@@ -18,11 +20,11 @@ from typing import Dict, List
 from xml.dom import minidom
 from xml.etree import ElementTree
 
-from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, ENGINE_VARIABLES, VEHICLE_VARIABLES
+from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, FMU_VARIABLES
 
 from ..fmu.build import DATA_FILES, DEFAULT_DATA, FIXED_TIMESTAMP, PROJECT_VERSION
 from ..cosim.fmus import read_fmu_description
-from ..cosim.master import CONNECTIONS, fmu_parameters
+from ..cosim.system import System, scenario_system
 from ..core.errors import ScenarioError
 from ..scenarios.scenario import Scenario
 
@@ -31,8 +33,6 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 FORMATS = ("osp", "ssp")
-VARIABLES = {"engine": {v.name: v for v in ENGINE_VARIABLES}, "vehicle": {v.name: v for v in VEHICLE_VARIABLES}}
-ROLES = ("engine", "vehicle")
 
 
 def _portable(value, variable) -> object:
@@ -44,28 +44,30 @@ def _portable(value, variable) -> object:
     return value
 
 
-def start_values(scenario: Scenario) -> Dict[str, Dict[str, object]]:
-    """For each FMU role, the start value of every parameter and driven input of the scenario."""
+def _variables(system: System, role: str) -> dict:
+    return {v.name: v for v in FMU_VARIABLES[system.instance(role).model]}
+
+
+def start_values(scenario: Scenario, system: System) -> Dict[str, Dict[str, object]]:
+    """For each FMU instance, the start value of every parameter and driven input of the scenario."""
     if scenario.run.events:
         raise ScenarioError(f"{scenario.path}: has {len(scenario.run.events)} timed event(s); an exported system "
                             "structure holds start values only (run it with `hdtc run`)")
-    fuel, grade, brake = scenario.run.inputs_at(0.0)
-    values = {role: fmu_parameters(scenario, role) for role in ROLES}
-    values["engine"]["fuel_supply"] = fuel
-    values["vehicle"].update(road_grade=grade, brake_force=brake)
-    return {role: {name: _portable(value, VARIABLES[role][name]) for name, value in values[role].items()}
-            for role in ROLES}
+    at_start = dict(zip(("fuel_supply", "road_grade", "brake_force"), scenario.run.inputs_at(0.0)))
+    values = {i.name: dict(i.parameters) for i in system.instances}
+    for input_name, role, name, _ in system.driven:
+        values[role][name] = at_start[input_name]
+    return {role: {name: _portable(value, _variables(system, role)[name]) for name, value in entries.items()}
+            for role, entries in values.items()}
 
 
-POWER_BOND = CONNECTIONS[:2]  # turbine speed back, turbine torque forward
+def links(system: System):
+    """The connections a fixed-step master passes: turbine speed back, turbine torque forward, the signals."""
+    return system.bond.connections()[:2] + system.connections
 
 
 def _pretty(root: ElementTree.Element) -> bytes:
     return minidom.parseString(ElementTree.tostring(root, encoding="utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
-
-
-def _typed(role: str, name: str) -> str:
-    return VARIABLES[role][name].type
 
 
 def _value_text(kind: str, value) -> str:
@@ -82,6 +84,7 @@ def _value_text(kind: str, value) -> str:
 def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`)."""
     ElementTree.register_namespace("", OSP_NAMESPACE)
+    system = scenario_system(scenario)
 
     def element(parent, tag, text=None, **attributes):
         node = ElementTree.SubElement(parent, f"{{{OSP_NAMESPACE}}}{tag}", attributes)
@@ -95,17 +98,20 @@ def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     element(root, "BaseStepSize", step)
     element(root, "Algorithm", "fixedStep")
     simulators = element(root, "Simulators")
-    for role, values in start_values(scenario).items():
-        simulator = element(simulators, "Simulator", name=role, source=sources[role], stepSize=step)
+    for role, values in start_values(scenario, system).items():
+        period = system.instance(role).sample_period
+        simulator = element(simulators, "Simulator", name=role, source=sources[role],
+                            stepSize=step if period is None else repr(period))
         initial = element(simulator, "InitialValues")
+        variables = _variables(system, role)
         for name, value in values.items():
             entry = element(initial, "InitialValue", variable=name)
-            element(entry, _typed(role, name), value=_value_text(_typed(role, name), value))
-    links = element(root, "Connections")
-    for source_role, source, target_role, target in POWER_BOND:
-        link = element(links, "VariableConnection")
-        element(link, "Variable", simulator=source_role, name=source)
-        element(link, "Variable", simulator=target_role, name=target)
+            element(entry, variables[name].type, value=_value_text(variables[name].type, value))
+    connections = element(root, "Connections")
+    for link in links(system):
+        connection = element(connections, "VariableConnection")
+        element(connection, "Variable", simulator=link.source, name=link.output)
+        element(connection, "Variable", simulator=link.target, name=link.input)
     return _pretty(root)
 
 
@@ -113,21 +119,23 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """SystemStructure.ssd (SSP 1.0): components, connectors, parameter bindings, connections."""
     for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
         ElementTree.register_namespace(prefix, uri)
+    system = scenario_system(scenario)
 
     def element(parent, namespace, tag, **attributes):
         return ElementTree.SubElement(parent, f"{{{namespace}}}{tag}", attributes)
 
     root = ElementTree.Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name,
                                generationTool=f"hdtc-fmu {PROJECT_VERSION} (hdtc export)")
-    system = element(root, SSD, "System", name="powertrain", description=scenario.description or scenario.name)
-    elements = element(system, SSD, "Elements")
-    links = POWER_BOND
-    for role, values in start_values(scenario).items():
+    ssd_system = element(root, SSD, "System", name="powertrain", description=scenario.description or scenario.name)
+    elements = element(ssd_system, SSD, "Elements")
+    wired = links(system)
+    exchanged = {(r, n) for link in wired for r, n in ((link.source, link.output), (link.target, link.input))}
+    for role, values in start_values(scenario, system).items():
         component = element(elements, SSD, "Component", name=role, source=sources[role],
                             type="application/x-fmu-sharedlibrary")
         connectors = element(component, SSD, "Connectors")
-        exchanged = {(r, n) for link in links for r, n in (link[:2], link[2:])}
-        for variable in VARIABLES[role].values():
+        variables = _variables(system, role)
+        for variable in variables.values():
             if variable.name in values or (role, variable.name) in exchanged:
                 kind = "parameter" if variable.causality == "parameter" else variable.causality
                 connector = element(connectors, SSD, "Connector", name=variable.name, kind=kind)
@@ -139,20 +147,24 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
         parameters = element(parameter_set, SSV, "Parameters")
         for name, value in values.items():
             parameter = element(parameters, SSV, "Parameter", name=name)
-            kind = _typed(role, name)
+            kind = variables[name].type
             element(parameter, SSV, kind, value=_value_text(kind, value))
-    wires = element(system, SSD, "Connections")
-    for source_role, source, target_role, target in links:
-        element(wires, SSD, "Connection", startElement=source_role, startConnector=source,
-                endElement=target_role, endConnector=target)
+    wires = element(ssd_system, SSD, "Connections")
+    for link in wired:
+        element(wires, SSD, "Connection", startElement=link.source, startConnector=link.output,
+                endElement=link.target, endConnector=link.input)
     element(root, SSD, "DefaultExperiment", startTime="0.0", stopTime=repr(scenario.run.max_time))
     return _pretty(root)
 
 
+def _fmu_files(scenario: Scenario) -> Dict[str, Path]:
+    return {i.name: i.fmu for i in scenario_system(scenario).instances}
+
+
 def relative_sources(scenario: Scenario, folder: Path) -> Dict[str, str]:
     """The scenario's FMU files as seen from `folder` (system files refer to them relatively)."""
-    fmus = {"engine": scenario.engine_fmu, "vehicle": scenario.vehicle_fmu}
-    return {role: Path(os.path.relpath(path, folder.resolve())).as_posix() for role, path in fmus.items()}
+    return {role: Path(os.path.relpath(path, folder.resolve())).as_posix()
+            for role, path in _fmu_files(scenario).items()}
 
 
 def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
@@ -161,10 +173,10 @@ def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
 
     if form not in FORMATS:
         raise ScenarioError(f"--format {form}: must be one of {', '.join(FORMATS)}")
-    for path in (scenario.engine_fmu, scenario.vehicle_fmu):  # a system of files that are not FMUs runs nowhere
+    fmus = _fmu_files(scenario)
+    for path in fmus.values():  # a system of files that are not FMUs runs nowhere
         read_fmu_description(path)
     folder.mkdir(parents=True, exist_ok=True)
-    fmus = {"engine": scenario.engine_fmu, "vehicle": scenario.vehicle_fmu}
     relative = relative_sources(scenario, folder)
     if form == "osp":
         target = folder / "OspSystemStructure.xml"

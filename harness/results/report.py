@@ -25,15 +25,13 @@ def _inputs_line(run) -> str:
 
 def gradeability_section(run, step_kmh: float = 10.0) -> list:
     """The gradeability curve as a table: every `step_kmh` up to the top speed (steady states)."""
-    from hdtc_physics.assembly import make_powertrain
-    from hdtc_physics.road_tests import KMH, gradeability
+    from hdtc_physics.road_tests import KMH
 
     curve = run.gradeability()
     if not curve:
         return []
     top = curve[-1].speed
-    speeds = [k * step_kmh * KMH for k in range(int(top / (step_kmh * KMH)) + 1)]
-    points = gradeability(make_powertrain(run.scenario.model_data), run.scenario.run.fuel_supply, speeds)
+    points = run.gradeability(step=step_kmh * KMH)
     rows = [[f"{p.speed / KMH:.0f}", f"{p.dynamic_factor:.4f}", f"{p.grade_percent:.2f}"] for p in points]
     return ["## Gradeability", "",
             f"The steepest grade held at each steady speed at fuel supply {run.scenario.run.fuel_supply:g} "

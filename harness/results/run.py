@@ -105,6 +105,7 @@ class Run:
     wall_time: float
     warnings: tuple = ()
     kick_down: Optional["Run"] = field(default=None, repr=False)  # the elasticity run (80 -> 120 km/h)
+    shifts: list = field(default_factory=list)  # {time, from, to, vehicle_speed, duration, clutch_heat}
     _frame: object = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -125,20 +126,26 @@ class Run:
             self._frame = frame
         return self._frame
 
-    def gradeability(self, count: int = 60):
+    def gradeability(self, count: int = 60, step: Optional[float] = None):
         """The gradeability curve at the scenario's fuel supply: [GradePoint(speed, D_ss, grade %)]
-        for steady speeds from 0 to the top speed on a level road."""
+        for steady speeds from 0 to the top speed on a level road (`count` intervals, or every
+        `step` m/s), in the best gear at each speed when the transmission shifts."""
         from hdtc_physics.assembly import make_powertrain
-        from hdtc_physics.equilibrium import NoEquilibriumError, steady_state
-        from hdtc_physics.road_tests import gradeability
+        from hdtc_physics.equilibrium import NoEquilibriumError
+        from hdtc_physics.road_tests import gradeability, top_speed
+
+        from .runs import shift_schedule
 
         model = make_powertrain(self.scenario.model_data)
         fuel = self.scenario.run.fuel_supply
+        schedule = shift_schedule(self.scenario)
         try:
-            top = steady_state(model, fuel, 0.0).vehicle_speed
+            top = top_speed(model, fuel, 0.0, schedule)
         except NoEquilibriumError:
             return []
-        return gradeability(model, fuel, [top * k / count for k in range(count + 1)])
+        speeds = [top * k / count for k in range(count + 1)] if step is None else [
+            k * step for k in range(int(top / step) + 1)]
+        return gradeability(model, fuel, speeds, schedule)
 
     def columns(self) -> Dict[str, dict]:
         return {name: column_info(name) for name in self.data}

@@ -9,8 +9,8 @@ from dataclasses import replace
 from typing import Callable, Optional
 
 from hdtc_physics.assembly import make_powertrain
-from hdtc_physics.equilibrium import NoEquilibriumError, steady_state
-from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, first_crossing, model_figures
+from hdtc_physics.equilibrium import NoEquilibriumError
+from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
 
 from ..core.errors import ScenarioError
 from ..core.progress import RunProgress
@@ -25,23 +25,32 @@ def reference_model(scenario: Scenario):
     return make_powertrain(data), data.parameters
 
 
+def shift_schedule(scenario: Scenario):
+    """The scenario's shift schedule, or None (no shift control: the gear is held)."""
+    return scenario.transmission.controller().schedule if scenario.transmission is not None else None
+
+
 def kick_down_scenario(scenario: Scenario) -> Optional[Scenario]:
     """The elasticity run of a scenario: steady at 80 km/h on its road (the grade at t = 0, no
-    brake), its fuel supply at t = 0 from t = 0, no events, until 120 km/h; None where the car cannot
-    hold 80 km/h or does not reach 120 km/h at that fuel supply."""
+    brake; with a shift schedule, in the gear it cruises in), its fuel supply at t = 0 from t = 0,
+    no events, until 120 km/h; None where the car cannot hold 80 km/h or does not reach 120 km/h
+    at that fuel supply."""
     model, _ = reference_model(scenario)
     fuel, grade, _ = scenario.run.inputs_at(0.0)
+    schedule = shift_schedule(scenario)
     try:
-        if steady_state(model, fuel, grade).vehicle_speed < SPEED_120_KMH:
+        if top_speed(model, fuel, grade, schedule) < SPEED_120_KMH:
             return None
-        derived = load_scenario(scenario.path, require_fmus=False,
-                                **{**scenario.overrides, "initial_mode": STEADY, "initial_speed": SPEED_80_KMH,
-                                   "brake_force": 0.0})
+        overrides = {**scenario.overrides, "initial_mode": STEADY, "initial_speed": SPEED_80_KMH, "brake_force": 0.0}
+        if schedule is not None:
+            overrides["initial_gear"] = cruise_gear(model, SPEED_80_KMH, grade, schedule).gear
+        derived = load_scenario(scenario.path, require_fmus=False, **overrides)
     except (NoEquilibriumError, ScenarioError):  # no steady state, or none at 80 km/h on this road
         return None
     run = replace(derived.run, events=(), stop_speed=SPEED_120_KMH, stop_on_steady_state=False)
     return replace(derived, name=f"{scenario.name}.kick_down", run=run,
-                   engine_fmu=scenario.engine_fmu, vehicle_fmu=scenario.vehicle_fmu)
+                   engine_fmu=scenario.engine_fmu, vehicle_fmu=scenario.vehicle_fmu,
+                   transmission=scenario.transmission)
 
 
 def with_road_tests(run: Run, solve_one: Callable[[Scenario], Run]) -> Run:
@@ -51,7 +60,7 @@ def with_road_tests(run: Run, solve_one: Callable[[Scenario], Run]) -> Run:
     scenario = run.scenario
     model, _ = reference_model(scenario)
     fuel, grade, _ = scenario.run.inputs_at(0.0)
-    run.metrics.update(model_figures(model, fuel, grade))
+    run.metrics.update(model_figures(model, fuel, grade, shift_schedule(scenario)))
     run.metrics["time_80_120_kmh"] = None
     kick_down = kick_down_scenario(scenario)
     if kick_down is not None:
@@ -68,7 +77,7 @@ def _cosimulate_one(scenario: Scenario, progress: bool = False) -> Run:
     result = run_cosimulation(scenario, progress=progress)
     return Run(scenario, "cosimulation", result.series, result.metrics, result.steady_state_reached,
                result.complete, result.error, result.end_time, result.communication_steps,
-               result.wall_time, tuple(result.warnings))
+               result.wall_time, tuple(result.warnings), shifts=result.shifts)
 
 
 def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
@@ -77,15 +86,17 @@ def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
     model, parameters = reference_model(scenario)
     bar = RunProgress(progress, scenario.name, scenario.run, "reference")
     try:
+        controller = scenario.transmission.controller() if scenario.transmission is not None else None
         result = solve_reference(model, scenario.run, initial_mode=parameters.initial_mode,
-                                 idle_speed=parameters.idle_speed, progress=bar.update, **options)
+                                 idle_speed=parameters.idle_speed, controller=controller, progress=bar.update,
+                                 **options)
     except (ArithmeticError, ValueError) as error:  # the model has no solution there (overflow, NaN, ...)
         return Run(scenario, "reference", {}, {}, False, False, f"the reference solver failed: {error}", 0.0,
                    None, 0.0)
     finally:
         bar.close()
     return Run(scenario, "reference", result.series, result.metrics, result.steady_state_reached,
-               True, None, result.end_time, None, result.wall_time)
+               True, None, result.end_time, None, result.wall_time, shifts=result.shifts)
 
 
 def cosimulate(scenario: Scenario, progress: bool = False) -> Run:

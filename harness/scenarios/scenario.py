@@ -20,10 +20,11 @@ from hdtc_physics.data import (
     load_converter_characteristic,
     load_full_load_curve,
     load_powertrain,
+    load_shift_schedule,
 )
 from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
-from hdtc_physics.parameters import IDLE_RPM_RANGE, PARAMETERS_BY_NAME, ParameterError
+from hdtc_physics.parameters import IDLE_RPM_RANGE, MAX_GEARS, PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.road_tests import cruise_fuel_supply
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
@@ -60,6 +61,22 @@ class Coupling:
 
 
 @dataclass(frozen=True)
+class TransmissionSetup:
+    """The automatic transmission's controller: the ShiftControl FMU and its schedule."""
+
+    schedule_file: Path
+    shift_control_fmu: Path
+    sample_period: float
+
+    def controller(self):
+        """The same shift logic, for the monolithic reference."""
+        from hdtc_physics.data import load_shift_schedule
+        from hdtc_physics.shift_control import ShiftController
+
+        return ShiftController(load_shift_schedule(self.schedule_file), self.sample_period)
+
+
+@dataclass(frozen=True)
 class Expected:
     source: str
     metrics: Dict[str, float]
@@ -83,6 +100,7 @@ class Scenario:
     record_variables: Tuple[Tuple[str, str], ...] = ()  # extra FMU outputs to record: (role, name)
     paper: Dict[str, float] = field(default_factory=dict)
     overrides: Dict[str, object] = field(default_factory=dict)  # as given to `load_scenario`
+    transmission: Optional[TransmissionSetup] = None  # None: no shift control (the gear is held)
 
     @property
     def model_parameters(self):
@@ -110,7 +128,8 @@ def _table(path: Path, name: str, table) -> StrictTable:
     return StrictTable(path, name, table, ScenarioError)
 
 
-TABLES = ("scenario", "parameters", "initial", "inputs", "events", "coupling", "stop", "record", "expected", "paper")
+TABLES = ("scenario", "parameters", "transmission", "initial", "inputs", "events", "coupling", "stop", "record",
+          "expected", "paper")
 # Overrides that are not model parameters: keyword → (table, key) of the scenario file.
 OVERRIDE_KEYS = {
     "name": ("scenario", "name"),
@@ -123,6 +142,7 @@ OVERRIDE_KEYS = {
     "scheme": ("coupling", "scheme"),
     "communication_step": ("coupling", "communication_step"),
     "max_time": ("stop", "max_time"),
+    "initial_gear": ("transmission", "initial_gear"),
 }
 
 
@@ -157,6 +177,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     unknown = sorted(set(document) - set(TABLES))
     if unknown:
         raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}")
+    original = document
     if overrides:
         document = _apply_overrides(path, document, overrides)
 
@@ -175,7 +196,9 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     except DataError as error:
         raise ScenarioError(f"{path}: [scenario] data: {error}") from None
 
-    parameters = _parameters(path, document.get("parameters", {}))
+    gearset = _transmission(path, document.get("transmission", {}), original.get("parameters", {}), data,
+                            require_fmus)
+    parameters = {**gearset.pop("parameters"), **_parameters(path, document.get("parameters", {}))}
     initial = _table(path, "initial", document.get("initial", {}))
     mode = initial.text("mode", None, choices=INITIAL_MODES)
     if mode is not None:  # a steady start is the Engine's "stall" mode (pump settled) at the cruise fuel
@@ -223,6 +246,9 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     record.finish()
     interval = coupling.communication_step if interval is None else interval
     record_every = check_timing(path, settings, coupling.communication_step, interval)
+    setup = gearset.get("setup")
+    if setup is not None:
+        _on_grid(path, "transmission", "sample_period", setup.sample_period, coupling.communication_step)
 
     expected = _expected(path, document.get("expected")) if "expected" in document else None
     paper = _paper(path, document.get("paper", {}))
@@ -230,7 +256,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
                         vehicle_fmu=vehicle_fmu, parameters=parameters, initial_speed=initial_speed,
                         run=replace(settings, output_interval=interval), coupling=coupling,
                         record_every=record_every, expected=expected, paper=paper,
-                        record_variables=extra, overrides=dict(overrides))
+                        record_variables=extra, overrides=dict(overrides), transmission=setup)
     values = scenario.model_parameters
     try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
         model = make_powertrain(scenario.model_data)  # with an initial state
@@ -283,13 +309,14 @@ def _brake(table: StrictTable, default):
 
 
 def _existing_file(path: Path, table: StrictTable, key: str, default: Path = None, required=False,
-                   must_exist: bool = True) -> Path:
-    value = table.text(key, MISSING if required else None)
+                   must_exist: bool = True, value: Optional[str] = None) -> Path:
+    """A file named by `key` (or the `value` already read from it), relative to the scenario."""
+    value = table.text(key, MISSING if required else None) if value is None else value
     target = default if value is None else resolved(path.parent / value, ScenarioError)
     if must_exist and not target.is_file():
         hint = " (build them with `hdtc build`)" if key.endswith("_fmu") else ""
         what = "is not a file" if target.exists() else "no such file"
-        raise ScenarioError(f"{path}: [scenario] {key}: {what} {target}{hint}")
+        raise ScenarioError(f"{path}: [{table.name}] {key}: {what} {target}{hint}")
     return target
 
 
@@ -312,6 +339,70 @@ def _parameters(path: Path, table) -> dict:
                 reader.fail(key, f"= {value!r}: no such file {target}")
             values[key] = str(target)
     return values
+
+
+GEAR_KEYS = ("gear_count", "planetary_ratio", "planetary_efficiency") + tuple(
+    f"gear_{what}_{k}" for what in ("ratio", "efficiency") for k in range(2, MAX_GEARS + 1))
+SHIFT_KEYS = {"upshift_torque_rise": "upshift_torque_rise", "downshift_torque_dip": "downshift_torque_dip",
+              "shift_min_torque_N_m": "shift_min_torque"}
+
+
+def _transmission(path: Path, table, file_parameters, data: PowertrainData, require_fmus: bool) -> dict:
+    """[transmission]: the gears (as model parameters), the initial gear, and the shift control.
+
+    Returns {"parameters": {...}, "setup": TransmissionSetup or None}."""
+    if not table:
+        return {"parameters": {}, "setup": None}
+    reader = _table(path, "transmission", table)
+    clash = sorted(set(file_parameters) & set(GEAR_KEYS)) if isinstance(file_parameters, dict) else []
+    if clash:
+        raise ScenarioError(f"{path}: [parameters] {clash[0]}: the gears are given in [transmission] gear_ratios "
+                            "(and gear_efficiencies); give them in one place")
+    ratios = reader.numbers("gear_ratios", f"the ratio of each gear, gear 1 first, 1 to {MAX_GEARS} of them")
+    if len(ratios) > MAX_GEARS:
+        reader.fail("gear_ratios", f"has {len(ratios)} entries: at most {MAX_GEARS} gears")
+    efficiencies = reader.get("gear_efficiencies", [data.parameters.planetary_efficiency] * len(ratios))
+    if not isinstance(efficiencies, list) or len(efficiencies) != len(ratios):
+        reader.fail("gear_efficiencies", f"= {efficiencies!r}: must be an array of {len(ratios)} efficiencies, "
+                                         "one per gear")
+    names = [("planetary_ratio", "planetary_efficiency")] + [
+        (f"gear_ratio_{k}", f"gear_efficiency_{k}") for k in range(2, len(ratios) + 1)]
+    values = {"gear_count": len(ratios)}
+    for (ratio_name, efficiency_name), ratio, efficiency in zip(names, ratios, efficiencies):
+        values[ratio_name], values[efficiency_name] = ratio, efficiency
+    for key, name in SHIFT_KEYS.items():
+        value = reader.number(key, None)
+        if value is not None:
+            values[name] = value
+    gear = reader.get("initial_gear", 1)
+    if isinstance(gear, bool) or not isinstance(gear, int) or not 1 <= gear <= len(ratios):
+        reader.fail("initial_gear", f"= {gear!r}: must be a gear from 1 to {len(ratios)}")
+    values["initial_gear"] = gear
+    for name, value in values.items():
+        try:
+            values[name] = PARAMETERS_BY_NAME[name].check(value, f"{path}: [transmission] {name}")
+        except ParameterError as error:
+            raise ScenarioError(str(error)) from None
+    setup = None
+    schedule = reader.text("schedule", None)
+    fmu = reader.text("shift_control_fmu", None)
+    period = reader.number("sample_period", 0.1, lower=1e-3, upper=10.0, unit="s")
+    if schedule is not None:
+        schedule_file = resolved(path.parent / schedule, ScenarioError)
+        try:
+            loaded = load_shift_schedule(schedule_file)
+        except DataError as error:
+            raise ScenarioError(f"{path}: [transmission] schedule: {error}") from None
+        if loaded.gear_count != len(ratios):
+            reader.fail("schedule", f"= {schedule!r}: the schedule is for {loaded.gear_count} gears, the "
+                                    f"transmission has {len(ratios)}")
+        fmu_file = _existing_file(path, reader, "shift_control_fmu", BUILD_DIR / "ShiftControl.fmu",
+                                  must_exist=require_fmus, value=fmu)
+        setup = TransmissionSetup(schedule_file, fmu_file, period)
+    elif fmu is not None:
+        reader.fail("shift_control_fmu", "needs a schedule: give [transmission] schedule = \"<file>\"")
+    reader.finish()
+    return {"parameters": values, "setup": setup}
 
 
 def _coupling(path: Path, table) -> Coupling:

@@ -11,12 +11,10 @@ from typing import Dict, List, Sequence
 
 from ..core.errors import FmuFileError, ScenarioError
 from ..cosim.fmus import FmuInstance
-from ..cosim.master import connection_problems
+from ..cosim.master import RECORD, connection_problems
+from ..cosim.system import scenario_system
 from ..fmu.build import conformance_problems, validation_problems
 from ..scenarios.scenario import load_scenario
-
-MODELS = {"engine_fmu": "Engine", "vehicle_fmu": "Vehicle"}
-
 
 @dataclass
 class FileCheck:
@@ -47,18 +45,18 @@ def check_files(files: Sequence[Path]) -> List[FileCheck]:
         except ScenarioError as error:
             result.problems.append(str(error))
             continue
-        for key, model in MODELS.items():
-            fmu = getattr(scenario, key)
-            if (fmu, model) not in fmu_cache:
-                fmu_cache[(fmu, model)] = _fmu_problems(fmu, model)
-            result.problems += [f"{fmu.name}: {p}" for p in fmu_cache[(fmu, model)]]
+        system = scenario_system(scenario)
+        for instance in system.instances:
+            key = (instance.fmu, instance.model)
+            if key not in fmu_cache:
+                fmu_cache[key] = _fmu_problems(instance.fmu, instance.model)
+            result.problems += [f"{instance.fmu.name}: {p}" for p in fmu_cache[key]]
         try:
-            engine = FmuInstance(scenario.engine_fmu, "check-engine")
-            vehicle = FmuInstance(scenario.vehicle_fmu, "check-vehicle")
+            fmus = {i.name: FmuInstance(i.fmu, f"check-{i.name}") for i in system.instances}
         except FmuFileError as error:
             result.problems.append(str(error))
             continue
-        result.problems += connection_problems(engine, vehicle)
+        result.problems += connection_problems(system, fmus, RECORD + scenario.record_variables)
     return results
 
 

@@ -4,14 +4,13 @@ Everything is checked before anything is written, and the new file replaces an e
 only after it has been written beside it and loaded back as a valid converter file.
 """
 import math
-import tempfile
 from pathlib import Path
 
 from hdtc_physics.converter import CAPACITY_FACTOR_UNITS
 from hdtc_physics.data import DataError, format_j643_file, load_converter_characteristic
 
 from ..core.errors import InputError, OutputError
-from ..core.files import atomic_write, make_folder
+from ..core.files import atomic_write
 
 
 DIAMETER_RANGE = (0.01, 5.0)        # m
@@ -40,14 +39,8 @@ def write_j643(converter: Path, out: Path, *, diameter: float, density: float, u
               f"(D = {diameter:g} m, rho = {density:g} kg/m3)")
     text = format_j643_file(characteristic, ratios, unit=unit, test_diameter=diameter,
                             test_fluid_density=density, source=source)
-    make_folder(out.parent)
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name[:80]}.") as scratch:
-        candidate = Path(scratch) / out.name
-        candidate.write_text(text)
-        try:
-            load_converter_characteristic(candidate)  # what is written must load
-        except DataError as error:
-            raise InputError(f"the J643 data for these arguments would not load ({error}); {out} is unchanged") \
-                from None
-    atomic_write(out, text.encode())
+    try:  # what is written must load
+        atomic_write(out, text.encode(), check=load_converter_characteristic)
+    except DataError as error:
+        raise InputError(f"the J643 data for these arguments would not load ({error}); {out} is unchanged") from None
     return len(ratios)

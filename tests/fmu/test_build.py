@@ -21,9 +21,9 @@ def test_both_validators_report_no_problem(fmus):
         assert problems == [], f"{path.name}: {problems}"
 
 
-@pytest.mark.parametrize("model", ["Engine", "Vehicle"])
+@pytest.mark.parametrize("model", ["Engine", "Vehicle", "ShiftControl"])
 def test_model_description_is_complete(fmus, model):
-    root = model_description(fmus[0] if model == "Engine" else fmus[1])
+    root = model_description(fmus[("Engine", "Vehicle", "ShiftControl").index(model)])
     assert "generationDateAndTime" not in root.attrib, "no build date: same sources, same file"
     units = {unit.get("name") for unit in root.find("UnitDefinitions")}
     experiment = root.find("DefaultExperiment")
@@ -51,8 +51,10 @@ def _dependencies(root, name):
 
 
 def test_dependencies_of_the_exchanged_variables(fmus):
-    engine, vehicle = (model_description(p) for p in fmus)
+    engine, vehicle, shift_control = (model_description(p) for p in fmus)
     assert _dependencies(vehicle, "turbine_speed") == set(), "turbine_speed depends on the state only"
+    assert _dependencies(vehicle, "gear") == set() and _dependencies(vehicle, "shift_in_progress") == set()
+    assert _dependencies(shift_control, "gear_command") == set(), "one sample of delay: no feedthrough"
     assert _dependencies(engine, "turbine_torque") == {"turbine_speed"}
     assert _dependencies(vehicle, "dynamic_factor") == {"turbine_torque"}
     assert _dependencies(engine, "pump_speed") == set()

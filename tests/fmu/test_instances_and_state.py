@@ -37,7 +37,7 @@ def advance(instance, steps, start=0):
 
 
 def test_two_instances_of_each_fmu_do_not_interfere(fmus):
-    engine_path, vehicle_path = fmus
+    engine_path, vehicle_path, _ = fmus
     slow = vehicle_run(vehicle_path, "slow", 40.0)
     fast = vehicle_run(vehicle_path, "fast", 120.0, parameters={"mass": 1500.0})
     full = engine_instance(engine_path, "full", turbine_speed=300.0)

@@ -41,7 +41,7 @@ class StandIn:
     """Records its inputs at each doStep; its outputs after step n encode n."""
 
     def __init__(self, table, inputs_seen, outputs, fail_at=None):
-        self.variables = {v.name: SimpleNamespace(causality=v.causality, unit=v.unit) for v in table}
+        self.variables = {v.name: SimpleNamespace(causality=v.causality, unit=v.unit, type=v.type) for v in table}
         self.path = SimpleNamespace(name="stand-in")
         self.inputs_seen, self.outputs = inputs_seen, outputs
         self.values = {name: base - 1 for name, base in outputs.items()}  # "step −1": the initial values
@@ -49,7 +49,7 @@ class StandIn:
         self.seen, self.steps, self.fail_at = [], 0, fail_at
         self.time, self.warnings = 0.0, []
 
-    def port(self, names):
+    def port(self, names, kind="Real"):
         return StandInPort(self, names)
 
     def instantiate(self, parameters):

@@ -5,6 +5,7 @@ import pytest
 
 from hdtc.cosim.fmus import FmuInstance
 from hdtc.cosim.master import connection_problems
+from hdtc.cosim.system import scenario_system
 from hdtc.studies.regression import scenario_files
 from hdtc.scenarios.scenario import load_scenario
 from hdtc.core.errors import ScenarioError
@@ -121,14 +122,19 @@ def test_bad_data_file_named_through_the_scenario(tmp_path):
 
 
 def test_connection_with_incompatible_causality_or_unit_is_reported(fmus):
-    """The Vehicle FMU where the Engine FMU should be: causality and units cannot match."""
-    engine, vehicle = FmuInstance(fmus[1], "wrong"), FmuInstance(fmus[1], "vehicle")
-    problems = connection_problems(engine, vehicle)
-    text = "\n".join(problems)
+    """The Vehicle FMU where the Engine FMU should be: causality and units cannot match; the
+    Engine where the ShiftControl should be: its variables are missing."""
+    system = scenario_system(load_scenario(ROOT / "scenarios" / "automatic" / "two_speed.toml"))
+    right = {"engine": FmuInstance(fmus[0], "e"), "vehicle": FmuInstance(fmus[1], "v"),
+             "shift_control": FmuInstance(fmus[2], "s")}
+    assert connection_problems(system, right) == []
+    text = "\n".join(connection_problems(system, {**right, "engine": FmuInstance(fmus[1], "wrong")}))
     assert "engine.turbine_speed has causality 'output', the connection needs 'input'" in text
     assert "engine.turbine_torque has causality 'input', the connection needs 'output'" in text
     assert "engine FMU Vehicle.fmu has no variable 'fuel_supply'" in text
-    assert connection_problems(FmuInstance(fmus[0], "e"), FmuInstance(fmus[1], "v")) == []
+    text = "\n".join(connection_problems(system, {**right, "shift_control": FmuInstance(fmus[0], "wrong")}))
+    assert "shift_control FMU Engine.fmu has no variable 'gear_command'" in text
+    assert "shift_control.speed_ratio has causality 'output', the connection needs 'input'" in text
 
 
 def test_relative_paths_resolve_against_the_scenario_file():

@@ -1,0 +1,119 @@
+"""A co-simulation system: FMU instances, their connections, the power bond, the driven inputs.
+
+The master (`master.Master`) steps any system of this form; `scenario_system` makes the one a
+scenario describes: the Engine and Vehicle FMUs joined by the power bond, and, for an automatic
+transmission with a shift schedule, the ShiftControl FMU with its signal connections:
+
+    vehicle.vehicle_speed     ──▶ shift_control.vehicle_speed
+    vehicle.shift_in_progress ──▶ shift_control.shift_in_progress   (Boolean)
+    engine.speed_ratio        ──▶ shift_control.speed_ratio
+    shift_control.gear_command ──▶ vehicle.gear_command             (Integer)
+
+The power bond (torque forward, speed back) is a connection with a coupling scheme: with the
+interface-Jacobian scheme it also carries ∂M_T/∂ω_T and the torque rate, and the engine ramps
+the turbine speed over each step (docs/coupling.md).
+"""
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, Optional, Tuple
+
+from hdtc_physics.assembly import side_parameters
+
+from ..scenarios.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One FMU instance: `model` names the variable table it must fit (Engine, Vehicle, ShiftControl)."""
+
+    name: str
+    model: str
+    fmu: Path
+    parameters: Dict[str, object]
+    sample_period: Optional[float] = None  # stepped once per period, from each sample instant
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: str
+    output: str
+    target: str
+    input: str
+
+
+@dataclass(frozen=True)
+class PowerBond:
+    """The engine–vehicle bond and how it is coupled."""
+
+    engine: str
+    vehicle: str
+    scheme: str
+
+    def connections(self) -> Tuple[Connection, ...]:
+        """Every variable the bond exchanges (the Jacobian and rate only where the scheme uses them)."""
+        speed = Connection(self.vehicle, "turbine_speed", self.engine, "turbine_speed")
+        torque = [Connection(self.engine, name, self.vehicle, name) for name in BOND_TORQUE]
+        return (speed, *torque)
+
+
+BOND_TORQUE = ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate")
+BOND_RAMP = ("turbine_acceleration",)  # the engine's input the master sets from the speed ramp
+SHIFT_CONTROL = "shift_control"
+SHIFT_CONNECTIONS = (
+    Connection("vehicle", "vehicle_speed", SHIFT_CONTROL, "vehicle_speed"),
+    Connection("vehicle", "shift_in_progress", SHIFT_CONTROL, "shift_in_progress"),
+    Connection("engine", "speed_ratio", SHIFT_CONTROL, "speed_ratio"),
+    Connection(SHIFT_CONTROL, "gear_command", "vehicle", "gear_command"),
+)
+# The run's inputs (RunSettings.inputs_at) and the FMU inputs they drive, with their units.
+DRIVEN = (("fuel_supply", "engine", "fuel_supply", "1"),
+          ("road_grade", "vehicle", "road_grade", "rad"),
+          ("brake_force", "vehicle", "brake_force", "N"))
+SHIFT_DRIVEN = (("fuel_supply", SHIFT_CONTROL, "fuel_supply", "1"),)
+
+
+@dataclass(frozen=True)
+class System:
+    instances: Tuple[Instance, ...]
+    bond: PowerBond
+    connections: Tuple[Connection, ...] = ()
+    driven: Tuple[Tuple[str, str, str, str], ...] = DRIVEN  # (run input, instance, variable, unit)
+
+    def instance(self, name: str) -> Instance:
+        return next(i for i in self.instances if i.name == name)
+
+    @property
+    def sampled(self) -> Tuple[Instance, ...]:
+        return tuple(i for i in self.instances if i.sample_period is not None)
+
+
+def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
+    """Values of the scenario's data set and overrides for the parameters of one FMU."""
+    parameters = scenario.model_parameters
+    coupling = scenario.coupling
+    if role == SHIFT_CONTROL:
+        setup = scenario.transmission
+        return {"schedule_file": str(setup.schedule_file), "sample_period": setup.sample_period,
+                "initial_gear": parameters.initial_gear}
+    values = {name: getattr(parameters, name) for name in side_parameters(parameters.__dict__, role)}
+    if role == "engine":
+        values.update(full_load_curve_file=parameters.full_load_curve_file,
+                      converter_file=parameters.converter_file, initial_mode=parameters.initial_mode,
+                      idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep)
+    else:
+        values.update(initial_speed=scenario.initial_speed, initial_gear=parameters.initial_gear,
+                      max_substep=coupling.vehicle_max_substep)
+    return values
+
+
+def scenario_system(scenario: Scenario) -> System:
+    """The system a scenario runs: two FMUs, or three with an automatic transmission's shift control."""
+    instances = [Instance("engine", "Engine", scenario.engine_fmu, fmu_parameters(scenario, "engine")),
+                 Instance("vehicle", "Vehicle", scenario.vehicle_fmu, fmu_parameters(scenario, "vehicle"))]
+    bond = PowerBond("engine", "vehicle", scenario.coupling.scheme)
+    setup = scenario.transmission
+    if setup is None:
+        return System(tuple(instances), bond)
+    instances.append(Instance(SHIFT_CONTROL, "ShiftControl", setup.shift_control_fmu,
+                              fmu_parameters(scenario, SHIFT_CONTROL), setup.sample_period))
+    return System(tuple(instances), bond, SHIFT_CONNECTIONS, DRIVEN + SHIFT_DRIVEN)
