@@ -37,8 +37,10 @@ def test_model_description_is_complete(fmus, model):
         real = element.find("Real")
         if real is not None:
             assert real.get("unit") in units, f"{element.get('name')}: unit {real.get('unit')!r} not defined"
-    speed_units = root.find("UnitDefinitions/Unit[@name='rad/s']")
-    assert speed_units.find("DisplayUnit").get("name") == "rpm"
+    display = {"rad/s": "rpm", "m/s": "km/h"}
+    for unit in root.find("UnitDefinitions"):
+        if unit.get("name") in display:
+            assert unit.find("DisplayUnit").get("name") == display[unit.get("name")], unit.get("name")
 
 
 def _dependencies(root, name):
