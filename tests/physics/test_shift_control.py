@@ -1,0 +1,175 @@
+"""The shift logic (TRANSMISSION.md §2): hysteresis, minimum time in gear, kick-down, the one
+sample of delay, the schedule files and the shift map."""
+import pytest
+
+from hdtc_physics.data import DataError, format_shift_schedule, load_shift_schedule
+from hdtc_physics.shift_control import ShiftController, ShiftSchedule, initial_controller_state
+from hdtc_physics.shift_map import gear_speed_limit, shift_map, upshift_speed
+from hdtc_physics.road_tests import steady_dynamic_factor
+
+from support import DATA, build_paper_model
+
+# three gears; lines at fuel 0 and 1: up 1-2 from 10 to 20 m/s, 2-3 from 20 to 40; down at half
+SCHEDULE = ShiftSchedule(fuel_supply=(0.0, 1.0), upshift=((10.0, 20.0), (20.0, 40.0)),
+                         downshift=((5.0, 10.0), (10.0, 20.0)), min_time_in_gear=1.0, kick_down_fuel_rise=0.3)
+PERIOD = 0.1
+
+
+def drive(speeds, fuels=None, shifting=None, gear=1, fuel0=None):
+    """Sample the controller along speed (and fuel, shift-in-progress) sequences; the output gear
+    after each sample."""
+    controller = ShiftController(SCHEDULE, PERIOD)
+    state = initial_controller_state(gear, fuel0)
+    outputs = []
+    for k, speed in enumerate(speeds):
+        state = controller.sample(state, speed, 0.5 if fuels is None else fuels[k],
+                                  False if shifting is None else shifting[k])
+        outputs.append(state.output_gear)
+    return outputs
+
+
+def test_lines_are_piecewise_linear_in_fuel_and_held_beyond():
+    assert SCHEDULE.upshift_speed(1, 0.5) == pytest.approx(15.0)
+    assert SCHEDULE.upshift_speed(2, 0.25) == pytest.approx(25.0)
+    assert SCHEDULE.downshift_speed(1, 1.5) == pytest.approx(10.0)
+
+
+def test_upshift_above_the_line_one_sample_later():
+    """At fuel 0.5 the 1-2 line is 15 m/s: decided at the first sample above it, output one later."""
+    speeds = [14.0, 14.9, 15.1, 15.2, 15.3]
+    assert drive(speeds) == [1, 1, 1, 2, 2]
+
+
+def test_hysteresis_no_hunting_between_the_lines():
+    """Speed wandering between the downshift (7.5) and upshift (15) lines at fuel 0.5 keeps the gear."""
+    wander = [8.0, 14.0, 9.0, 14.5, 7.6, 14.9] * 10
+    assert set(drive(wander, gear=1)) == {1}
+    assert set(drive(wander, gear=2)) == {2}
+
+
+def test_downshift_below_the_line():
+    assert drive([8.0, 7.4, 7.3, 7.3], gear=2)[-1] == 1
+
+
+def test_minimum_time_in_gear_counts_from_the_end_of_the_shift():
+    """An upshift decided at sample 0 reaches the vehicle at sample 1 and lasts 0.5 s (in progress
+    at samples 2 to 6); the speed then drops below the downshift line: the downshift waits until
+    1 s after sample 7, the first that finds the shift over (decided at 17, output at 18)."""
+    samples = 40
+    speeds = [16.0] * 3 + [6.0] * (samples - 3)
+    shifting = [False] * 2 + [True] * 5 + [False] * (samples - 7)
+    outputs = drive(speeds, shifting=shifting)
+    assert outputs[:2] == [1, 2]
+    assert outputs.index(1, 2) == 18, outputs
+
+
+def test_no_decision_while_a_shift_is_in_progress():
+    shifting = [False] + [True] * 30
+    assert drive([30.0] * 31, shifting=shifting) == [1] + [2] * 30  # the second upshift waits
+
+
+# steep downshift lines, so that a kick-down can drop two gears: at fuel 0.2 the down lines are
+# 8 and 16 m/s, at full fuel 20 and 40 m/s
+KICK = ShiftSchedule(fuel_supply=(0.0, 1.0), upshift=((10.0, 30.0), (20.0, 50.0)),
+                     downshift=((5.0, 20.0), (10.0, 40.0)), min_time_in_gear=1.0, kick_down_fuel_rise=0.3)
+
+
+def kick(speed, fuels, fuel0):
+    controller = ShiftController(KICK, PERIOD)
+    state = initial_controller_state(3, fuel0)
+    outputs = []
+    for fuel in fuels:
+        state = controller.sample(state, speed, fuel, False)
+        outputs.append(state.output_gear)
+    return outputs
+
+
+def test_kick_down_drops_gears_at_once():
+    """Cruising in 3rd at 17 m/s (above both down lines at fuel 0.2), the throttle floored: below both
+    down lines at full fuel, so straight to 1st; at 25 m/s only below the 2-3 line: to 2nd."""
+    assert kick(17.0, [0.2, 1.0, 1.0], 0.2) == [3, 3, 1]
+    assert kick(25.0, [0.2, 1.0, 1.0], 0.2) == [3, 3, 2]
+
+
+def test_a_small_fuel_rise_is_no_kick_down():
+    """At 23 m/s a rise to 0.4 (0.2 < 0.3) keeps 3rd (the 2-3 down line is at 22 m/s there); the
+    same speed floored kicks down; below a down line without a kick: one gear, the normal way."""
+    assert kick(23.0, [0.2, 0.4, 0.4], 0.2) == [3, 3, 3]
+    assert kick(23.0, [0.2, 1.0, 1.0], 0.2) == [3, 3, 2]
+    assert kick(15.0, [0.2, 0.4], 0.2) == [3, 2]  # below the 2-3 line (16) even at fuel 0.2: one gear
+
+
+def test_a_step_at_time_zero_from_a_steady_start_is_a_kick_down():
+    """The controller starts having seen the cruise fuel (initial_controller_state); without that
+    history the same step is a normal downshift of one gear."""
+    assert kick(17.0, [1.0, 1.0], 0.2) == [3, 1]
+    assert kick(17.0, [1.0, 1.0], None) == [3, 2]
+
+
+def test_no_shift_while_the_lockup_clutch_holds():
+    controller = ShiftController(SCHEDULE, PERIOD)
+    state = controller.sample(initial_controller_state(1), 30.0, 0.5, False, lockup_engagement=0.2)
+    assert state.decided_gear == 1
+    assert controller.sample(state, 30.0, 0.5, False, 0.0).decided_gear == 2
+
+
+def test_any_step_length_gives_the_same_output_times():
+    """`finish_step` puts the decision on the output at the sample instant, whatever the step."""
+    controller = ShiftController(SCHEDULE, PERIOD)
+    for step in (0.1, 0.05, 0.025, 0.3):
+        state, time, changed = initial_controller_state(1), 0.0, None
+        while time < 1.0 - 1e-12:
+            end = time + step
+            while controller.sample_time(state.sample) < end - 1e-12:
+                state = controller.sample(state, 20.0, 0.5, False)
+            state = controller.finish_step(state, end)
+            time = end
+            if changed is None and state.output_gear == 2:
+                changed = time
+        expected = 0.1 if step <= 0.1 else 0.3  # at the sample after the first, or the first step end after it
+        assert changed == pytest.approx(expected), step
+
+
+def test_schedule_file_round_trip(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(format_shift_schedule(SCHEDULE, "test"))
+    loaded = load_shift_schedule(path)
+    assert loaded.gear_count == 3
+    for pair in (1, 2):
+        for fuel in (0.0, 0.3, 1.0):
+            assert loaded.upshift_speed(pair, fuel) == pytest.approx(SCHEDULE.upshift_speed(pair, fuel), rel=1e-6)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace("gear_count = 3", "gear_count = 4"), "must hold 3 rows, one per gear pair"),
+    (lambda t: t.replace("[18, 36]", "[18, 80]"), "downshift speed 80 km/h must be below the upshift speed 72"),
+    (lambda t: t.replace("fuel_supply = [0, 1]", "fuel_supply = [1, 0]"), "fuel_supply[1] = 0: must be in [0, 1]"),
+    (lambda t: t.replace("[36, 72]", "[36, -1]"), "upshift_kmh[0][1] = -1: must be > 0 km/h"),
+])
+def test_bad_schedules_name_file_key_and_rule(tmp_path, edit, message):
+    path = tmp_path / "s.toml"
+    path.write_text(edit(format_shift_schedule(SCHEDULE, "test")))
+    with pytest.raises(DataError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load_shift_schedule(path)
+
+
+def test_the_bundled_schedules_load():
+    for name in ("shift_schedule.toml", "four_speed_shift_schedule.toml", "four_speed_comfort_schedule.toml"):
+        assert load_shift_schedule(DATA / name).gear_count in (2, 4)
+
+
+def test_shift_map_speeds_are_where_the_d_curves_cross():
+    """At each upshift speed the two gears' D_ss are equal (1e-9), gear k above below it, gear k+1 above it."""
+    model, _ = build_paper_model(2.4, gear_count=4, gear_ratio_2=1.5, gear_ratio_3=1.0, gear_ratio_4=0.75)
+    for pair in (1, 2, 3):
+        for fuel in (0.5, 1.0):
+            speed = upshift_speed(model, pair, fuel)
+            assert speed < gear_speed_limit(model, pair)
+            low, high = model.in_gear(pair), model.in_gear(pair + 1)
+            d_low, d_high = steady_dynamic_factor(low, fuel, speed), steady_dynamic_factor(high, fuel, speed)
+            assert d_low == pytest.approx(d_high, abs=1e-9)
+            assert steady_dynamic_factor(low, fuel, 0.97 * speed) > steady_dynamic_factor(high, fuel, 0.97 * speed)
+            assert steady_dynamic_factor(low, fuel, 1.03 * speed) < steady_dynamic_factor(high, fuel, 1.03 * speed)
+    schedule = shift_map(model, (0.5, 1.0))
+    assert schedule.downshift[0][1] == pytest.approx(0.8 * schedule.upshift[0][1])
+    assert not schedule.problems()
