@@ -142,6 +142,9 @@ def _metrics_lines(run, folder) -> List[str]:
              f"{run.wall_time:.2f} s; results in {folder}"]
     for quantity in METRICS:
         lines.append(f"    {quantity.label:<20} {format_value(run.metrics.get(quantity.name), 6):>12} {quantity.unit}")
+    for shift in run.shifts:
+        lines.append(f"    shift {shift['from']}->{shift['to']} at {shift['time']:.2f} s, {shift['vehicle_speed'] * 3.6:.1f} "
+                     f"km/h, {shift['duration']:.3f} s, clutch heat {shift['clutch_heat'] / 1000.0:.1f} kJ")
     return lines
 
 

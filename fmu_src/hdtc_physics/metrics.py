@@ -133,3 +133,13 @@ def compute_metrics(
         "time_at_dynamic_factor_max": t_peak,
         "final_speed": float(speed[-1]),
     }
+
+
+def dynamic_factor_by_gear(series: Mapping[str, np.ndarray]) -> dict:
+    """{gear: the largest D while tied in that gear} of a run with a `gear` column (shifts left out)."""
+    gear = np.asarray(series.get("gear", ()), dtype=float)
+    if gear.size == 0:
+        return {}
+    tied = np.asarray(series.get("shift_in_progress", np.zeros_like(gear)), dtype=float) == 0.0
+    dynamic_factor = np.asarray(series["dynamic_factor"], dtype=float)
+    return {int(k): float(dynamic_factor[tied & (gear == k)].max()) for k in np.unique(gear[tied])}

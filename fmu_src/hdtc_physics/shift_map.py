@@ -73,3 +73,13 @@ def shift_map(model: Powertrain, fuel_supplies: Sequence[float] = DEFAULT_FUEL_S
     upshift = tuple(tuple(upshift_speed(model, k, fuel) for fuel in fuel_supplies) for k in range(1, count))
     downshift = tuple(tuple(downshift_fraction * v for v in row) for row in upshift)
     return ShiftSchedule(tuple(fuel_supplies), upshift, downshift, min_time_in_gear, kick_down_fuel_rise)
+
+
+def envelope_maximum(model: Powertrain, fuel_supply: float, points: int = 200) -> float:
+    """The largest steady-state D of any gear at `fuel_supply`: the maximum of the envelope."""
+    best = -float("inf")
+    for gear in range(1, model.transmission.count + 1):
+        limit = gear_speed_limit(model, gear)
+        best = max(best, max(dynamic_factor_curve(model, gear, fuel_supply,
+                                                  [limit * k / points for k in range(points + 1)])))
+    return best

@@ -1,4 +1,5 @@
-"""Plots of a run: D(v) as in the paper's Figs. 8–9, speed and acceleration, engine and converter.
+"""Plots of a run: D(v) as in the paper's Figs. 8–9, speed and acceleration, engine and converter,
+and with an automatic transmission the shifts and D(v) over every gear's steady-state curve.
 
 Each `*_axes` function draws into the axes it is given (or into a new pyplot figure, for
 notebooks: `Run.plot_dynamic_factor()`) and returns them. The PNG files are drawn on figures
@@ -169,6 +170,68 @@ def converter_axes(run, ax=None):
     return ax
 
 
+def _shift_marks(run, ax):
+    for shift in run.shifts:
+        ax.axvspan(shift["time"], shift["time"] + shift["duration"], color="tab:gray", alpha=0.15, linewidth=0)
+
+
+def shifts_axes(run, axes=None):
+    """Speed, gear and engine speed against time (three axes), each shift's inertia phase shaded."""
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)[1]
+    speed_ax, gear_ax, engine_ax = axes
+    data = run.data
+    time = np.asarray(data["time"])
+    speed_ax.plot(time, np.asarray(data["vehicle_speed"]) * KMH_PER_M_S, color="tab:blue")
+    speed_ax.set_ylabel("vehicle speed [km/h]")
+    speed_ax.set_title(f"{_title(run)}: shifts (inertia phases shaded)")
+    gear_ax.step(time, data["gear"], where="post", color="tab:green")
+    gear_ax.set_ylabel("gear")
+    gear_ax.set_yticks(range(1, int(max(data["gear"])) + 1))
+    for shift in run.shifts:
+        gear_ax.annotate(f"{shift['from']}->{shift['to']}", (shift["time"], shift["to"]), textcoords="offset points",
+                         xytext=(3, 3), fontsize=8)
+    engine_ax.plot(time, rad_s_to_rpm(np.asarray(data["engine_speed"])), color="tab:orange", label="engine")
+    engine_ax.plot(time, rad_s_to_rpm(np.asarray(data["turbine_speed"])) * run.scenario.model_parameters.reducer_ratio,
+                   color="tab:purple", linewidth=0.8, label="turbine x i_r (engine speed at a locked converter)")
+    engine_ax.set_ylabel("speed [rpm]")
+    engine_ax.set_xlabel("time [s]")
+    engine_ax.legend(loc="best", fontsize=8)
+    for ax in axes:
+        _shift_marks(run, ax)
+        ax.grid(True, alpha=0.3)
+    return axes
+
+
+def gears_dynamic_factor_axes(run, ax=None):
+    """D(v) of the run over every gear's steady-state D_ss(v) at the run's fuel supply."""
+    from hdtc_physics.assembly import make_powertrain
+    from hdtc_physics.shift_map import dynamic_factor_curve, gear_speed_limit
+
+    ax = _axes(ax)
+    data = run.data
+    model = make_powertrain(run.scenario.model_data)
+    fuel = run.scenario.run.fuel_supply
+    top = max(np.max(data["vehicle_speed"]), 1.0) * 1.1
+    for gear in range(1, model.transmission.count + 1):
+        speeds = np.linspace(0.0, min(top, gear_speed_limit(model, gear)), 80)
+        ratio = model.transmission.side(gear).driveline.planetary_ratio
+        ax.plot(speeds, dynamic_factor_curve(model, gear, fuel, speeds), "--", color=f"C{gear - 1}", linewidth=1.0,
+                label=f"gear {gear} (i = {ratio:g}): steady state D_ss")
+    ax.plot(data["vehicle_speed"], data["dynamic_factor"], color="black", linewidth=1.4, label="D(v) of the run")
+    for shift in run.shifts:
+        ax.axvline(shift["vehicle_speed"], color="tab:gray", linewidth=0.6, linestyle=":")
+    ax.set_xlabel("vehicle speed v [m/s]")
+    ax.set_ylabel("dynamic factor D [1]")
+    ax.set_title(f"{_title(run)}: D(v) over every gear's D_ss at fuel {fuel:g}")
+    ax.set_ylim(bottom=min(0.0, float(np.min(data["dynamic_factor"]))))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return ax
+
+
 def write_plots(run, folder: Path) -> Dict[str, Path]:
     """The run's PNGs in `folder`, by kind."""
     written = {}
@@ -189,4 +252,11 @@ def write_plots(run, folder: Path) -> Dict[str, Path]:
     engine_axes(run, top).set_xlabel("")
     converter_axes(run, bottom)
     written["engine_plot"] = save_figure(figure, folder / "engine_converter.png")
+    if run.scenario.model_parameters.gear_count > 1:
+        figure, axes = new_figure(3, 1, size=(7, 7.5), sharex=True)
+        shifts_axes(run, axes)
+        written["shifts_plot"] = save_figure(figure, folder / "shifts.png")
+        figure, axis = new_figure(size=(8, 5))
+        gears_dynamic_factor_axes(run, axis)
+        written["gears_dynamic_factor_plot"] = save_figure(figure, folder / "gears_dynamic_factor.png")
     return written

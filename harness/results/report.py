@@ -40,6 +40,28 @@ def gradeability_section(run, step_kmh: float = 10.0) -> list:
             markdown_table(["steady speed [km/h]", "D_ss [1]", "grade 100 tan u [%]"], rows), ""]
 
 
+def transmission_section(summary: dict) -> list:
+    """The gearset, the shifts and D_max per gear of a multi-speed run."""
+    gearset = summary.get("transmission")
+    if gearset is None:
+        return []
+    lines = ["## Transmission", "",
+             f"{gearset['gear_count']} gears, ratios {', '.join(f'{r:g}' for r in gearset['gear_ratios'])}; "
+             f"shift schedule `{gearset['schedule'] or 'none (the gear is held)'}`.", ""]
+    by_gear = gearset["dynamic_factor_max_by_gear"]
+    lines += [markdown_table(["gear", "D_max in gear [1]"], [[k, format_value(v, 5)] for k, v in by_gear.items()]),
+              "", f"Maximum of the envelope of the gears' steady-state D curves: "
+              f"{format_value(gearset['steady_dynamic_factor_envelope_max'], 5)}.", ""]
+    shifts = summary["shifts"]
+    if shifts:
+        rows = [[format_value(s["time"], 5), f"{s['from']} -> {s['to']}", format_value(s["vehicle_speed"] * 3.6, 5),
+                 format_value(s["duration"], 4), format_value(s["clutch_heat"] / 1000.0, 4)] for s in shifts]
+        lines += [markdown_table(["start [s]", "shift", "speed [km/h]", "duration [s]", "clutch heat [kJ]"], rows), ""]
+    else:
+        lines += ["No shift in this run.", ""]
+    return lines
+
+
 def run_report(run, images: Dict[str, str], folder: Path) -> str:
     """report.md of `run`, to be written in `folder`; `images` maps plot kinds to file names."""
     scenario = run.scenario
@@ -77,6 +99,7 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
             row.append(format_value(scenario.paper.get(quantity.name), 4))
         rows.append(row)
     lines += [markdown_table(header, rows), ""]
+    lines += transmission_section(summary)
     lines += gradeability_section(run)
     lines += ["Series: `series.csv` (SI; units and descriptions in `series_columns.csv`), `series.parquet`; "
               "everything above as data in `metrics.json`.", ""]

@@ -172,8 +172,33 @@ class Run:
             communication_step=scenario.coupling.communication_step if cosimulated else None,
             inputs=input_schedule(scenario),
             warnings=list(self.warnings),
+            shifts=[{key: json_number(value) if isinstance(value, float) else value for key, value in shift.items()}
+                    for shift in self.shifts],
         )
+        transmission = self.transmission()
+        if transmission is not None:
+            summary["transmission"] = transmission
         return summary
+
+    def transmission(self) -> Optional[dict]:
+        """The gearset of a multi-speed run, its schedule, D_max in each gear (from the run) and the
+        maximum of the envelope of the gears' steady-state D curves; None with one gear."""
+        parameters = self.scenario.model_parameters
+        if parameters.gear_count == 1:
+            return None
+        from hdtc_physics.assembly import make_powertrain
+        from hdtc_physics.metrics import dynamic_factor_by_gear
+        from hdtc_physics.shift_map import envelope_maximum
+
+        model = make_powertrain(self.scenario.model_data)
+        setup = self.scenario.transmission
+        return {
+            "gear_count": parameters.gear_count,
+            "gear_ratios": [side.driveline.planetary_ratio for side in model.transmission.gears],
+            "schedule": None if setup is None else str(setup.schedule_file),
+            "dynamic_factor_max_by_gear": {str(k): json_number(v) for k, v in dynamic_factor_by_gear(self.data).items()},
+            "steady_dynamic_factor_envelope_max": json_number(envelope_maximum(model, self.scenario.run.fuel_supply)),
+        }
 
     def provenance(self) -> dict:
         """Where the run came from: versions, the scenario file, the FMU files (GUID and digest)."""
@@ -226,6 +251,16 @@ class Run:
     def plot_distance(self, ax=None):
         """Distance against time with the 400 m and 1000 m marks."""
         return self._plot("distance", ax)
+
+    def plot_shifts(self, axes=None):
+        """Speed, gear and engine speed against time with the shifts marked (three axes)."""
+        from . import plots
+
+        return plots.shifts_axes(self, axes)
+
+    def plot_gears_dynamic_factor(self, ax=None):
+        """D(v) of the run over the steady-state D curve of every gear."""
+        return self._plot("gears_dynamic_factor", ax)
 
     def save(self, folder, plots: bool = True) -> Dict[str, Path]:
         """Write the results folder (series, metrics.json, report, plots) as one unit."""
