@@ -123,7 +123,8 @@ def check(paths: Optional[Sequence[PathLike]] = None):
 
 
 def build(out: Optional[PathLike] = None, *, container: bool = False, validate: bool = True, log=print) -> List[Path]:
-    """Build (and validate) Engine.fmu and Vehicle.fmu, and with `container` Powertrain.fmu."""
+    """Build (and validate) Engine.fmu, Vehicle.fmu and ShiftControl.fmu, and with `container`
+    Powertrain.fmu (Engine and Vehicle) and AutomaticPowertrain.fmu (all three)."""
     from .fmu.build import BUILD_DIR, build_all, build_container
 
     folder = Path(out) if out else BUILD_DIR
@@ -131,6 +132,8 @@ def build(out: Optional[PathLike] = None, *, container: bool = False, validate: 
     if container:
         built.append(build_container(folder))
         log(f"built {built[-1]} (Engine and Vehicle in one container FMU)")
+        built.append(build_container(folder, name="AutomaticPowertrain"))
+        log(f"built {built[-1]} (Engine, Vehicle and ShiftControl in one container FMU)")
     return built
 
 

@@ -36,19 +36,19 @@ def built_fmus():
     return BUILD_DIR / "Engine.fmu", BUILD_DIR / "Vehicle.fmu", BUILD_DIR / "ShiftControl.fmu"
 
 
-def built_container():
-    """build/fmus/Powertrain.fmu, rebuilt if missing or older than the FMUs it holds."""
+def built_container(name: str = "Powertrain"):
+    """build/fmus/<name>.fmu (Powertrain or AutomaticPowertrain), rebuilt if missing or older than
+    the FMUs it holds."""
     from hdtc.fmu.build import BUILD_DIR, build_container
 
     import fcntl
 
-    engine, vehicle, _ = built_fmus()
-    container = BUILD_DIR / "Powertrain.fmu"
+    fmus = built_fmus()
+    container = BUILD_DIR / f"{name}.fmu"
     with open(BUILD_DIR / ".test-build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not container.is_file() or container.stat().st_mtime < max(engine.stat().st_mtime,
-                                                                       vehicle.stat().st_mtime):
-            build_container(BUILD_DIR)
+        if not container.is_file() or container.stat().st_mtime < max(fmu.stat().st_mtime for fmu in fmus):
+            build_container(BUILD_DIR, name=name)
     return container
 
 

@@ -306,42 +306,65 @@ CONTAINER_INPUTS = (("fuel_supply", "Engine"), ("road_grade", "Vehicle"), ("brak
 CONTAINER_LINKS = (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
                    ("Engine", "turbine_torque", "Vehicle", "turbine_torque"),
                    ("Engine", "turbine_torque_rate", "Vehicle", "turbine_torque_rate"))
-UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration")
+UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration",
+                   "Vehicle.fmu/gear_command")  # 0: the Vehicle holds its gear
+# The automatic container adds the shift control, stepped last: its gear command, which changes at
+# its sample instants, reaches the Vehicle at the next internal step, which begins there.
+AUTOMATIC_INPUTS = CONTAINER_INPUTS + (("fuel_supply", "ShiftControl"),)
+AUTOMATIC_LINKS = CONTAINER_LINKS + (("Vehicle", "vehicle_speed", "ShiftControl", "vehicle_speed"),
+                                     ("Vehicle", "shift_in_progress", "ShiftControl", "shift_in_progress"),
+                                     ("Engine", "speed_ratio", "ShiftControl", "speed_ratio"),
+                                     ("ShiftControl", "gear_command", "Vehicle", "gear_command"))
+AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + ("ShiftControl.fmu/lockup_engagement",)
+CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, inputs left unlinked on purpose)
+    "Powertrain": (("Vehicle", "Engine"), CONTAINER_INPUTS, CONTAINER_LINKS, UNLINKED_INPUTS),
+    "AutomaticPowertrain": (("Vehicle", "Engine", "ShiftControl"), AUTOMATIC_INPUTS, AUTOMATIC_LINKS,
+                            AUTOMATIC_UNLINKED),
+}
 
 
 class _ExpectedContainerMessages(logging.Filter):
-    """The toolbox's build messages this design expects: the inputs left at their start value 0
-    (UNLINKED_INPUTS) and the loop of the power bond (the Vehicle's initial state does not depend
-    on the Engine's torque, and the first step uses the Engine's initial torque)."""
+    """The toolbox's build messages this design expects: the inputs left at their start value on
+    purpose and the loop of the power bond (the Vehicle's initial state does not depend on the
+    Engine's torque, and the first step uses the Engine's initial torque)."""
+
+    def __init__(self, unlinked):
+        super().__init__()
+        self.unlinked = unlinked
 
     def filter(self, record):
         message = record.getMessage()
-        if message.startswith("Loop of links through the embedded FMU 'Vehicle.fmu'"):
+        if message.startswith("Loop of links through the embedded FMU"):
             return False
-        return not any(f"Input 'Port {name}' is not connected" in message for name in UNLINKED_INPUTS)
+        return not any(f"Input 'Port {name}' is not connected" in message for name in self.unlinked)
 
 
-def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP) -> Path:
-    """build/fmus/Powertrain.fmu: both FMUs in one FMU made with fmucontainer (FMU Manipulation
-    Toolbox), Gauss–Seidel order (Vehicle, then Engine) at a fixed internal step. Inputs
-    fuel_supply, road_grade and brake_force; every output of both FMUs; their parameters as
-    "engine.<name>" and "vehicle.<name>", with the Engine's own defaults (a stall start)."""
+def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP, name: str = "Powertrain") -> Path:
+    """build/fmus/<name>.fmu, made with fmucontainer (FMU Manipulation Toolbox), sequential order
+    at a fixed internal step: Powertrain.fmu (Vehicle, then Engine) or AutomaticPowertrain.fmu
+    (Vehicle, Engine, then ShiftControl). Inputs fuel_supply, road_grade and brake_force; every
+    output of the FMUs; their parameters as "<fmu>.<name>" (engine., vehicle., shiftcontrol.),
+    with the FMUs' own defaults."""
     from fmu_manipulation_toolbox.container import FMUContainer
 
+    models, inputs, links, unlinked = CONTAINERS[name]
     toolbox = logging.getLogger("fmu_manipulation_toolbox")
-    expected = _ExpectedContainerMessages()
+    expected = _ExpectedContainerMessages(unlinked)
     toolbox.addFilter(expected)
     try:
-        container = FMUContainer("Powertrain", destination, fmi_version=2)
-        for model in ("Vehicle", "Engine"):  # the order is the stepping order in sequential mode
+        container = FMUContainer(name, destination, fmi_version=2)
+        for model in models:  # the order is the stepping order in sequential mode
             container.get_fmu(f"{model}.fmu")
-        for name, model in CONTAINER_INPUTS:
-            container.add_input(name, f"{model}.fmu", name)
-        for source_role, source, target_role, target in CONTAINER_LINKS:
+        for port, model in inputs:
+            container.add_input(port, f"{model}.fmu", port)
+        exposed = set()
+        for source_role, source, target_role, target in links:
             container.add_link(f"{source_role}.fmu", source, f"{target_role}.fmu", target)
-            container.add_output(f"{source_role}.fmu", source, source)  # a linked output stays an output
+            if (source_role, source) not in exposed:  # a linked output stays an output of the container
+                container.add_output(f"{source_role}.fmu", source, source)
+                exposed.add((source_role, source))
         container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
-        container.make_fmu("Powertrain.fmu", step_size=step, sequential=True)
+        container.make_fmu(f"{name}.fmu", step_size=step, sequential=True)
     finally:
         toolbox.removeFilter(expected)
-    return destination / "Powertrain.fmu"
+    return destination / f"{name}.fmu"

@@ -64,6 +64,35 @@ def test_container_fmu_matches_the_reference_on_the_six_paper_cases(fmus, tmp_pa
             assert error < 1e-3, f"{case} {key}: container {metrics[key]:.6g}, reference {reference[key]:.6g}, error {error:.2e}"
 
 
+def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
+    """AutomaticPowertrain.fmu with the paper's two gears as start values (its ShiftControl carries
+    the paper's two-speed schedule): the shift of the hybrid reference of
+    scenarios/automatic/two_speed.toml, begun within two samples of it (the container's first-order
+    coupling puts the slowly rising speed across the line 0.1 s early: measured), and the metrics
+    within 1e-3."""
+    from hdtc.results.runs import solve
+    from hdtc.scenarios.scenario import load_scenario
+
+    container = built_container("AutomaticPowertrain")
+    reference = solve(load_scenario(ROOT / "scenarios" / "automatic" / "two_speed.toml"))
+    output = tmp_path / "automatic.csv"
+    completed = subprocess.run([FMPY, "simulate", str(container), "--output-interval", "0.05", "--stop-time", "120",
+                                "--start-values", "vehicle.gear_count", "2", "vehicle.planetary_ratio", "1.5",
+                                "vehicle.gear_ratio_2", "1.0", "--output-file", str(output)],
+                               capture_output=True, text=True, timeout=900)
+    assert completed.returncode == 0, completed.stderr
+    series = read_csv(output)
+    shifting = series["time"][series["shift_in_progress"] == 1.0]
+    [shift] = reference.shifts
+    assert abs(shifting[0] - shift["time"]) <= 0.2 + 1e-9, (shifting[0], shift)
+    assert shifting[-1] - shifting[0] == pytest.approx(shift["duration"], abs=0.1)
+    side = build_paper_model(1.5)[0].vehicle_side
+    metrics = compute_metrics(series, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
+                              rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
+    for key in ("dynamic_factor_max", "time_0_100_kmh"):
+        assert relative_error(metrics[key], reference.metrics[key]) < 1e-3, key
+
+
 def test_container_start_values_work_before_and_after_setup_experiment(fmus):
     """A master may set start values before or after fmi2SetupExperiment (FMI 2.0): the XML start
     of engine.initial_mode is exactly "stall", applying every start value after setupExperiment
