@@ -11,7 +11,8 @@ Four kinds of file, each with `[meta] kind = ...` and `schema_version = 1`:
 
 Every problem raises one `DataError` naming the file, the key, the value and what is allowed:
 unknown or missing keys, wrong types, non-finite numbers, values out of range, tables whose
-abscissa does not increase. Nothing is clamped or defaulted.
+abscissa does not increase. Nothing is clamped; only the automatic transmission's keys have defaults
+(left out: the one gear of the paper).
 """
 import json
 from dataclasses import dataclass
