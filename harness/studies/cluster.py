@@ -120,16 +120,22 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
             stack.enter_context(dask.config.set({"temporary-directory": scratch}))
             # the workers' own temporary files (unpacked FMUs) go into the scratch folder too, so
             # they are removed with it even when a worker is killed at shutdown
-            # the workers ignore SIGINT (a Ctrl-C reaches the whole process group): this process stops them
-            interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            # The workers must ignore SIGINT (a Ctrl-C reaches the whole process group; this process
+            # stops them): they inherit SIG_IGN while they start. This process must not lose a
+            # Ctrl-C meanwhile: SIGINT is also blocked, so one that comes stays pending (Linux keeps
+            # a blocked signal even while it is ignored) until the handler is back and it is
+            # unblocked, and then stops the run cleanly.
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                        processes=True, dashboard_address=None,
                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                        silence_logs=logging.CRITICAL, env={"TMPDIR": scratch})
+                stack.callback(cluster.close)
             finally:
-                signal.signal(signal.SIGINT, interrupt)
-            stack.callback(cluster.close)
+                signal.signal(signal.SIGINT, handler)
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             client = Client(cluster)
             stack.callback(client.close)
         try:

@@ -414,10 +414,13 @@ def test_a_scheduler_that_does_not_answer(fmus, tmp_path, peer):
         "previous results\n", "nothing in --out touched"
 
 
-@pytest.mark.parametrize("command, signum, code", [("sweep", signal.SIGTERM, 143), ("sweep", signal.SIGINT, 130),
-                                                   ("reference", signal.SIGINT, 130)])
-def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, command, signum, code):
-    """Workers stopped within seconds, the previous table untouched, no Dask scratch left behind."""
+@pytest.mark.parametrize("command, signum, code, delay", [("sweep", signal.SIGTERM, 143, 8.0),
+                                                          ("sweep", signal.SIGINT, 130, 8.0),
+                                                          ("sweep", signal.SIGINT, 130, 1.2),
+                                                          ("reference", signal.SIGINT, 130, 8.0)])
+def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, command, signum, code, delay):
+    """Workers stopped within seconds, the previous table untouched, no Dask scratch left behind;
+    also for a Ctrl-C while the local cluster starts (1.2 s in: it waits until the workers are up)."""
     out = tmp_path / "o"
     out.mkdir()
     (out / "probe.csv").write_text("previous results\n")
@@ -430,7 +433,7 @@ def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, 
     environment = private_temp(tmp_path)
     process = subprocess.Popen([sys.executable, "-m", "hdtc", *map(str, argv)], cwd=tmp_path, env=environment,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)
+    time.sleep(delay)
     sent = time.monotonic()
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=120)
