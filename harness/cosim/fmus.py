@@ -233,7 +233,8 @@ class FmuInstance:
         try:
             self.slave.instantiate(False, self._callbacks, True)
         except Exception:  # fmpy raises a bare Exception when fmi2Instantiate returns NULL
-            self.fail("fmi2Instantiate", 3, detail="the FMU returned no instance")
+            said = "; ".join(list(self.messages)[-2:]) or "no message"
+            raise FmuFileError(f"{self.path}: the FMU could not be instantiated (it said: {said})") from None
         self.component = self.slave.component
         self.set_values(parameters)
         self._checked("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time)

@@ -63,6 +63,9 @@ def broken_fmu(kind: str, folder: Path, fmus) -> Path:
                     data = data[: len(data) // 2]
                 if kind == "no_binary" and info.filename.startswith("binaries/"):
                     continue
+                if kind == "raises" and info.filename == "resources/Engine.py":
+                    data = data.replace(b'"""ICE + reducer + hydrodynamic torque converter."""',
+                                        b'def __init__(self, **kwargs):\n        raise RuntimeError("boom in FMU")')
                 copy.writestr(info, data)
     return target
 
@@ -260,6 +263,18 @@ def test_debug_shows_the_traceback(tmp_path):
     completed = subprocess.run([sys.executable, "-m", "hdtc", "run", tmp_path / "none.toml"], env=environment,
                                capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert completed.returncode == 2 and "Traceback" in completed.stderr
+
+
+def test_an_fmu_that_fails_to_instantiate_is_an_fmu_error(fmus, tmp_path):
+    """Its Python raises in the constructor: exit 4 (an FMU that cannot be loaded), one line that
+    says what the FMU said; nothing else runs."""
+    engine = broken_fmu("raises", tmp_path, fmus)
+    scenario = _scenario_fmu(tmp_path, engine)
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "run", str(scenario), "--out", str(tmp_path / "o"),
+                                "--no-plots"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert completed.returncode == 4, completed.stderr
+    assert completed.stderr.count("\n") == 1 and "could not be instantiated" in completed.stderr
+    assert "boom in FMU" in completed.stderr, completed.stderr
 
 
 def test_json_into_a_closed_pipe_ends_quietly(fmus, tmp_path):
