@@ -22,21 +22,21 @@ STUDY_METRICS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed
 def coupling_study(scenario_path: Path, steps: Sequence[float] = DEFAULT_STEPS, schemes: Sequence[str] = SCHEMES,
                    repeats: int = 3, out=print) -> List[dict]:
     """One row per (scheme, step): errors of the metrics, median wall time, steps, passes."""
-    scenario = load_scenario(scenario_path)
-    reference = solve(scenario).metrics
+    # Every setting is loaded (and so checked, as `hdtc run --step` checks it) before any runs.
+    variants = [load_scenario(scenario_path, scheme=scheme, communication_step=step)
+                for scheme in schemes for step in steps]
+    reference = solve(load_scenario(scenario_path)).metrics
     rows = []
-    for scheme in schemes:
-        for step in steps:
-            variant = load_scenario(scenario_path, scheme=scheme, communication_step=step,
-                                    max_time=round(scenario.run.max_time / step) * step)
-            records = [cosimulate(variant) for _ in range(repeats)]
-            record = records[0]
-            errors = {key: abs(record.metrics[key] - reference[key]) / abs(reference[key]) for key in METRIC_KEYS}
-            row = {"scheme": scheme, "step": step, "wall_time": statistics.median(r.wall_time for r in records),
-                   "communication_steps": record.communication_steps, "complete": record.complete,
-                   "max_error": max(errors[key] for key in STUDY_METRICS), **errors}
-            rows.append(row)
-            out(f"  {scheme:<20} h = {step:<6g} max error {row['max_error']:.2e}  wall {row['wall_time']:.2f} s")
+    for variant in variants:
+        scheme, step = variant.coupling.scheme, variant.coupling.communication_step
+        records = [cosimulate(variant) for _ in range(repeats)]
+        record = records[0]
+        errors = {key: abs(record.metrics[key] - reference[key]) / abs(reference[key]) for key in METRIC_KEYS}
+        row = {"scheme": scheme, "step": step, "wall_time": statistics.median(r.wall_time for r in records),
+               "communication_steps": record.communication_steps, "complete": record.complete,
+               "max_error": max(errors[key] for key in STUDY_METRICS), **errors}
+        rows.append(row)
+        out(f"  {scheme:<20} h = {step:<6g} max error {row['max_error']:.2e}  wall {row['wall_time']:.2f} s")
     return rows
 
 

@@ -104,6 +104,8 @@ CASES = [
      "communication_step = 1e-09: must be >= 1e-05 s"),
     ("step off grid", lambda t, f: ["run", ROOT / "scenarios" / "tip_in.toml", "--step", "0.07", "--out", t / "out"], 2,
      "is not on the communication grid of step 0.07 s"),
+    ("study step off grid", lambda t, f: ["coupling-study", PAPER, "--steps", "0.05", "0.07", "--out", t / "o"], 2,
+     "max_time = 900 s is not on the communication grid of step 0.07 s"),
     ("step too many", lambda t, f: ["run", PAPER, "--step", "0.0001", "--out", t / "out"], 2,
      "more than the 2,000,000 allowed"),
     ("scheme unknown", lambda t, f: ["run", PAPER, "--scheme", "magic", "--out", t / "out"], 2,
