@@ -15,6 +15,7 @@ import ctypes.util
 import os
 import re
 import shutil
+import stat
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -139,7 +140,8 @@ def atomic_write(path: Path, data: bytes, check: Optional[Callable[[Path], objec
         handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:80]}.", suffix=".tmp")
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
-        os.chmod(temporary, file_mode())
+        # A file replaced keeps its permissions (a user's 0600 stays 0600); a new one gets the umask's.
+        os.chmod(temporary, stat.S_IMODE(path.stat().st_mode) if path.is_file() else file_mode())
         if check is not None:
             check(Path(temporary))
         os.replace(temporary, path)

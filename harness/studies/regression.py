@@ -10,6 +10,7 @@ import datetime
 import math
 import re
 import tempfile
+import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import List, Optional, Sequence
@@ -181,8 +182,15 @@ def expected_block(scenario: Scenario, metrics: dict, source: str) -> str:
 _HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\"-]+)\s*\]\]?\s*(#.*)?$")
 
 
-def replace_expected(text: str, block: str) -> str:
+def replace_expected(text: str, block: str, path: Path = Path("scenario")) -> str:
     """The TOML text with its [expected] tables replaced by `block` (appended at the end)."""
+    return without_expected(text, path) + "\n" + block
+
+
+def without_expected(text: str, path: Path) -> str:
+    """The TOML text without its [expected] tables. Expected values written another way (an
+    inline `expected = {...}`, dotted keys) are refused: those lines cannot be rewritten
+    without touching the rest of the file."""
     kept, skipping = [], False
     for line in text.splitlines():
         match = _HEADER.match(line)
@@ -192,7 +200,16 @@ def replace_expected(text: str, block: str) -> str:
             kept.append(line)
     while kept and not kept[-1].strip():
         kept.pop()
-    return "\n".join(kept) + "\n\n" + block
+    remainder = "\n".join(kept) + "\n"
+    try:
+        inline = "expected" in tomllib.loads(remainder.lstrip("\ufeff"))
+    except tomllib.TOMLDecodeError:
+        inline = False  # not this function's to report: the rewritten file is loaded and checked next
+    if inline:
+        raise ScenarioError(f"{path}: its expected values are not in an [expected] table (an inline "
+                            "`expected = {...}` or dotted `expected.` keys): move them into [expected] and "
+                            "[expected.metrics] tables, which regen rewrites; the file is unchanged")
+    return remainder
 
 
 def _checked_rewrite(path: Path, text: str) -> None:
@@ -207,7 +224,10 @@ def _checked_rewrite(path: Path, text: str) -> None:
     try:
         with handle:
             handle.write(text)
-        load_scenario(candidate)
+        try:
+            load_scenario(candidate)
+        except ScenarioError as error:  # name the user's file, not the temporary one
+            raise ScenarioError(f"{str(error).replace(str(candidate), str(path))}; {path} is unchanged") from None
         candidate.chmod(file_mode())
         atomic_write(path, text.encode())
     finally:
@@ -217,6 +237,13 @@ def _checked_rewrite(path: Path, text: str) -> None:
 def regenerate(scenario: Scenario, out=print) -> dict:
     """Solve the scenario with the monolithic reference and write its [expected] metrics."""
     path = scenario.path
+    try:
+        raw = path.read_bytes()
+        text = raw.decode("utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"{path}: cannot read the scenario file: {error}") from None
+    crlf = b"\r\n" in raw  # the file keeps its line endings
+    kept = without_expected(text.replace("\r\n", "\n"), path)  # refused before the solve if it cannot be done
     run = solve(scenario)
     if not run.complete:
         raise SimulationError("reference", run.simulated_time, "solve", 3,
@@ -226,10 +253,7 @@ def regenerate(scenario: Scenario, out=print) -> dict:
     today = datetime.date.today().isoformat()
     command = f"`hdtc regen {path.relative_to(ROOT)}`, " if path.is_relative_to(ROOT) else ""
     source = f"monolithic reference (scipy LSODA, rtol 1e-10), {command}{today}"
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as error:
-        raise ScenarioError(f"{path}: cannot read the scenario file: {error}") from None
-    _checked_rewrite(path, replace_expected(text, expected_block(scenario, run.metrics, source)))
+    rewritten = kept + "\n" + expected_block(scenario, run.metrics, source)
+    _checked_rewrite(path, rewritten.replace("\n", "\r\n") if crlf else rewritten)
     out(f"{path}: expected metrics regenerated ({run.simulated_time:.1f} s simulated)")
     return run.metrics

@@ -257,6 +257,26 @@ def test_a_rejected_j643_command_leaves_the_existing_file_alone(tmp_path):
     assert code == 2 and target.read_text() == "precious\n", stderr
 
 
+def test_regen_keeps_the_file_as_the_user_had_it(tmp_path):
+    """Permissions and CRLF line endings survive a regeneration; expected values that regen
+    cannot rewrite (inline) are refused naming the user's file, which is unchanged."""
+    scenario = scenario_with(tmp_path, "")
+    scenario.write_bytes(SHORT.replace("\n", "\r\n").encode())
+    scenario.chmod(0o600)
+    code, _, stderr = hdtc_in_process(["regen", scenario], tmp_path)
+    assert code == 0, stderr
+    assert oct(scenario.stat().st_mode & 0o777) == "0o600", "the file's permissions are kept"
+    raw = scenario.read_bytes()
+    assert b"[expected.metrics]" in raw and raw.count(b"\n") == raw.count(b"\r\n"), "CRLF kept on every line"
+    scenario.write_text('expected = { source = "by hand", metrics = { max_speed = 1.0 } }\n' + SHORT)
+    before = scenario.read_bytes()
+    code, _, stderr = hdtc_in_process(["regen", scenario], tmp_path)
+    assert code == 2 and stderr.count("\n") == 1, stderr
+    assert f"{scenario}: its expected values are not in an [expected] table" in stderr, stderr
+    assert scenario.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["probe.toml"], "no temporary file left"
+
+
 def test_debug_shows_the_traceback(tmp_path):
     completed = subprocess.run([sys.executable, "-m", "hdtc", "run", tmp_path / "none.toml", "--debug"],
                                capture_output=True, text=True, timeout=120, cwd=tmp_path)
