@@ -244,7 +244,6 @@ class Master:
         self.vehicle_torque_in = vehicle.port(list(BOND_TORQUE))
         self.vehicle_speed_out = vehicle.port(["turbine_speed"])
         self.vehicle_state_out = vehicle.port(["vehicle_speed"])
-        self.vehicle_acceleration_out = vehicle.port(["acceleration"])
         # the run's inputs: one port per (input, FMU) they drive
         self.driven = {}
         for input_name, role, name, _ in system.driven:
@@ -302,7 +301,6 @@ class Master:
         inputs = settings.inputs_at(0.0)
         self.initialize(inputs)
         event_steps = {int(round(e.time / h)) for e in settings.sorted_events}
-        record_every = scenario.record_every
         record = self.recorder.record
         record(0.0, inputs)
         take_step = {"gauss-seidel": self._gauss_seidel, "jacobi": self._jacobi,
@@ -325,13 +323,10 @@ class Master:
                 self.shifts.stepped()
             if k in event_steps:
                 inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
-            recorded = k % record_every == 0
-            acceleration = record(t_next, inputs) if recorded else self.vehicle_acceleration_out.read()[0]
+            acceleration = record(t_next, inputs)  # every step: the metrics need full resolution
             steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
             stop = steady or (settings.stop_speed is not None
                               and settings.reached_stop_speed(self.vehicle_state_out.read()[0]))
-            if not recorded and (stop or k == last):
-                record(t_next, inputs)
             if step_callback is not None:
                 step_callback(t_next)
             bar.update(t_next, acceleration, self.pump_acceleration)

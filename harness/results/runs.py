@@ -8,6 +8,8 @@ the scenario's (skipped, None, where the car cannot hold 80 km/h or reach 120 km
 from dataclasses import replace
 from typing import Callable, Optional
 
+import numpy as np
+
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
@@ -99,12 +101,26 @@ def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
                True, None, result.end_time, None, result.wall_time, shifts=result.shifts)
 
 
+def recorded(run: Run) -> Run:
+    """`run` with its series thinned to the scenario's `[record] interval` (the first and last
+    samples always kept). The runs are recorded at every communication step and their figures
+    computed from that, so a coarse interval thins the files, never the figures."""
+    time = run.data.get("time")
+    interval = run.scenario.run.output_interval * run.scenario.record_every
+    if time is None or run.scenario.record_every == 1 or len(time) < 2:
+        return run
+    multiples = time / interval
+    keep = np.abs(multiples - np.round(multiples)) < 1e-9 * np.maximum(1.0, multiples)
+    keep[-1] = True
+    return replace(run, data={name: values[keep] for name, values in run.data.items()})
+
+
 def cosimulate(scenario: Scenario, progress: bool = False) -> Run:
     """The scenario through the FMUs, with its road-test figures."""
-    return with_road_tests(_cosimulate_one(scenario, progress), _cosimulate_one)
+    return recorded(with_road_tests(_cosimulate_one(scenario, progress), _cosimulate_one))
 
 
 def solve(scenario: Scenario, progress: bool = False, **options) -> Run:
     """The scenario by the monolithic reference (`solve_reference` options: method, rtol, atol),
     with its road-test figures; scipy is imported here, when a reference is solved."""
-    return with_road_tests(_solve_one(scenario, progress, **options), lambda s: _solve_one(s, **options))
+    return recorded(with_road_tests(_solve_one(scenario, progress, **options), lambda s: _solve_one(s, **options)))

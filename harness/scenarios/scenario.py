@@ -254,7 +254,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     paper = _paper(path, document.get("paper", {}))
     scenario = Scenario(path=path, name=name, description=description, data=data, engine_fmu=engine_fmu,
                         vehicle_fmu=vehicle_fmu, parameters=parameters, initial_speed=initial_speed,
-                        run=replace(settings, output_interval=interval), coupling=coupling,
+                        run=replace(settings, output_interval=coupling.communication_step), coupling=coupling,
                         record_every=record_every, expected=expected, paper=paper,
                         record_variables=extra, overrides=dict(overrides), transmission=setup)
     values = scenario.model_parameters

@@ -164,3 +164,18 @@ def test_overrides_get_the_checks_of_the_file_itself(tmp_path):
         load_scenario(path, fuel_supply=2.0)
     with pytest.raises(ScenarioError, match="unknown override 'fuel'; allowed: brake_force, communication_step"):
         load_scenario(path, fuel=1.0)
+
+
+@pytest.mark.parametrize("solver", ["cosimulate", "solve"])
+def test_a_coarse_record_interval_thins_the_series_not_the_figures(fmus, tmp_path, solver):
+    """Every run is recorded at every communication step; `[record] interval` only thins what is
+    kept. The figures of a 7.5 s interval equal those of every step (1e-12: the same numbers)."""
+    from hdtc.results import runs
+
+    text = BASE.replace("[[events]]", "[stop]\nmax_time = 60.0\nsteady_state = false\n[[events]]")
+    fine = getattr(runs, solver)(load_scenario(write(tmp_path, text)))
+    coarse = getattr(runs, solver)(load_scenario(write(tmp_path, text + "[record]\ninterval = 7.5\n")))
+    for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_acceleration", "time_0_400_m"):
+        assert coarse.metrics[key] == pytest.approx(fine.metrics[key], rel=1e-12, abs=1e-12), key
+    assert list(coarse.data["time"]) == pytest.approx([0.0, 7.5, 15.0, 22.5, 30.0, 37.5, 45.0, 52.5, 60.0])
+    assert len(fine.data["time"]) == 1201
