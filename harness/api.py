@@ -74,10 +74,11 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
     result = run_sweep(definition, Path(out), solver=solver, scheduler=scheduler, workers=workers,
                        resume=resume, progress=progress, timeout=timeout or DEFAULT_TIMEOUT)
     files = {"table": str(result.table), "parquet": str(result.parquet)}
-    if plots:
-        from .studies.sweep_plots import write_sweep_plots
+    from .studies.sweep_plots import refresh_sweep_plots
 
-        files["plots"] = [str(p) for p in write_sweep_plots(definition, result.rows, Path(out))]
+    drawn = refresh_sweep_plots(definition, result.rows, Path(out), draw=plots)
+    if plots:
+        files["plots"] = [str(p) for p in drawn]
     frame = pandas.DataFrame([typed(r) for r in result.rows])
     frame.attrs.update(name=definition.name, files=files, failed=len(result.failed), points=len(result.rows))
     return frame

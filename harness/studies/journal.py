@@ -103,11 +103,27 @@ class Journal:
         """The study is done: its journal becomes the complete one, with `summary` beside it."""
         self.close()
         os.chmod(self.partial, file_mode())
-        atomic_write(self.complete_meta, (json.dumps({"digest": self.digest, "name": self.name, **summary},
-                                                     indent=2) + "\n").encode())
+        kept = {key: value for key, value in read_meta(self.complete_meta).items() if key in CARRIED}
+        write_meta(self.complete_meta, {"digest": self.digest, "name": self.name, **kept, **summary})
         os.replace(self.partial, self.complete)
         self.partial_meta.unlink(missing_ok=True)
         return self.complete
+
+
+CARRIED = ("plots",)  # what the summary keeps from the previous study's: the files drawn from it
+
+
+def read_meta(path: Path) -> dict:
+    """A study's summary (`<name>.json`); {} where there is none or it does not parse."""
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def write_meta(path: Path, meta: dict) -> None:
+    atomic_write(path, (json.dumps(meta, indent=2) + "\n").encode())
 
 
 def read_journal(path: Path, fields: Sequence[str]) -> List[dict]:

@@ -10,6 +10,7 @@ from hdtc_physics.outputs import QUANTITIES
 from hdtc_physics.parameters import PARAMETERS_BY_NAME
 
 from ..scenarios.scenario import load_scenario
+from .journal import read_meta, write_meta
 from .sweep import Sweep, typed
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -113,6 +114,22 @@ def line_plots(sweep: Sweep, rows, design, x_name: str, out: Path) -> Path:
     if len(groups) <= 8:
         axes[0][0].legend(fontsize=7, title=None if not others else "each line:", title_fontsize=7)
     return save_figure(figure, out / f"{sweep.name}_{x_name}.png", dpi=100)
+
+
+def refresh_sweep_plots(sweep: Sweep, rows: List[dict], out: Path, draw: bool = True) -> List[Path]:
+    """Draw the sweep's plots (unless not `draw`), then remove those an earlier run of this sweep
+    drew that this one did not (another parameter set, or --no-plots): the folder never shows a
+    plot of other results. The plots drawn are listed in the sweep's summary `<name>.json`."""
+    meta_path = out / f"{sweep.name}.json"
+    meta = read_meta(meta_path)
+    written = write_sweep_plots(sweep, rows, out) if draw else []
+    names = [path.name for path in written]
+    for stale in set(meta.get("plots", [])) - set(names):
+        if isinstance(stale, str) and Path(stale).name == stale and stale.endswith(".png"):
+            (out / stale).unlink(missing_ok=True)
+    if meta or names:
+        write_meta(meta_path, {**meta, "plots": names})
+    return written
 
 
 def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:

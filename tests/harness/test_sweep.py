@@ -155,3 +155,12 @@ def test_sweep_command_writes_table_and_plots(fmus, tmp_path):
     assert "2 point(s), 0 failed" in completed.stdout
     for name in ("probe.csv", "probe.parquet", "probe_map.png", "probe_reducer_ratio.png", "probe_fuel_supply.png"):
         assert (out / name).stat().st_size > 0, name
+    # A rerun of the same name over fewer parameters, then without plots: no plot of the earlier
+    # results is left beside the new table (the user's own files in the folder stay).
+    (out / "notes.png").write_bytes(b"the user's")
+    path = sweep_file(tmp_path, GRID.split("[parameters.fuel_supply]")[0])
+    for options, left in (([], ["notes.png", "probe_reducer_ratio.png"]), (["--no-plots", "--resume"], ["notes.png"])):
+        completed = subprocess.run([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--workers",
+                                    "1", "--quiet", *options], capture_output=True, text=True, timeout=600, cwd=ROOT)
+        assert completed.returncode == 0, completed.stderr
+        assert sorted(p.name for p in out.glob("*.png")) == left, options
