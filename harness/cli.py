@@ -25,6 +25,7 @@ from .core.errors import (
     EXIT_PROBLEMS,
     EXIT_SIMULATION,
     HdtcError,
+    StandardOutput,
     describe_os_error,
     one_line,
 )
@@ -549,6 +550,10 @@ def main(argv=None) -> int:
     interrupts.install()
     debug = os.environ.get("HDTC_DEBUG", "") not in ("", "0")
     command = "hdtc"
+    stdout = sys.stdout
+    if stdout is None:  # started with stdout closed (`>&-`): the output goes nowhere
+        stdout = sys.stdout = open(os.devnull, "w")
+    sys.stdout = StandardOutput(stdout)
     try:
         try:
             arguments = parser().parse_args(argv)
@@ -556,8 +561,6 @@ def main(argv=None) -> int:
             return done.code if isinstance(done.code, int) else EXIT_INPUT
         debug = debug or getattr(arguments, "debug", False)
         command = f"hdtc {arguments.command}"
-        if sys.stdout is None:  # started with stdout closed (`>&-`): the output goes nowhere
-            sys.stdout = open(os.devnull, "w")
         code = arguments.func(arguments)
         sys.stdout.flush()
         return code
@@ -593,6 +596,8 @@ def main(argv=None) -> int:
             error = f"{type(error).__name__}: {error} (a bug; rerun with --debug for the traceback and report it)"
         print(f"{command}: {kind}: {one_line(error)}", file=sys.stderr)
         return code
+    finally:
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":  # pragma: no cover

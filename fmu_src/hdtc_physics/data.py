@@ -222,7 +222,7 @@ def load_powertrain(path: Union[str, Path]) -> PowertrainData:
     values = {}
     for spec in PARAMETERS:
         section = sections[spec.section]
-        if spec.default is not None and spec.key not in section.table:
+        if spec.default is not None and not section.has(spec.key):
             values[spec.name] = spec.default
             continue
         raw = section.get(spec.key, what=f"{spec.description}, {spec.allowed()}")

@@ -25,6 +25,8 @@ def read_toml(path, error: Type[Exception], what: str) -> dict:
         with open(path, "rb") as handle:
             text = handle.read().decode("utf-8")
         return tomllib.loads(text[1:] if text.startswith("\ufeff") else text)  # a byte-order mark is not TOML
+    except error:  # raised above (it may be a ValueError): already says what is wrong
+        raise
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
     except IsADirectoryError:
@@ -43,6 +45,11 @@ def read_toml(path, error: Type[Exception], what: str) -> dict:
         raise error(f"{path!r}: not a usable path ({problem})") from None
 
 
+def shown(value: float, bound: float) -> str:
+    """`value` as %g, or in full where %g would print it as the bound it is outside of."""
+    return f"{value:g}" if f"{value:g}" != f"{bound:g}" else repr(float(value))
+
+
 def _type_name(value) -> str:
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
@@ -56,6 +63,7 @@ class StrictTable:
             raise error(f"{path}: [{name}] must be a table, not {_type_name(table)}")
         self.path, self.name, self.table, self.error = path, name, table, error
         self._read = set()
+        self._asked = set()  # every key asked for, present or not: the allowed keys of the table
 
     def where(self, key: str) -> str:
         return f"{self.path}: [{self.name}] {key}"
@@ -63,8 +71,14 @@ class StrictTable:
     def fail(self, key: str, message: str):
         raise self.error(f"{self.where(key)} {message}")
 
+    def has(self, key: str) -> bool:
+        """Whether the table gives `key` (an allowed key, present or not)."""
+        self._asked.add(key)
+        return key in self.table
+
     def get(self, key: str, default=MISSING, what: str = ""):
         """The raw value; missing without a default is an error (`what` says what belongs there)."""
+        self._asked.add(key)
         if key not in self.table:
             if default is MISSING:
                 raise self.error(f"{self.path}: [{self.name}] missing key {key!r}" + (f" ({what})" if what else ""))
@@ -98,9 +112,9 @@ class StrictTable:
         if not math.isfinite(value):
             self.fail(key, f"= {value}: must be finite{note}")
         if lower is not None and (value < lower or (lower_open and value == lower)):
-            self.fail(key, f"= {value:g}: must be {'>' if lower_open else '>='} {lower:g}{suffix}{note}")
+            self.fail(key, f"= {shown(value, lower)}: must be {'>' if lower_open else '>='} {lower:g}{suffix}{note}")
         if upper is not None and value > upper:
-            self.fail(key, f"= {value:g}: must be <= {upper:g}{suffix}{note}")
+            self.fail(key, f"= {shown(value, upper)}: must be <= {upper:g}{suffix}{note}")
         return float(value)
 
     def boolean(self, key: str, default=MISSING) -> bool:
@@ -142,4 +156,4 @@ class StrictTable:
         unknown = sorted(set(self.table) - self._read)
         if unknown:
             raise self.error(f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; "
-                             f"allowed keys: {', '.join(sorted(self._read)) or 'none'}")
+                             f"allowed keys: {', '.join(sorted(self._asked)) or 'none'}")

@@ -78,3 +78,30 @@ def describe_os_error(error: OSError) -> str:
         return reason
     target = f" -> {error.filename2}" if error.filename2 is not None else ""
     return f"{os.fsdecode(name)}{target}: {reason}"
+
+
+class StandardOutput:
+    """sys.stdout whose write errors say they are about standard output (`> /dev/full` gives
+    "cannot write to standard output: No space left on device", not a bare reason). A closed
+    pipe stays a BrokenPipeError: the error boundary ends quietly on that."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        return self._guarded(self._stream.write, text)
+
+    def flush(self):
+        return self._guarded(self._stream.flush)
+
+    def _guarded(self, call, *arguments):
+        try:
+            return call(*arguments)
+        except BrokenPipeError:
+            raise
+        except OSError as error:
+            raise OutputError(f"cannot write to standard output: {error.strerror or error}") from None
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+

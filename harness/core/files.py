@@ -92,7 +92,7 @@ def check_output_folder(path, what: str = "--out") -> Path:
     path = resolved(path)
     existing = _nearest_existing(path)
     if existing == path and not path.is_dir():
-        raise OutputError(f"{what} {path}: exists and is not a folder")
+        raise OutputError(f"{what} {path}: exists and is not a folder ({what} names the folder to write into)")
     if existing != path and not existing.is_dir():
         raise OutputError(f"{what} {path}: {existing} is not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):

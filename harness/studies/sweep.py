@@ -169,7 +169,7 @@ def _parameter_values(table: StrictTable, method: str) -> tuple:
             table.fail("upper", f"= {upper:g}: must be greater than lower = {lower:g}")
         table.finish()
         return (lower, upper)
-    if "values" in table.table:
+    if table.has("values"):
         values = table.numbers("values", "the values to run")
     else:
         start, stop = table.number("start"), table.number("stop")

@@ -106,6 +106,15 @@ CASES = [
      "is not on the communication grid of step 0.07 s"),
     ("study step off grid", lambda t, f: ["coupling-study", PAPER, "--steps", "0.05", "0.07", "--out", t / "o"], 2,
      "max_time = 900 s is not on the communication grid of step 0.07 s"),
+    ("device as data file", lambda t, f: ["run", scenario_with(t, SHORT.replace(str(DATA / "powertrain.toml"),
+                                                                                   "/dev/zero")), "--out", t / "o"], 2,
+     "[scenario] data: is not a file /dev/zero"),
+    ("just outside a range", lambda t, f: ["run", scenario_with(t, SHORT.replace("fuel_supply = 1.0",
+                                                                                 "fuel_supply = 1.0000001")),
+                                           "--out", t / "o"], 2, "fuel_supply = 1.0000001: must be <= 1"),
+    ("unknown key lists the allowed", lambda t, f: ["run", scenario_with(t, SHORT.replace("[inputs]", "bogus = 1\n[inputs]")),
+                                                    "--out", t / "o"], 2,
+     "unknown key 'bogus'; allowed keys: data, description, engine_fmu, name, vehicle_fmu"),
     ("step too many", lambda t, f: ["run", PAPER, "--step", "0.0001", "--out", t / "out"], 2,
      "more than the 2,000,000 allowed"),
     ("scheme unknown", lambda t, f: ["run", PAPER, "--scheme", "magic", "--out", t / "out"], 2,
@@ -306,6 +315,17 @@ def test_json_into_a_closed_pipe_ends_quietly(fmus, tmp_path):
                                cwd=tmp_path)
     assert completed.stderr == "", completed.stderr
     assert completed.returncode == 141, "128 + SIGPIPE, as any Unix tool cut off by head"
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full on this system")
+@pytest.mark.parametrize("argv", [["--version"], ["check", "--json", str(PAPER)]])
+def test_a_full_standard_output_is_named(argv, tmp_path):
+    with open("/dev/full", "w") as full:
+        completed = subprocess.run([sys.executable, "-m", "hdtc", *argv], stdout=full, stderr=subprocess.PIPE,
+                                   text=True, timeout=120, cwd=tmp_path)
+    assert completed.returncode == 2, completed.stderr
+    assert completed.stderr.endswith("error: cannot write to standard output: No space left on device\n"), \
+        completed.stderr
 
 
 def private_temp(folder: Path) -> dict:
