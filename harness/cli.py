@@ -25,6 +25,7 @@ from .core.errors import (
     EXIT_PROBLEMS,
     EXIT_SIMULATION,
     HdtcError,
+    InputError,
     StandardOutput,
     describe_os_error,
     one_line,
@@ -561,6 +562,11 @@ def main(argv=None) -> int:
             return done.code if isinstance(done.code, int) else EXIT_INPUT
         debug = debug or getattr(arguments, "debug", False)
         command = f"hdtc {arguments.command}"
+        try:
+            os.getcwd()
+        except FileNotFoundError:
+            raise InputError("the current folder no longer exists (deleted while this shell was in it): "
+                             "cd into an existing folder") from None
         code = arguments.func(arguments)
         sys.stdout.flush()
         return code

@@ -176,7 +176,8 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     document = read_toml(path, ScenarioError, "scenario file")
     unknown = sorted(set(document) - set(TABLES))
     if unknown:
-        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}")
+        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}"
+                            f"{kind_hint(document, 'scenario')}")
     original = document
     if overrides:
         document = _apply_overrides(path, document, overrides)
@@ -271,6 +272,20 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
         raise ScenarioError(f"{path}: [initial] mode = {mode or values.initial_mode!r}: no initial state: {error}") \
             from None
     return scenario
+
+
+# The top-level table that tells each kind of file, and the command that takes it.
+FILE_KINDS = {"scenario": ("a scenario file", "hdtc run"), "sweep": ("a sweep file", "hdtc sweep"),
+              "vehicle": ("a data file", "a scenario as its [scenario] data"),
+              "schedule": ("a shift schedule", "a scenario as its [transmission] schedule")}
+
+
+def kind_hint(document: dict, expected: str) -> str:
+    """'; it looks like a sweep file: give it to hdtc sweep' where a file of another kind was given."""
+    for table, (kind, use) in FILE_KINDS.items():
+        if table != expected and table in document:
+            return f"; it looks like {kind}: give it to {use}"
+    return ""
 
 
 def check_timing(path: Path, settings: RunSettings, step: float, interval: float) -> int:

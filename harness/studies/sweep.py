@@ -37,7 +37,7 @@ from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from ..core import interrupts
 from ..core.errors import HdtcError, ScenarioError
 from ..core.files import atomic_write, resolved, safe_name_problem
-from ..scenarios.scenario import Scenario, load_scenario
+from ..scenarios.scenario import Scenario, kind_hint, load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
 
@@ -127,7 +127,8 @@ def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     document = read_toml(path, ScenarioError, "sweep file")
     unknown = sorted(set(document) - {"sweep", "parameters"})
     if unknown:
-        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: sweep, parameters")
+        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: sweep, parameters"
+                            f"{kind_hint(document, 'sweep')}")
     head = _table(path, "sweep", document.get("sweep", {}))
     name = head.text("name")
     problem = safe_name_problem(name)

@@ -115,6 +115,10 @@ CASES = [
     ("unknown key lists the allowed", lambda t, f: ["run", scenario_with(t, SHORT.replace("[inputs]", "bogus = 1\n[inputs]")),
                                                     "--out", t / "o"], 2,
      "unknown key 'bogus'; allowed keys: data, description, engine_fmu, name, vehicle_fmu"),
+    ("sweep file to run", lambda t, f: ["run", ROOT / "scenarios" / "sweeps" / "reducer_and_diameter.toml", "--out",
+                                        t / "o"], 2, "it looks like a sweep file: give it to hdtc sweep"),
+    ("scenario file to sweep", lambda t, f: ["sweep", PAPER, "--out", t / "o"], 2,
+     "it looks like a scenario file: give it to hdtc run"),
     ("step too many", lambda t, f: ["run", PAPER, "--step", "0.0001", "--out", t / "out"], 2,
      "more than the 2,000,000 allowed"),
     ("scheme unknown", lambda t, f: ["run", PAPER, "--scheme", "magic", "--out", t / "out"], 2,
@@ -326,6 +330,13 @@ def test_a_full_standard_output_is_named(argv, tmp_path):
     assert completed.returncode == 2, completed.stderr
     assert completed.stderr.endswith("error: cannot write to standard output: No space left on device\n"), \
         completed.stderr
+
+
+def test_a_deleted_current_folder_is_named(tmp_path):
+    command = f"mkdir gone && cd gone && rmdir ../gone && exec {sys.executable} -m hdtc check {PAPER}"
+    completed = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert completed.returncode == 2, completed.stderr
+    assert "the current folder no longer exists" in completed.stderr and completed.stderr.count("\n") == 1
 
 
 def private_temp(folder: Path) -> dict:
