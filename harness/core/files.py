@@ -133,6 +133,8 @@ def atomic_write(path: Path, data: bytes, check: Optional[Callable[[Path], objec
     and `path` is unchanged)."""
     path = Path(path)
     make_folder(path.parent)
+    if path.is_dir():
+        raise OutputError(f"cannot write {path}: it is a folder")
     if path.exists() and not path.is_file():  # a device or a pipe would be replaced by a file
         raise OutputError(f"cannot write {path}: not a regular file (a device or a pipe)")
     temporary = None

@@ -14,7 +14,7 @@ import io
 import json
 import os
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Sequence
 
 from ..core.errors import ScenarioError
 from ..core.files import atomic_write, file_mode, make_folder
@@ -56,21 +56,17 @@ class Journal:
             self._lock = None
 
     # -- reading -------------------------------------------------------------------------------------
-    def _stored_digest(self, meta: Path) -> Optional[str]:
-        try:
-            return json.loads(meta.read_text()).get("digest")
-        except (OSError, ValueError, AttributeError):
-            return None
 
     def rows_to_resume(self) -> List[dict]:
         """The rows a resumed study keeps (after checking that they belong to this definition)."""
         for journal, meta in ((self.partial, self.partial_meta), (self.complete, self.complete_meta)):
             if journal.is_file():
-                stored = self._stored_digest(meta)
+                stored = read_meta(meta).get("digest")
+                unknown = f"an unknown study ({meta.name} is missing, unreadable or without its digest)"
                 if stored != self.digest:
                     raise ScenarioError(
                         f"{journal}: --resume: this journal belongs to "
-                        f"{'another definition or base scenario' if stored else 'an unknown study (no ' + meta.name + ')'}"
+                        f"{'another definition or base scenario' if stored else unknown}"
                         f"; the study changed since it was written. Run without --resume to start again, "
                         f"or use another --out")
                 return read_journal(journal, self.fields)
