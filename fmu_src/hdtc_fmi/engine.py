@@ -1,23 +1,33 @@
-"""The Engine FMU: ICE + reducer + hydrodynamic torque converter; state: pump speed ω_p."""
+"""The Engine FMU: ICE + reducer + hydrodynamic torque converter + lock-up clutch.
+
+State: pump speed ω_p and the lock-up clutch (`lockup_stepping.LockupState`). With the clutch
+open (no capacity, none commanded: the default) it is the paper's engine and converter.
+"""
+import math
+
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from hdtc_physics.assembly import initial_pump_speed, make_engine_side, side_parameters
 from hdtc_physics.data import load_converter_characteristic, load_full_load_curve
-from hdtc_physics.stepping import advance_engine
+from hdtc_physics.lockup import locked_torque_by_speed, slip_direction, static_locked_torque
+from hdtc_physics.lockup_stepping import LockupState, advance_engine_lockup, initial_lockup_state
 
 from .slave import HdtcSlave
 from .variables import ENGINE_VARIABLES
 
 
 class EngineSlave(HdtcSlave):
-    """Input turbine speed (and its rate over the step), output turbine torque: the engine and
-    converter as one aggregate (paper, introduction). Alone, with turbine_speed = 0 and the
-    default idle start, it runs a stall test: the pump settles at the stall speed."""
+    """Input turbine speed (and its rate over the step) and the lock-up command, output turbine
+    torque: the engine and converter as one aggregate (paper, introduction). Alone, with
+    turbine_speed = 0 and the default idle start, it runs a stall test: the pump settles at the
+    stall speed."""
 
     VARIABLES = ENGINE_VARIABLES
-    STATE_NAMES = ("state_pump_speed",)
-    description = "ICE + reducer + hydrodynamic torque converter (Demić); input turbine speed, output turbine torque"
+    STATE_NAMES = ("state",)
+    STATE_TYPES = {"state": LockupState}
+    description = ("ICE + reducer + hydrodynamic torque converter (Demić) with a lock-up clutch; input turbine "
+                   "speed, output turbine torque")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.1)
 
     def build_model(self, parameters: dict):
@@ -35,32 +45,63 @@ class EngineSlave(HdtcSlave):
         return make_engine_side(full_load, characteristic, **side_parameters(parameters, "engine"))
 
     def initial_state(self) -> tuple:
-        return (initial_pump_speed(self.model, self.initial_mode, self.idle_speed, self.fuel_supply,
-                                   self.turbine_speed),)
+        """A closed lock-up at t = 0 starts the pump at the turbine's speed, the clutch stuck."""
+        engagement = self.initial_lockup_engagement
+        if engagement > 0.0:
+            pump_speed = self.turbine_speed
+        else:
+            pump_speed = initial_pump_speed(self.model, self.initial_mode, self.idle_speed, self.fuel_supply,
+                                            self.turbine_speed)
+        return (initial_lockup_state(pump_speed, self.turbine_speed, engagement),)
 
     def advance(self, step: float) -> None:
-        self.state_pump_speed = advance_engine(
-            self.model, self.state_pump_speed, self.turbine_speed, self.turbine_acceleration,
-            self.fuel_supply, step, self.max_substep,
+        self.state = advance_engine_lockup(
+            self.model, self.model.lockup, self.state, self.turbine_speed, self.turbine_acceleration,
+            self.fuel_supply, self.lockup_command, step, self.max_substep,
         )
 
+    def _clutch_outputs(self) -> dict:
+        state = self.state
+        return {"pump_speed": state.pump_speed, "engine_speed": self.model.reducer.engine_speed(state.pump_speed),
+                "lockup_engagement": state.engagement, "lockup_locked": state.locked,
+                "lockup_clutch_heat": state.clutch_heat}
+
     def compute_state_outputs(self) -> dict:
-        return {"pump_speed": self.state_pump_speed,
-                "engine_speed": self.model.reducer.engine_speed(self.state_pump_speed)}
+        return self._clutch_outputs()
 
     def compute_outputs(self) -> dict:
-        out = self.model.outputs(self.state_pump_speed, self.turbine_speed, self.fuel_supply)
+        side, state, fuel = self.model, self.state, self.fuel_supply
+        clutch = side.lockup
+        if state.locked:  # the pump rides on the turbine: M_T = M_r - (1 - k) M_p - J1 alpha_T
+            speed = state.pump_speed
+            out = side.outputs(speed, speed, fuel)
+            turbine_torque = static_locked_torque(side, speed, fuel) - side.inertia * state.turbine_acceleration
+            by_speed, rate, by_acceleration = locked_torque_by_speed(side, speed, fuel), 0.0, -side.inertia
+            clutch_torque, pump_acceleration = turbine_torque - out.turbine_torque, state.turbine_acceleration
+        else:
+            out = side.outputs(state.pump_speed, self.turbine_speed, fuel)
+            capacity = clutch.capacity(state.engagement)
+            direction = slip_direction(state.pump_speed, self.turbine_speed)
+            clutch_torque = capacity * direction
+            turbine_torque = out.turbine_torque + clutch_torque
+            pump_acceleration = out.pump_acceleration - clutch_torque / side.inertia
+            change = self.lockup_command - state.engagement  # the capacity ramps toward the command
+            capacity_rate = math.copysign(clutch.torque_capacity / clutch.engage_time, change) if change else 0.0
+            by_speed, by_acceleration = out.turbine_torque_by_turbine_speed, 0.0
+            rate = out.turbine_torque_by_pump_speed * pump_acceleration + capacity_rate * direction
         return {
-            "turbine_torque": out.turbine_torque,
-            "turbine_torque_speed_derivative": out.turbine_torque_by_turbine_speed,
-            "turbine_torque_rate": out.turbine_torque_by_pump_speed * out.pump_acceleration,
-            "pump_speed": out.pump_speed,
-            "engine_speed": out.engine_speed,
+            "turbine_torque": turbine_torque,
+            "turbine_torque_speed_derivative": by_speed,
+            "turbine_torque_rate": rate,
+            "turbine_torque_acceleration_derivative": by_acceleration,
             "engine_torque": out.engine_torque,
             "reducer_torque": out.reducer_torque,
             "pump_torque": out.pump_torque,
             "speed_ratio": out.speed_ratio,
             "torque_ratio": out.torque_ratio,
             "converter_efficiency": out.converter_efficiency,
-            "pump_acceleration": out.pump_acceleration,
+            "pump_acceleration": pump_acceleration,
+            "lockup_torque": clutch_torque,
+            "lockup_slip": state.pump_speed - self.turbine_speed,
+            **self._clutch_outputs(),
         }

@@ -23,7 +23,7 @@ class ShiftControlSlave(HdtcSlave):
     STATE_NAMES = ("state",)
     STATE_TYPES = {"state": ControllerState}
     description = ("Automatic transmission shift control (TRANSMISSION.md): shift schedule with hysteresis, "
-                   "minimum time in gear and kick-down; output gear command")
+                   "minimum time in gear, kick-down and the lock-up schedule; outputs gear and lock-up commands")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.1)
 
     def build_model(self, parameters: dict):
@@ -34,17 +34,17 @@ class ShiftControlSlave(HdtcSlave):
         return ShiftController(schedule, parameters["sample_period"])
 
     def initial_state(self) -> tuple:
-        return (initial_controller_state(self.initial_gear, self.fuel_supply),)
+        return (initial_controller_state(self.initial_gear, self.fuel_supply, self.initial_lockup_command),)
 
     def advance(self, step: float) -> None:
         end = self.time + step
         controller, state = self.model, self.state
         while controller.sample_time(state.sample) < end - 1e-9 * max(1.0, end):
             state = controller.sample(state, self.vehicle_speed, self.fuel_supply, bool(self.shift_in_progress),
-                                      self.lockup_engagement)
+                                      self.lockup_engagement, self.speed_ratio)
         self.state = controller.finish_step(state, end)
 
     def compute_outputs(self) -> dict:
-        return {"gear_command": self.state.output_gear, "lockup_command": 0.0}
+        return {"gear_command": self.state.output_gear, "lockup_command": self.state.output_lockup}
 
     compute_state_outputs = compute_outputs

@@ -77,7 +77,11 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
                 start=0.0, display_unit=RPM),
     FmuVariable("turbine_acceleration", "input", "rad/s2",
                 "Rate of change of turbine speed over the step (0: turbine speed held constant)", start=0.0),
-    FmuVariable("turbine_torque", "output", "N.m", "Turbine torque M_T = k M_p (eq. 12)",
+    FmuVariable("lockup_command", "input", "1",
+                "Lock-up clutch command, 0 open to 1 closed; the capacity follows it at the engage rate",
+                start=0.0, min=0.0, max=1.0),
+    FmuVariable("turbine_torque", "output", "N.m",
+                "Turbine torque M_T = k M_p + M_c (eq. 12 with the lock-up clutch torque M_c)",
                 depends_on=("turbine_speed",)),
     FmuVariable("turbine_torque_speed_derivative", "output", "N.m.s/rad",
                 "Interface Jacobian dM_T/d(omega_T) at constant pump speed", depends_on=("turbine_speed",)),
@@ -98,8 +102,20 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     FmuVariable("converter_efficiency", "output", "1",
                 "Converter efficiency: k*i, or 1/i in overrun (power from turbine to pump)",
                 depends_on=("turbine_speed",)),
-    FmuVariable("pump_acceleration", "output", "rad/s2", "d(omega_p)/dt = (M_r - M_p)/J1 (eq. 16)",
+    FmuVariable("pump_acceleration", "output", "rad/s2", "d(omega_p)/dt = (M_r - M_p - M_c)/J1 (eq. 16)",
                 depends_on=("fuel_supply", "turbine_speed")),
+    FmuVariable("turbine_torque_acceleration_derivative", "output", "N.m.s2/rad",
+                "Interface Jacobian dM_T/d(alpha_T): -J1 with the lock-up clutch stuck (the engine's inertia "
+                "rides on the turbine), 0 slipping", depends_on=("turbine_speed",)),
+    FmuVariable("lockup_engagement", "output", "1", "Lock-up capacity as a fraction of lockup_torque_capacity"),
+    FmuVariable("lockup_locked", "output", "", "True while the lock-up clutch is stuck (pump and turbine as one)",
+                type="Boolean"),
+    FmuVariable("lockup_torque", "output", "N.m", "Lock-up clutch torque M_c, from pump to turbine",
+                depends_on=("fuel_supply", "turbine_speed")),
+    FmuVariable("lockup_slip", "output", "rad/s", "Lock-up clutch slip omega_p - omega_T",
+                depends_on=("turbine_speed",), display_unit=RPM),
+    FmuVariable("lockup_clutch_heat", "output", "J", "Heat of the lock-up clutch since t = 0 (integral of M_c "
+                "times slip)"),
 )
 
 VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
@@ -115,6 +131,10 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
                 "Interface Jacobian dM_T/d(omega_T) from the engine (0: torque held)", start=0.0),
     FmuVariable("turbine_torque_rate", "input", "N.m/s",
                 "Rate of change of M_T over the step from the engine side (0: torque held)", start=0.0),
+    FmuVariable("turbine_torque_acceleration_derivative", "input", "N.m.s2/rad",
+                "Interface Jacobian dM_T/d(alpha_T) from the engine, -J1 with its lock-up stuck: the vehicle "
+                "carries that inertia within its step, about its previous step's turbine acceleration (0: none)",
+                start=0.0, max=0.0),
     FmuVariable("gear_command", "input", "", "Gear to engage, 1 to gear_count (0: stay in the engaged gear); "
                 "a change starts a shift at the next step", type="Integer", start=0, min=0, max=MAX_GEARS),
     FmuVariable("turbine_speed", "output", "rad/s",
@@ -149,6 +169,8 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
               0.1, lower=1e-3, upper=10.0),
     _parameter(ParameterSpec("initial_gear", "shift", "", "", "1", "Gear engaged at t = 0 (as the Vehicle's)",
                              lower=1, upper=MAX_GEARS, integer=True), 1),
+    _fmu_only("initial_lockup_command", "shift", "1", "Lock-up command at t = 0 (1: closed, as the Engine's "
+              "initial_lockup_engagement)", 0.0, lower=0.0, upper=1.0),
     FmuVariable("vehicle_speed", "input", "m/s", "Vehicle speed v, sampled at t = m T", start=0.0, display_unit=KMH),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi (the throttle), sampled at t = m T", start=1.0,
                 min=0.0, max=1.0),
@@ -159,7 +181,8 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
                 "From the Engine: lock-up capacity fraction (a shift waits until it is 0)", start=0.0, min=0.0, max=1.0),
     FmuVariable("gear_command", "output", "", "Gear decided at the previous sample (one sample of delay)",
                 type="Integer"),
-    FmuVariable("lockup_command", "output", "1", "Lock-up clutch command, 0 open to 1 closed (always open for now)"),
+    FmuVariable("lockup_command", "output", "1", "Lock-up clutch command decided at the previous sample, 0 open "
+                "to 1 closed (always 0 without a [lockup] table in the schedule)"),
 )
 
 FMU_VARIABLES = {"Engine": ENGINE_VARIABLES, "Vehicle": VEHICLE_VARIABLES, "ShiftControl": SHIFT_CONTROL_VARIABLES}
@@ -180,6 +203,7 @@ UNITS = {
     "J": {"kg": 1, "m": 2, "s": -2},
     "N.m/s": {"kg": 1, "m": 2, "s": -3},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m.s2/rad": {"kg": 1, "m": 2, "rad": -1},
     "N.s2/m2": {"kg": 1, "m": -1},
     "kg.m2": {"kg": 1, "m": 2},
     "kg/m3": {"kg": 1, "m": -3},

@@ -49,6 +49,7 @@ class VehicleSlave(HdtcSlave):
         self.state = advance_transmission(
             self.model, self.state, self._command(), self.turbine_torque, self.turbine_torque_speed_derivative,
             self.turbine_torque_rate, self.road_grade, self.brake_force, step, self.max_substep,
+            self.turbine_torque_acceleration_derivative,
         )
 
     def _gear_outputs(self) -> dict:
@@ -67,9 +68,11 @@ class VehicleSlave(HdtcSlave):
         if state.shifting:
             out = self.model.shift_outputs(state.gear, state.target_gear, state.turbine_speed, state.speed,
                                            self.turbine_torque, self.road_grade, self.brake_force)
-        else:
-            out = self.model.side(state.gear).outputs(state.speed, self.turbine_torque, self.road_grade,
-                                                      self.brake_force)
+        else:  # with the engine's inertia on the turbine (lock-up stuck) its torque term is solved for
+            by_acceleration = self.turbine_torque_acceleration_derivative
+            out = self.model.side(state.gear).outputs(
+                state.speed, self.turbine_torque - by_acceleration * state.turbine_ramp, self.road_grade,
+                self.brake_force, -by_acceleration)
         return {
             "turbine_speed": out.turbine_speed,
             "vehicle_speed": out.speed,

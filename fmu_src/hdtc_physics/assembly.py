@@ -11,6 +11,7 @@ from .data import PowertrainData
 from .driveline import Driveline
 from .engine import Engine, FullLoadCurve, Reducer, primary_inertia
 from .gearset import ShiftSettings, Transmission
+from .lockup import LockupClutch
 from .parameters import MAX_GEARS, PARAMETERS, ParameterError
 from .powertrain import EngineSide, Powertrain, VehicleSide
 from .equilibrium import pump_equilibrium_speed
@@ -49,6 +50,8 @@ def make_engine_side(
     fluid_density: float,
     coupling_start_speed_ratio: float,
     pump_inertia: float,
+    lockup_torque_capacity: float = 0.0,
+    lockup_engage_time: float = 0.5,
 ) -> EngineSide:
     reducer = Reducer(reducer_ratio, reducer_efficiency)
     converter = Converter(characteristic, fluid_density, active_diameter, coupling_start_speed_ratio)
@@ -58,6 +61,7 @@ def make_engine_side(
         reducer=reducer,
         converter=converter,
         inertia=primary_inertia(pump_inertia, flywheel_inertia, reducer),
+        lockup=LockupClutch(lockup_torque_capacity, lockup_engage_time),
     )
 
 

@@ -27,8 +27,9 @@ from .converter import (
 )
 from .curves import Polynomial, Table
 from .engine import FullLoadCurve
-from .parameters import MAX_GEARS, PARAMETERS, ParameterError, PowertrainParameters
-from .shift_control import ShiftSchedule
+from .lockup import default_lockup_capacity
+from .parameters import DERIVED, MAX_GEARS, PARAMETERS, ParameterError, PowertrainParameters
+from .shift_control import LockupSchedule, ShiftSchedule
 from .tomlfile import StrictTable, read_toml
 from .units import RAD_S_PER_REV_S, RAD_S_PER_RPM
 
@@ -238,10 +239,13 @@ def load_powertrain(path: Union[str, Path]) -> PowertrainData:
         values[spec.name] = value
     for section in sections.values():
         section.finish()
+    full_load = load_full_load_curve(values["full_load_curve_file"])
+    if values["lockup_torque_capacity"] == DERIVED:
+        values["lockup_torque_capacity"] = default_lockup_capacity(full_load, values["reducer_ratio"],
+                                                                   values["reducer_efficiency"])
     parameters = PowertrainParameters(**values)
     characteristic, conditions = load_converter_characteristic(parameters.converter_file)
-    return PowertrainData(path, parameters, load_full_load_curve(parameters.full_load_curve_file),
-                          characteristic, conditions)
+    return PowertrainData(path, parameters, full_load, characteristic, conditions)
 
 
 # -- writing J643 test data ----------------------------------------------------------------------
@@ -291,7 +295,8 @@ def load_shift_schedule(path: Union[str, Path]) -> ShiftSchedule:
     """Read an ``hdtc-shift-schedule`` file: per gear pair, upshift and downshift speeds [km/h]
     at the listed fuel supplies, the minimum time in gear and the kick-down fuel rise."""
     path, document = _read_toml(path, "hdtc-shift-schedule")
-    section = _top_sections(path, document, ["schedule"])["schedule"]
+    sections = _top_sections(path, document, ["schedule", "lockup"], optional=["lockup"])
+    section = sections["schedule"]
     gear_count = section.get("gear_count", what=f"the number of gears, 2 to {MAX_GEARS}")
     if isinstance(gear_count, bool) or not isinstance(gear_count, int) or not 2 <= gear_count <= MAX_GEARS:
         section.fail("gear_count", f"= {gear_count!r}: must be a whole number from 2 to {MAX_GEARS}")
@@ -317,12 +322,31 @@ def load_shift_schedule(path: Union[str, Path]) -> ShiftSchedule:
         fuel_supply=fuel, upshift=lines["upshift_kmh"], downshift=lines["downshift_kmh"],
         min_time_in_gear=section.number("min_time_in_gear_s", 1.0, lower=0.0, upper=60.0, unit="s"),
         kick_down_fuel_rise=section.number("kick_down_fuel_rise", 0.3, lower=0.0, lower_open=True, upper=1.0),
-        source=str(path))
+        source=str(path), lockup=_lockup_schedule(sections["lockup"], gear_count) if "lockup" in document else None)
     section.finish()
     problems = schedule.problems()
     if problems:
         raise DataError(f"{path}: [schedule] {problems[0]}")
     return schedule
+
+
+def _lockup_schedule(section: StrictTable, gear_count: int) -> LockupSchedule:
+    """The [lockup] table of a shift schedule: where the lock-up clutch closes and opens."""
+    gear = section.get("lowest_gear", what=f"the lowest gear it closes in, 1 to {gear_count}")
+    if isinstance(gear, bool) or not isinstance(gear, int) or not 1 <= gear <= gear_count:
+        section.fail("lowest_gear", f"= {gear!r}: must be a whole number from 1 to {gear_count}")
+    close_speed = section.number("close_speed_kmh", lower=0.0, upper=MAX_SHIFT_SPEED_KMH, unit="km/h")
+    open_speed = section.number("open_speed_kmh", lower=0.0, upper=MAX_SHIFT_SPEED_KMH, unit="km/h")
+    close_ratio = section.number("close_speed_ratio", lower=0.0, upper=1.0)
+    open_ratio = section.number("open_speed_ratio", lower=0.0, upper=1.0)
+    if not open_speed < close_speed:
+        section.fail("open_speed_kmh", f"= {open_speed:g}: must be below close_speed_kmh = {close_speed:g} "
+                                       "(hysteresis)")
+    if not open_ratio < close_ratio:
+        section.fail("open_speed_ratio", f"= {open_ratio:g}: must be below close_speed_ratio = {close_ratio:g} "
+                                         "(hysteresis)")
+    section.finish()
+    return LockupSchedule(gear, close_speed / 3.6, open_speed / 3.6, close_ratio, open_ratio)
 
 
 def format_shift_schedule(schedule: ShiftSchedule, source: str) -> str:
@@ -340,4 +364,11 @@ def format_shift_schedule(schedule: ShiftSchedule, source: str) -> str:
         f"downshift_kmh = {rows(schedule.downshift)}\n"
         f"min_time_in_gear_s = {schedule.min_time_in_gear:g}\n"
         f"kick_down_fuel_rise = {schedule.kick_down_fuel_rise:g}\n"
+        + (_format_lockup(schedule.lockup) if schedule.lockup is not None else "")
     )
+
+
+def _format_lockup(lockup: LockupSchedule) -> str:
+    return (f"\n[lockup]\nlowest_gear = {lockup.lowest_gear}\nclose_speed_kmh = {lockup.close_speed * 3.6:.6g}\n"
+            f"open_speed_kmh = {lockup.open_speed * 3.6:.6g}\nclose_speed_ratio = {lockup.close_speed_ratio:g}\n"
+            f"open_speed_ratio = {lockup.open_speed_ratio:g}\n")

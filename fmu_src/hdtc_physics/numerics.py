@@ -116,3 +116,42 @@ def rk4_step(
 def substep_count(step: float, max_substep: float) -> int:
     """Number of equal sub-steps so that none is longer than `max_substep`."""
     return max(1, math.ceil(step / max_substep - 1e-9))
+
+
+def rk4_vector_step(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], time: float,
+                    state: Tuple[float, ...], step: float) -> Tuple[float, ...]:
+    """One classical Runge–Kutta step of dy/dt = rate(t, y) for a tuple y (pure Python: the FMU
+    path has no numpy)."""
+    half = 0.5 * step
+    k1 = rate(time, state)
+    k2 = rate(time + half, tuple(a + half * b for a, b in zip(state, k1)))
+    k3 = rate(time + half, tuple(a + half * b for a, b in zip(state, k2)))
+    k4 = rate(time + step, tuple(a + step * b for a, b in zip(state, k3)))
+    return tuple(a + step * (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0 for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4))
+
+
+def illinois_crossing(advanced: Callable[[float], Tuple[object, float]], length: float, value_start: float,
+                      end: Tuple[object, float], tolerance: float, iterations: int) -> Tuple[float, object]:
+    """Where a quantity that changes sign over a step of `length` passes zero: (length to the
+    zero, what `advanced(length)` gave there). `advanced(l)` integrates afresh from the start over
+    l and returns (state, quantity); `end` is its result over the whole length. Regula falsi with
+    the Illinois modification (the end kept twice in a row has its value halved)."""
+    result, value = end
+    low, value_low, high, value_high = 0.0, value_start, length, value
+    kept = 0  # which end the last trial replaced: -1 high, +1 low
+    for _ in range(iterations):
+        if abs(value) <= tolerance:
+            break
+        length = (low * value_high - high * value_low) / (value_high - value_low)
+        result, value = advanced(length)
+        if value * value_high > 0.0:
+            high, value_high = length, value
+            if kept == -1:
+                value_low *= 0.5
+            kept = -1
+        else:
+            low, value_low = length, value
+            if kept == 1:
+                value_high *= 0.5
+            kept = 1
+    return length, result

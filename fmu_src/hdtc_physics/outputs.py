@@ -37,10 +37,13 @@ SERIES_COLUMNS: Tuple[Quantity, ...] = (
     Quantity("gear", "1", "Gear engaged (during a shift: the gear being left)"),
     Quantity("shift_in_progress", "1", "1 during the inertia phase of a shift, else 0"),
     Quantity("clutch_heat", "J", "Heat of the shift clutches since t = 0"),
+    Quantity("lockup_engagement", "1", "Lock-up clutch capacity as a fraction of its largest (0 open)"),
+    Quantity("lockup_slip", "rad/s", "Lock-up clutch slip omega_p - omega_T (0 stuck)"),
 )
 SERIES_NAMES: Tuple[str, ...] = tuple(q.name for q in SERIES_COLUMNS)
 INPUT_COLUMNS: Tuple[str, ...] = ("fuel_supply", "road_grade", "brake_force")
 GEARBOX_COLUMNS: Tuple[str, ...] = ("gear", "shift_in_progress", "clutch_heat")
+LOCKUP_COLUMNS: Tuple[str, ...] = ("lockup_engagement", "lockup_slip")
 # A shift, as `shifts` lists it in the run's results.
 SHIFT_FIELDS: Tuple[Quantity, ...] = (
     Quantity("time", "s", "Start of the shift (the sample at which the command reached the gearset)"),

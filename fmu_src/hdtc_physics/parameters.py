@@ -101,6 +101,7 @@ def _spec(name, side, section, key, unit, description, **kw):
     return ParameterSpec(name, side, section, key, unit, description, **kw)
 
 
+DERIVED = "derived"  # default of a parameter computed from the others when a data file leaves it out
 EFFICIENCY = dict(lower=0.0, upper=1.0, lower_open=True)
 IDLE_RPM_RANGE = (100.0, 5000.0)
 MAX_GEARS = 6
@@ -183,6 +184,16 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
           upper=1000.0, default=20.0),
     _spec("initial_gear", "vehicle", "initial_state", "gear", "1", "Gear engaged at t = 0", lower=1,
           upper=MAX_GEARS, integer=True, default=1),
+    # the lock-up clutch (TRANSMISSION.md §3): optional in data files
+    _spec("lockup_torque_capacity", "engine", "lockup", "torque_capacity_N_m", "N.m",
+          "Lock-up clutch torque capacity C_max at the turbine shaft (default: 1.5 times the engine's largest "
+          "torque at the pump shaft, 1.5 M_e,max i_r eta_r)", lower=0.0, upper=20000.0, default=DERIVED),
+    _spec("lockup_engage_time", "engine", "lockup", "engage_time_s", "s",
+          "Lock-up clutch: time from open to full capacity (the capacity follows the command linearly)",
+          lower=0.01, upper=10.0, default=0.5),
+    _spec("initial_lockup_engagement", "engine", "initial_state", "lockup_engagement", "1",
+          "Lock-up engagement at t = 0 (1: closed, the pump starting at the turbine's speed)", lower=0.0,
+          upper=1.0, default=0.0),
 )
 
 PARAMETERS_BY_NAME = {spec.name: spec for spec in PARAMETERS}

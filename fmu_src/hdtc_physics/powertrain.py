@@ -41,6 +41,7 @@ class EngineSide:
     reducer: Reducer
     converter: Converter
     inertia: float
+    lockup: Optional["LockupClutch"] = None  # `lockup.LockupClutch` between pump and turbine; None: none
 
     def pump_acceleration_and_turbine_torque(
         self, pump_speed: float, turbine_speed: float, fuel_supply: float
@@ -110,13 +111,19 @@ class VehicleSide:
             self.rolling_resistance_coefficient, self.mass, self.gravity, grade_angle)
 
     def acceleration(self, speed: float, turbine_torque: float, grade_angle: float,
-                     brake_force: float = 0.0) -> float:
+                     brake_force: float = 0.0, added_inertia: float = 0.0) -> float:
         """dv/dt [m/s²].
 
         Rolling resistance f m g cos u and the brake force [N] oppose motion; at v = 0 they are
         a reaction that holds the car up to their sum (MODEL.md 2.4; a brake is friction too).
         At rest the drive is judged for each direction with its own direction of power flow
-        (see `standstill_drives`)."""
+        (see `standstill_drives`).
+
+        `added_inertia` J_a [kg·m²] rides rigidly on the turbine (the engine with the lock-up
+        clutch stuck): the turbine torque is then `turbine_torque` − J_a dω_T/dt, and the
+        acceleration solves the balance with it (`_with_added_inertia`); ignored at rest."""
+        if added_inertia != 0.0 and speed != 0.0:
+            return self._with_added_inertia(speed, turbine_torque, grade_angle, brake_force, added_inertia)
         if speed == 0.0:
             forward, backward, limit = self.standstill_drives(turbine_torque, grade_angle, brake_force)
             if forward > limit:
@@ -130,6 +137,25 @@ class VehicleSide:
         limit = self._resistance_limit(grade_angle, brake_force)
         force += -limit if speed > 0.0 else limit
         return force / (self.mass * self.rotating_mass_coefficient)
+
+    def _with_added_inertia(self, speed: float, static_torque: float, grade_angle: float, brake_force: float,
+                            added_inertia: float) -> float:
+        """m δ a = F(M_s − J_a c a) − R with c = i_o i / r_d, F through the driveline with its
+        efficiency in the direction of power flow: linear on each side of M_T = 0, so each branch
+        is solved and the one whose M_T has its sign kept (M_T = 0 between them)."""
+        driveline = self.driveline
+        ratio, efficiency, radius = driveline.overall_ratio, driveline.overall_efficiency, driveline.wheel_radius
+        turbine_per_speed = ratio / radius
+        resisting = aero_drag(self.aero_drag_factor, speed) + grade_resistance(self.mass, self.gravity, grade_angle)
+        limit = self._resistance_limit(grade_angle, brake_force)
+        resisting += limit if speed > 0.0 else -limit
+        inertial_mass = self.mass * self.rotating_mass_coefficient
+        for gain, forward in ((ratio * efficiency / radius, True), (ratio / (efficiency * radius), False)):
+            acceleration = (static_torque * gain - resisting) / (inertial_mass + added_inertia * turbine_per_speed * gain)
+            torque = static_torque - added_inertia * turbine_per_speed * acceleration
+            if (torque * speed > 0.0) == forward:
+                return acceleration
+        return -resisting / inertial_mass
 
     def standstill_drives(self, turbine_torque: float, grade_angle: float, brake_force: float = 0.0):
         """(forward drive, backward drive, holding limit) [N] at v = 0.
@@ -165,12 +191,16 @@ class VehicleSide:
         return (force - aero_drag(self.aero_drag_factor, speed)) / (self.mass * self.gravity)
 
     def outputs(self, speed: float, turbine_torque: float, grade_angle: float,
-                brake_force: float = 0.0) -> VehicleOutputs:
+                brake_force: float = 0.0, added_inertia: float = 0.0) -> VehicleOutputs:
+        """Everything at one state; with `added_inertia`, `turbine_torque` is the static part
+        and the tractive force that of the torque the turbine really passes on."""
         driveline = self.driveline
         turbine_speed = driveline.turbine_speed(speed)
+        acceleration = self.acceleration(speed, turbine_torque, grade_angle, brake_force, added_inertia)
+        if added_inertia != 0.0 and speed != 0.0:
+            turbine_torque -= added_inertia * driveline.overall_ratio / driveline.wheel_radius * acceleration
         force = driveline.tractive_force(turbine_torque, turbine_speed)
         drag = aero_drag(self.aero_drag_factor, speed)
-        acceleration = self.acceleration(speed, turbine_torque, grade_angle, brake_force)
         grade = grade_resistance(self.mass, self.gravity, grade_angle)
         # the resistance actually acting, from the balance (a reaction at standstill)
         resistance = force - drag - grade - self.mass * self.rotating_mass_coefficient * acceleration

@@ -8,7 +8,12 @@ steady-state stop of `RunSettings`. Distance is integrated as a third state.
 
 With an automatic transmission the run is hybrid (TRANSMISSION.md §5): the shift controller's
 samples on the dense output, and the inertia phase of each shift as its own segment with the
-turbine speed and the clutch heat as states, ended by the synchronisation event.
+turbine speed and the clutch heat as states, ended by the synchronisation event. The lock-up
+clutch (§3) adds its modes to the tied segments: its engagement is piecewise linear in time
+(a segment ends where it reaches the command), slipping it ends at the zero of the slip
+(stick, or slip on the other way where it cannot hold), stuck at the instant the torque it must
+hold exceeds its capacity (release); stuck, ω_p = c v and the engine's inertia J1 rides on the
+turbine (`VehicleSide.acceleration` with added inertia).
 """
 import time as wallclock
 import warnings
@@ -19,6 +24,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .assembly import initial_pump_speed
+from .lockup import LockupClutch, holding_torque, release_direction, slipping, static_locked_torque
 from .metrics import compute_metrics
 from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
@@ -43,15 +49,45 @@ class ReferenceResult:
     shifts: List[dict] = field(default_factory=list)
 
 
-def sample_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float = 0.0) -> tuple:
+def sample_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float = 0.0,
+               lockup: Optional["_Lockup"] = None) -> tuple:
     """A row of the series with the turbine tied in `model.gear`; `state` = (ω_p, v, distance)."""
+    if lockup is not None and not lockup.open:
+        return _lockup_row(model, t, state, inputs, clutch_heat, lockup)
     engine, vehicle = model.outputs(float(state[0]), float(state[1]), *inputs)
     return (
         t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
         vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
         engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
         engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
-        engine.pump_acceleration, float(model.gear), 0.0, clutch_heat,
+        engine.pump_acceleration, float(model.gear), 0.0, clutch_heat, 0.0, engine.pump_speed - vehicle.turbine_speed,
+    )
+
+
+def _lockup_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float, lockup: "_Lockup") -> tuple:
+    """A row with the lock-up clutch stuck or slipping with capacity."""
+    side, vehicle_side = model.engine_side, model.vehicle_side
+    pump_speed, speed = float(state[0]), float(state[1])
+    fuel, grade, brake = inputs
+    turbine_speed = vehicle_side.driveline.turbine_speed(speed)
+    if lockup.locked:
+        engine = side.outputs(turbine_speed, turbine_speed, fuel)
+        static = static_locked_torque(side, turbine_speed, fuel)
+        vehicle = vehicle_side.outputs(speed, static, grade, brake, side.inertia)
+        turbine_acceleration = vehicle.acceleration * turbine_speed / speed if speed else 0.0
+        turbine_torque, pump_acceleration = static - side.inertia * turbine_acceleration, turbine_acceleration
+        pump_speed = turbine_speed
+    else:
+        engine = side.outputs(pump_speed, turbine_speed, fuel)
+        torques = slipping(side, pump_speed, turbine_speed, fuel, lockup.capacity_at(t), lockup.direction)
+        vehicle = vehicle_side.outputs(speed, torques.turbine_torque, grade, brake)
+        turbine_torque, pump_acceleration = torques.turbine_torque, torques.pump_acceleration
+    return (
+        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
+        vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
+        turbine_torque, pump_speed, engine.engine_speed, engine.engine_torque,
+        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
+        pump_acceleration, float(model.gear), 0.0, clutch_heat, lockup.engagement_at(t), pump_speed - turbine_speed,
     )
 
 
@@ -67,8 +103,41 @@ def shift_row(model: Powertrain, target: int, t: float, state, inputs: tuple) ->
         vehicle.tractive_force, vehicle.aero_drag, distance, turbine_speed,
         engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
         engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
-        engine.pump_acceleration, float(model.gear), 1.0, heat,
+        engine.pump_acceleration, float(model.gear), 1.0, heat, 0.0, pump_speed - turbine_speed,
     )
+
+
+class _Lockup:
+    """The lock-up clutch from `time` on: engagement moving from `engagement` toward `command`,
+    stuck or slipping in `direction` (the sign of ω_p − ω_T)."""
+
+    def __init__(self, clutch: Optional[LockupClutch], time: float, engagement: float, command: float,
+                 locked: bool, direction: float = 1.0):
+        self.clutch, self.time, self.engagement, self.command = clutch, time, engagement, command
+        self.locked, self.direction = locked, direction
+
+    @property
+    def open(self) -> bool:
+        """No capacity now or later in the segment: the converter alone, exactly as without a clutch."""
+        return not self.locked and self.engagement == 0.0 and self.command == 0.0
+
+    def engagement_at(self, t: float) -> float:
+        if self.clutch is None:
+            return 0.0
+        return self.clutch.engagement_after(self.engagement, self.command, t - self.time)
+
+    def capacity_at(self, t: float) -> float:
+        return self.clutch.capacity(self.engagement_at(t)) if self.clutch is not None else 0.0
+
+    def reached(self) -> float:
+        """When the engagement reaches the command (a kink of the capacity: a segment boundary)."""
+        return self.time + (self.clutch.time_to_reach(self.engagement, self.command) if self.clutch else 0.0)
+
+    def moved(self, t: float, **changes) -> "_Lockup":
+        """The clutch from `t` on, with `changes` (command, locked, direction)."""
+        values = dict(command=self.command, locked=self.locked, direction=self.direction)
+        values.update(changes)
+        return _Lockup(self.clutch, t, self.engagement_at(t), **values)
 
 
 class _Shift:
@@ -85,6 +154,7 @@ def solve_reference(
     initial_mode: str,
     idle_speed: float,
     controller: Optional[ShiftController] = None,
+    initial_lockup: float = 0.0,
     method: str = "LSODA",
     rtol: float = 1e-10,
     atol: float = 1e-9,
@@ -100,8 +170,12 @@ def solve_reference(
     started = wallclock.perf_counter()
     inputs = settings.inputs_at(0.0)
     turbine_speed0 = model.vehicle_side.driveline.turbine_speed(settings.initial_speed)
-    pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, settings.fuel_supply_at_start,
-                                     turbine_speed0)
+    lock = _Lockup(model.engine_side.lockup, 0.0, initial_lockup, initial_lockup, initial_lockup > 0.0)
+    if lock.locked:  # closed at t = 0: the pump at the turbine's speed, the clutch stuck
+        pump_speed0 = turbine_speed0
+    else:
+        pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, settings.fuel_supply_at_start,
+                                         turbine_speed0)
     state = np.array([pump_speed0, settings.initial_speed, 0.0])
     boundaries = [0.0, *settings.segment_times(), settings.max_time]
     interval = settings.output_interval
@@ -111,13 +185,15 @@ def solve_reference(
     steady = False
     t = 0.0
     next_output = 0  # index k of the next output time k·interval
-    control = (initial_controller_state(model.gear, settings.fuel_supply_at_start) if controller is not None
-               else None)
+    control = (initial_controller_state(model.gear, settings.fuel_supply_at_start, initial_lockup)
+               if controller is not None else None)
     shift: Optional[_Shift] = None
     heat = 0.0  # clutch heat of the shifts so far [J]
 
     def row(t_out, y):
-        return shift_row(model, shift.target, t_out, y, inputs) if shift else sample_row(model, t_out, y, inputs, heat)
+        if shift:
+            return shift_row(model, shift.target, t_out, y, inputs)
+        return sample_row(model, t_out, y, inputs, heat, lock)
 
     def emit_until(solution, end: float, inclusive: bool):
         nonlocal next_output
@@ -129,15 +205,19 @@ def solve_reference(
             next_output += 1
 
     def sample_controller(until: float, inclusive: bool, state_at) -> Optional[float]:
-        """Run the controller's samples up to `until`; the time of one that commands a shift."""
+        """Run the controller's samples up to `until`; the time of one that commands a shift or a
+        new lock-up command."""
         nonlocal control
         while True:
             s = controller.sample_time(control.sample)
             if s > until + SAMPLE_TOLERANCE or (not inclusive and s >= until - SAMPLE_TOLERANCE):
                 return None
             y = state_at(s)
-            control = controller.sample(control, float(y[1]), settings.inputs_at(s)[0], shift is not None)
-            if shift is None and control.output_gear != model.gear:
+            turbine_speed = float(y[3]) if shift is not None else model.vehicle_side.driveline.turbine_speed(float(y[1]))
+            pump_speed = turbine_speed if lock.locked else float(y[0])
+            control = controller.sample(control, float(y[1]), settings.inputs_at(s)[0], shift is not None,
+                                        lock.engagement_at(s), turbine_speed / pump_speed if pump_speed else 0.0)
+            if shift is None and (control.output_gear != model.gear or control.output_lockup != lock.command):
                 return s
 
     segment = 0
@@ -161,7 +241,12 @@ def solve_reference(
         inputs = settings.inputs_at(t)
         if controller is not None and shift is None:
             sample_controller(t, True, lambda _s: state)
+            if control.output_lockup != lock.command:
+                lock = lock.moved(t, command=control.output_lockup)
             if control.output_gear != model.gear:
+                if not lock.open:
+                    raise ValueError(f"at t = {t:.6g} s: a shift with the lock-up clutch engaged (the shift control "
+                                     "opens it first)")
                 if state[1] == 0.0:  # at rest the new gear is engaged at once
                     shifts.append(_shift_record(t, model.gear, control.output_gear, 0.0, 0.0, 0.0))
                     model = model.in_gear(control.output_gear)
@@ -190,21 +275,24 @@ def solve_reference(
             continue
         motion = _motion(model, state, inputs, broke_away)
         broke_away = False
+        if not lock.open and lock.reached() > t + 1e-12:
+            end = min(end, lock.reached())
+        rates = _tied_rates(model, inputs, motion, lock)
 
-        def rhs(t, y, inputs=inputs, motion=motion, model=model):
-            if motion == 0:
-                pump_acceleration, acceleration = model.engine_side.pump_acceleration(y[0], 0.0, inputs[0]), 0.0
-            else:
-                pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
+        def rhs(t, y, rates=rates, motion=motion):
+            pump_acceleration, acceleration = rates(t, y)
             counted(t, acceleration, pump_acceleration)
             return [pump_acceleration, acceleration, y[1] if motion else 0.0]
 
         events = [_motion_event(model, inputs, motion)]
+        clutch_event = _clutch_event(model, inputs, lock, rates) if motion and not lock.open else None
+        if clutch_event is not None:
+            events.append(clutch_event)
         if settings.stop_speed is not None:
             events.append(_speed_event(settings.stop_speed))
         steady_event = None
         if settings.stop_on_steady_state and end > settings.earliest_stop:
-            steady_event = _steady_event(model, settings, inputs)
+            steady_event = _steady_event(rates, settings)
         # the steady test only counts from the earliest stop time on: integrate up to it first
         stop_from = max(t, settings.earliest_stop) if steady_event else end
         if steady_event and t < stop_from < end:
@@ -233,12 +321,16 @@ def solve_reference(
             if fired is events[0]:  # stop or breakaway
                 state[1] = 0.0
                 broke_away = motion == 0
+            elif fired is clutch_event:  # stick, slip through, or release
+                lock = _clutch_changed(model, inputs, lock, t_end, state)
             else:  # steady, or the stop speed reached
                 steady = fired is steady_event
                 stopped = True
         elif steady_event and end_first < end:
-            pump_acceleration, acceleration = model.derivatives(state[0], state[1], *inputs)
+            pump_acceleration, acceleration = rates(t_end, state)
             steady = stopped = settings.is_steady(t_end, acceleration, pump_acceleration)
+        if not lock.open and abs(t_end - lock.reached()) <= 1e-12 * max(1.0, t_end) and solution.status == 0:
+            lock = lock.moved(t_end)  # the engagement has reached the command
         t = t_end
     rows.append(row(t, state))
     series = {name: np.array([r[k] for r in rows]) for k, name in enumerate(SERIES_NAMES)}
@@ -332,10 +424,72 @@ def _speed_event(stop_speed: float):
     return reached
 
 
-def _steady_event(model: Powertrain, settings: RunSettings, inputs: tuple):
-    def steadiness(_t, y):
-        pump_acceleration, acceleration = model.derivatives(y[0], y[1], *inputs)
+def _steady_event(rates, settings: RunSettings):
+    def steadiness(t, y):
+        pump_acceleration, acceleration = rates(t, y)
         return settings.steadiness(acceleration, pump_acceleration)
 
     steadiness.terminal, steadiness.direction = True, -1.0
     return steadiness
+
+
+def _tied_rates(model: Powertrain, inputs: tuple, motion: int, lock: _Lockup):
+    """(dω_p/dt, dv/dt) of a tied segment as a function of (t, y), for the clutch's mode: open
+    (the paper's model, unchanged), stuck (ω_p = c v, J1 on the turbine), or slipping."""
+    fuel, grade, brake = inputs
+    side, vehicle = model.engine_side, model.vehicle_side
+    turbine_per_speed = vehicle.driveline.turbine_speed(1.0)
+    if lock.open:
+        def open_rates(_t, y):
+            if motion == 0:
+                return side.pump_acceleration(y[0], 0.0, fuel), 0.0
+            return model.derivatives(y[0], y[1], *inputs)
+        return open_rates
+    if lock.locked:
+        def stuck_rates(_t, y):
+            turbine_speed = turbine_per_speed * y[1]
+            acceleration = vehicle.acceleration(y[1], static_locked_torque(side, turbine_speed, fuel), grade, brake,
+                                                side.inertia) if motion else 0.0
+            return turbine_per_speed * acceleration, acceleration
+        return stuck_rates
+
+    def slipping_rates(t, y):
+        torques = slipping(side, y[0], turbine_per_speed * y[1], fuel, lock.capacity_at(t), lock.direction)
+        acceleration = vehicle.acceleration(y[1], torques.turbine_torque, grade, brake) if motion else 0.0
+        return torques.pump_acceleration, acceleration
+    return slipping_rates
+
+
+def _clutch_event(model: Powertrain, inputs: tuple, lock: _Lockup, rates):
+    """Terminal event of the clutch: slipping, the zero of the slip; stuck, the release."""
+    side, fuel = model.engine_side, inputs[0]
+    turbine_per_speed = model.vehicle_side.driveline.turbine_speed(1.0)
+    if lock.locked:
+        def release(t, y):
+            acceleration = rates(t, y)[1]
+            holding = holding_torque(side, turbine_per_speed * y[1], fuel, turbine_per_speed * acceleration)
+            return abs(holding) - lock.capacity_at(t)
+
+        release.terminal, release.direction = True, 1.0
+        return release
+
+    def slip_zero(_t, y):
+        return lock.direction * (y[0] - turbine_per_speed * y[1])
+
+    slip_zero.terminal, slip_zero.direction = True, -1.0
+    return slip_zero
+
+
+def _clutch_changed(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, state) -> _Lockup:
+    """The clutch after its event at `t` (`state` adjusted in place where it sticks)."""
+    side, fuel = model.engine_side, inputs[0]
+    turbine_speed = model.vehicle_side.driveline.turbine_speed(float(state[1]))
+    stuck = _tied_rates(model, inputs, 1, lock.moved(t, locked=True))
+    acceleration = stuck(t, state)[1]
+    holding = holding_torque(side, turbine_speed, fuel, model.vehicle_side.driveline.turbine_speed(acceleration))
+    if lock.locked:
+        return lock.moved(t, locked=False, direction=release_direction(holding))
+    if abs(holding) <= lock.capacity_at(t):
+        state[0] = turbine_speed
+        return lock.moved(t, locked=True)
+    return lock.moved(t, direction=-lock.direction)

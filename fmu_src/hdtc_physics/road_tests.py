@@ -15,8 +15,9 @@ harness runs it with the same solver and reads its crossing with `first_crossing
 """
 from typing import List, NamedTuple, Optional, Sequence
 
-from .equilibrium import NoEquilibriumError, pump_equilibrium_speed, steady_state
-from .numerics import NoRootError, brent_root
+from .equilibrium import NoEquilibriumError, pump_equilibrium_speed, steady_state, zero_torque_speed
+from .lockup import static_locked_torque
+from .numerics import NoRootError, brent_root, first_root_above
 from .powertrain import Powertrain
 from .road import exact_grade_percent
 
@@ -74,9 +75,12 @@ def standing_start(time, speed, acceleration, distance) -> dict:
 
 
 # -- algebraic steady states --------------------------------------------------------------------------
-def steady_turbine_torque(model: Powertrain, fuel_supply: float, speed: float) -> float:
-    """M_T [N·m] with the pump in equilibrium against the turbine at the speed v [m/s]."""
+def steady_turbine_torque(model: Powertrain, fuel_supply: float, speed: float, locked: bool = False) -> float:
+    """M_T [N·m] with the pump in equilibrium against the turbine at the speed v [m/s] (`locked`:
+    with the lock-up clutch stuck, the pump at the turbine's speed)."""
     turbine_speed = model.vehicle_side.driveline.turbine_speed(speed)
+    if locked:
+        return static_locked_torque(model.engine_side, turbine_speed, fuel_supply)
     pump_speed = pump_equilibrium_speed(model.engine_side, turbine_speed, fuel_supply)
     return model.engine_side.converter.torques(pump_speed, turbine_speed)[1]
 
@@ -86,13 +90,16 @@ def steady_dynamic_factor(model: Powertrain, fuel_supply: float, speed: float) -
     return model.vehicle_side.dynamic_factor(speed, steady_turbine_torque(model, fuel_supply, speed))
 
 
-def cruise_fuel_supply(model: Powertrain, speed: float, grade_angle: float = 0.0, brake_force: float = 0.0) -> float:
+def cruise_fuel_supply(model: Powertrain, speed: float, grade_angle: float = 0.0, brake_force: float = 0.0,
+                       locked: bool = False) -> float:
     """The fuel supply φ that holds `speed` [m/s] steady on the grade (and against the brake force):
-    pump and vehicle in equilibrium; NoEquilibriumError if no φ in [0, 1] does."""
+    pump and vehicle in equilibrium (`locked`: the lock-up clutch stuck); NoEquilibriumError if no
+    φ in [0, 1] does."""
     vehicle = model.vehicle_side
 
     def net_acceleration(fuel: float) -> float:
-        return vehicle.acceleration(speed, steady_turbine_torque(model, fuel, speed), grade_angle, brake_force)
+        return vehicle.acceleration(speed, steady_turbine_torque(model, fuel, speed, locked), grade_angle,
+                                    brake_force)
 
     if net_acceleration(1.0) < 0.0:
         raise NoEquilibriumError(f"full fuel cannot hold {speed / KMH:.4g} km/h on this road")
@@ -161,6 +168,22 @@ def top_speed(model: Powertrain, fuel_supply: float, grade_angle: float = 0.0, s
     if not speeds:
         raise NoEquilibriumError(f"no steady speed at fuel supply {fuel_supply:g} in any gear")
     return max(speeds)
+
+
+def locked_top_speed(model: Powertrain, fuel_supply: float, grade_angle: float = 0.0) -> float:
+    """The steady speed [m/s] in the engaged gear with the lock-up clutch stuck: the first speed,
+    rising from rest, where the engine's torque through the driveline meets the road loads."""
+    vehicle = model.vehicle_side
+    turbine_per_speed = vehicle.driveline.turbine_speed(1.0)
+    limit = zero_torque_speed(model.engine_side.engine.full_load) / model.engine_side.reducer.ratio
+
+    def net_acceleration(speed: float) -> float:
+        return vehicle.acceleration(speed, steady_turbine_torque(model, fuel_supply, speed, True), grade_angle)
+
+    speed = first_root_above(net_acceleration, 0.1, limit / turbine_per_speed)
+    if speed is None:
+        raise NoEquilibriumError(f"no steady speed locked at fuel supply {fuel_supply:g}")
+    return speed
 
 
 def model_figures(model: Powertrain, fuel_supply: float, grade_angle: float = 0.0, schedule=None) -> dict:

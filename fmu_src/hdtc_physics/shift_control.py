@@ -14,14 +14,39 @@ order in which a master steps the FMUs). The decision, from the gear last decide
 * otherwise, once the last shift has ended (the first sample at which the vehicle no longer
   reports it in progress) at least `min_time_in_gear` ago: up to k+1 if v > v_up,k(φ), down to
   k−1 if v < v_down,k−1(φ);
-* no decision while a shift is commanded or in progress, nor while the lock-up clutch still
-  has capacity (a shift starts with the lock-up open).
+* no decision while a shift is commanded or in progress. A shift starts with the lock-up open:
+  a shift decided while the lock-up clutch has capacity (or is commanded closed) first commands
+  it open and waits, the shift pending, for the first sample at which its engagement is 0.
+
+The lock-up schedule (optional, TRANSMISSION.md §2), decided at samples with no shift wanted or
+pending: close in gear ≥ `lowest_gear` above `close_speed` and `close_speed_ratio`; open below
+`open_speed` or `open_speed_ratio`, or in a lower gear; between them the command is held
+(hysteresis). The lock-up command reaches its output with the same one-sample delay as a gear.
 
 The lines v_up,k(φ) > v_down,k(φ) (hysteresis) are piecewise linear in φ, held beyond the ends.
 """
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple, Optional, Sequence, Tuple
+
+
+@dataclass(frozen=True)
+class LockupSchedule:
+    """Where the lock-up clutch closes and opens (SI speeds)."""
+
+    lowest_gear: int          # closes in this gear and above
+    close_speed: float        # m/s: closes above, with the speed ratio above close_speed_ratio
+    open_speed: float         # m/s: opens below (< close_speed)
+    close_speed_ratio: float  # [1]
+    open_speed_ratio: float   # [1] (< close_speed_ratio)
+
+    def command(self, current: float, gear: int, speed: float, speed_ratio: float) -> float:
+        """The lock-up command after a sample: 1 closed, 0 open, else `current` (hysteresis)."""
+        if gear >= self.lowest_gear and speed > self.close_speed and speed_ratio > self.close_speed_ratio:
+            return 1.0
+        if gear < self.lowest_gear or speed < self.open_speed or speed_ratio < self.open_speed_ratio:
+            return 0.0
+        return current
 
 
 @dataclass(frozen=True)
@@ -34,6 +59,7 @@ class ShiftSchedule:
     min_time_in_gear: float = 1.0               # s, counted from the end of the last shift
     kick_down_fuel_rise: float = 0.3            # rise of φ within one sample that kicks down
     source: str = ""
+    lockup: Optional[LockupSchedule] = None     # None: the lock-up stays open
 
     @property
     def gear_count(self) -> int:
@@ -60,8 +86,7 @@ class ShiftSchedule:
     def scaled(self, factor: float) -> "ShiftSchedule":
         """Every line's speeds times `factor` (uniformly earlier or later shifts)."""
         scale = lambda rows: tuple(tuple(v * factor for v in row) for row in rows)  # noqa: E731
-        return ShiftSchedule(self.fuel_supply, scale(self.upshift), scale(self.downshift), self.min_time_in_gear,
-                             self.kick_down_fuel_rise, self.source)
+        return replace(self, upshift=scale(self.upshift), downshift=scale(self.downshift))
 
     def problems(self) -> Sequence[str]:
         """What makes the lines unusable: hysteresis and ordering between gear pairs."""
@@ -93,12 +118,16 @@ class ControllerState(NamedTuple):
     commanded_at: int          # sample index of the last shift decision
     last_shift_end: float      # s; −inf before the first shift
     previous_fuel: Optional[float]
+    output_lockup: float = 0.0   # on the lockup_command output now
+    decided_lockup: float = 0.0  # decided at the last sample
+    pending_gear: int = 0        # a shift waiting for the lock-up to open (0: none)
 
 
-def initial_controller_state(gear: int, fuel_supply: Optional[float] = None) -> ControllerState:
+def initial_controller_state(gear: int, fuel_supply: Optional[float] = None, lockup: float = 0.0) -> ControllerState:
     """Before the first sample, in `gear`, the fuel supply last seen `fuel_supply` (a run from a
-    steady state: the cruise fuel, so that a step at t = 0 is a kick-down)."""
-    return ControllerState(0, gear, gear, False, 0, -math.inf, fuel_supply)
+    steady state: the cruise fuel, so that a step at t = 0 is a kick-down), the lock-up
+    commanded `lockup`."""
+    return ControllerState(0, gear, gear, False, 0, -math.inf, fuel_supply, lockup, lockup)
 
 
 @dataclass(frozen=True)
@@ -110,12 +139,13 @@ class ShiftController:
         return index * self.sample_period
 
     def sample(self, state: ControllerState, vehicle_speed: float, fuel_supply: float, shift_in_progress: bool,
-               lockup_engagement: float = 0.0) -> ControllerState:
+               lockup_engagement: float = 0.0, speed_ratio: float = 0.0) -> ControllerState:
         """The controller at sample `state.sample`: the last decision reaches the output, a new one is made."""
         m = state.sample
         time = self.sample_time(m)
         previous_fuel = state.previous_fuel
-        state = state._replace(sample=m + 1, output_gear=state.decided_gear, previous_fuel=fuel_supply)
+        state = state._replace(sample=m + 1, output_gear=state.decided_gear, output_lockup=state.decided_lockup,
+                               previous_fuel=fuel_supply)
         if state.awaiting_shift_end:
             # the command reaches the vehicle at the next sample and its shift starts there: the
             # shift has ended at the first later sample that finds it no longer in progress
@@ -123,13 +153,18 @@ class ShiftController:
                 state = state._replace(awaiting_shift_end=False, last_shift_end=time)
             else:
                 return state
-        if shift_in_progress or lockup_engagement > 0.0:
+        if shift_in_progress:
             return state
-        gear = self.target_gear(state.decided_gear, vehicle_speed, fuel_supply, time - state.last_shift_end,
-                                previous_fuel)
-        if gear == state.decided_gear:
+        gear = state.pending_gear or self.target_gear(state.decided_gear, vehicle_speed, fuel_supply,
+                                                      time - state.last_shift_end, previous_fuel)
+        if gear != state.decided_gear:
+            if lockup_engagement > 0.0 or state.decided_lockup > 0.0:  # open the lock-up first
+                return state._replace(decided_lockup=0.0, pending_gear=gear)
+            return state._replace(decided_gear=gear, awaiting_shift_end=True, commanded_at=m, pending_gear=0)
+        lockup = self.schedule.lockup
+        if lockup is None:
             return state
-        return state._replace(decided_gear=gear, awaiting_shift_end=True, commanded_at=m)
+        return state._replace(decided_lockup=lockup.command(state.decided_lockup, gear, vehicle_speed, speed_ratio))
 
     def target_gear(self, gear: int, speed: float, fuel: float, time_in_gear: float,
                     previous_fuel: Optional[float]) -> int:
@@ -152,5 +187,5 @@ class ShiftController:
         """At the end of a communication step that reaches the next sample instant, the decision
         of the last sample is on the output (its switch belongs to that instant)."""
         if end_time >= self.sample_time(state.sample) - 1e-9 * max(1.0, end_time):
-            return state._replace(output_gear=state.decided_gear)
+            return state._replace(output_gear=state.decided_gear, output_lockup=state.decided_lockup)
         return state

@@ -4,8 +4,12 @@ The FMUs call these; the fixed-step monolithic baseline calls `advance_powertrai
 side receives are held or ramped over the step as the co-simulation interface defines them:
 
 * engine side: turbine speed ω_T(t) = ω_T0 + α (t − t0) (α = 0: zero-order hold);
-* vehicle side: turbine torque M_T(t) = M_T0 + J (ω_T(t) − ω_T0) + R (t − t0), where J = ∂M_T/∂ω_T
-  and R = ∂M_T/∂ω_p · dω_p/dt come from the engine (J = R = 0: zero-order hold).
+* vehicle side: turbine torque M_T(t) = M_T0 + J (ω_T(t) − ω_T0) + R (t − t0) + A (α_T(t) − α_0),
+  where J = ∂M_T/∂ω_T, R = ∂M_T/∂ω_p · dω_p/dt and A = ∂M_T/∂α_T come from the engine
+  (J = R = A = 0: zero-order hold). A = −J1 with the lock-up clutch stuck: the engine's inertia
+  rides on the turbine, and the vehicle carries it within its step (the added-mass term of
+  docs/coupling.md). α_0 is the turbine acceleration M_T0 was computed with: the mean over the
+  vehicle's previous step, the ramp the master passed the engine (`GearboxState.turbine_ramp`).
 
 With an N-speed gearset (`advance_transmission`) the vehicle side is tied in a gear, where it
 steps exactly as `advance_vehicle`, or in the inertia phase of a shift, where the turbine speed
@@ -15,7 +19,7 @@ is a state of its own until the shift synchronises (found within the sub-step, s
 from typing import Callable, NamedTuple, Tuple
 
 from .gearset import Transmission
-from .numerics import rk4_step, substep_count
+from .numerics import illinois_crossing, rk4_step, rk4_vector_step, substep_count
 from .powertrain import EngineSide, Powertrain, VehicleSide
 
 SYNC_TOLERANCE = 1e-9  # rad/s: the slip at which a shift counts as synchronised
@@ -55,25 +59,31 @@ def advance_vehicle(
     brake_force: float,
     step: float,
     max_substep: float,
+    torque_by_turbine_acceleration: float = 0.0,
+    reference_acceleration: float = 0.0,
 ) -> Tuple[float, float]:
     """(v [m/s], travelled distance [m]) at the end of a step.
 
     A sub-step in which v changes sign ends at rest when rolling resistance can hold the car
-    there (MODEL.md 2.4): the vehicle stops instead of creeping backwards.
+    there (MODEL.md 2.4): the vehicle stops instead of creeping backwards. With
+    `torque_by_turbine_acceleration` A ≠ 0 the torque's part A α_T is carried as inertia −A on
+    the turbine (`VehicleSide.acceleration`), α_T about `reference_acceleration`.
     """
     turbine_speed_of = side.driveline.turbine_speed
     acceleration_of = side.acceleration
     turbine_speed_start = turbine_speed_of(speed)
+    static_torque = turbine_torque - torque_by_turbine_acceleration * reference_acceleration
+    added_inertia = -torque_by_turbine_acceleration
 
     def torque_at(elapsed: float, v: float) -> float:
         return (
-            turbine_torque
+            static_torque
             + torque_by_turbine_speed * (turbine_speed_of(v) - turbine_speed_start)
             + torque_rate * elapsed
         )
 
     def rate(elapsed: float, v: float) -> float:
-        return acceleration_of(v, torque_at(elapsed, v), grade_angle, brake_force)
+        return acceleration_of(v, torque_at(elapsed, v), grade_angle, brake_force, added_inertia)
 
     n = substep_count(step, max_substep)
     h = step / n
@@ -125,6 +135,7 @@ class GearboxState(NamedTuple):
     clutch_heat: float          # heat of all shift clutches so far [J]
     shift_elapsed: float        # time since the shift in progress began [s]
     last_shift_duration: float  # duration of the last completed shift [s]
+    turbine_ramp: float = 0.0   # mean dω_T/dt over the last step [rad/s²]: α_0 of the next one
 
     @property
     def shifting(self) -> bool:
@@ -146,10 +157,21 @@ def advance_transmission(
     brake_force: float,
     step: float,
     max_substep: float,
+    torque_by_turbine_acceleration: float = 0.0,
 ) -> GearboxState:
     """The state at the end of a step. A `gear_command` other than the engaged gear starts a shift
     at the beginning of the step when none is in progress (a command during a shift waits for its
-    end); a shift at rest synchronises at once."""
+    end); a shift at rest synchronises at once. The engine's inertia term A is carried in gear;
+    in a shift's inertia phase it is left out (the shift control opens the lock-up first)."""
+    turbine_start = state.turbine_speed
+    end = _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed,
+                                 torque_rate, grade_angle, brake_force, step, max_substep,
+                                 torque_by_turbine_acceleration)
+    return end._replace(turbine_ramp=(end.turbine_speed - turbine_start) / step)
+
+
+def _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed, torque_rate,
+                           grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration):
     if not state.shifting and gear_command != state.gear:
         if state.speed == 0.0:
             state = state._replace(gear=gear_command, turbine_speed=0.0, last_shift_duration=0.0)
@@ -157,7 +179,7 @@ def advance_transmission(
             state = state._replace(target_gear=gear_command, shift_elapsed=0.0)
     if not state.shifting:
         return _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle,
-                     brake_force, step, max_substep)
+                     brake_force, step, max_substep, torque_by_turbine_acceleration)
     turbine_start = state.turbine_speed
 
     def torque_at(elapsed: float, turbine_speed: float) -> float:
@@ -179,10 +201,10 @@ def advance_transmission(
 
 
 def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle, brake_force,
-          step, max_substep) -> GearboxState:
+          step, max_substep, torque_by_turbine_acceleration=0.0) -> GearboxState:
     speed, distance = advance_vehicle(transmission.side(state.gear), state.speed, state.distance, turbine_torque,
                                       torque_by_turbine_speed, torque_rate, grade_angle, brake_force, step,
-                                      max_substep)
+                                      max_substep, torque_by_turbine_acceleration, state.turbine_ramp)
     return state._replace(speed=speed, distance=distance, turbine_speed=transmission.turbine_speed(state.gear, speed))
 
 
@@ -200,12 +222,7 @@ def _shift_rk4(transmission: Transmission, state: GearboxState, start: float, h:
                                          grade_angle, brake_force)
         return (shift.turbine_acceleration, shift.acceleration, speed, shift.clutch_torque * shift.slip)
 
-    y = (state.turbine_speed, state.speed, state.distance, state.clutch_heat)
-    k1 = rates(start, y)
-    k2 = rates(start + 0.5 * h, tuple(a + 0.5 * h * b for a, b in zip(y, k1)))
-    k3 = rates(start + 0.5 * h, tuple(a + 0.5 * h * b for a, b in zip(y, k2)))
-    k4 = rates(start + h, tuple(a + h * b for a, b in zip(y, k3)))
-    return tuple(a + h * (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0 for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4))
+    return rk4_vector_step(rates, start, (state.turbine_speed, state.speed, state.distance, state.clutch_heat), h)
 
 
 def _shift_substep(transmission, state, start, h, torque_at, grade_angle, brake_force):
@@ -220,26 +237,9 @@ def _shift_substep(transmission, state, start, h, torque_at, grade_angle, brake_
         return y, transmission.target_slip(target, y[0], y[1])
 
     y, slip = advanced(h)
-    length = h
     if slip * slip_start > 0.0 and abs(slip) > SYNC_TOLERANCE:
         return _shifted(state, y, h), None
-    low, slip_low, high, slip_high = 0.0, slip_start, h, slip
-    kept = 0  # which end the last trial replaced: -1 high, +1 low (Illinois halves the other's slip)
-    for _ in range(SYNC_ITERATIONS):
-        if abs(slip) <= SYNC_TOLERANCE:
-            break
-        length = (low * slip_high - high * slip_low) / (slip_high - slip_low)
-        y, slip = advanced(length)
-        if slip * slip_high > 0.0:
-            high, slip_high = length, slip
-            if kept == -1:
-                slip_low *= 0.5
-            kept = -1
-        else:
-            low, slip_low = length, slip
-            if kept == 1:
-                slip_high *= 0.5
-            kept = 1
+    length, y = illinois_crossing(advanced, h, slip_start, (y, slip), SYNC_TOLERANCE, SYNC_ITERATIONS)
     synchronised = _shifted(state, y, length)
     return synchronised._replace(gear=target, target_gear=0,
                                  turbine_speed=transmission.turbine_speed(target, synchronised.speed),

@@ -29,7 +29,7 @@ import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics
-from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS
+from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
 
 from ..core import interrupts
 from ..core.progress import RunProgress
@@ -44,7 +44,7 @@ ENGINE_RECORD = ("turbine_torque", "pump_speed", "engine_speed", "engine_torque"
                  "speed_ratio", "torque_ratio", "converter_efficiency", "pump_acceleration")
 # = outputs.SERIES_NAMES (a test checks): (instance, output) of each recorded column after the inputs
 RECORD = tuple(("vehicle", n) for n in VEHICLE_RECORD) + tuple(("engine", n) for n in ENGINE_RECORD) + tuple(
-    ("vehicle", n) for n in GEARBOX_COLUMNS)
+    ("vehicle", n) for n in GEARBOX_COLUMNS) + tuple(("engine", n) for n in LOCKUP_COLUMNS)
 COLUMNS = ("time",) + INPUT_COLUMNS + tuple(name for _, name in RECORD)
 
 
@@ -286,12 +286,12 @@ class Master:
     def exchange_torque(self):
         """Engine outputs at the current turbine speed → vehicle inputs; keeps the torque and the
         pump acceleration for the step and the stop test."""
-        torque, jacobian, rate, pump_acceleration = self.engine_out.read()
+        torque, jacobian, rate, by_acceleration, pump_acceleration = self.engine_out.read()
         self.torque = torque
         if self.uses_jacobian:
-            self.vehicle_torque_in.write((torque, jacobian, rate))
+            self.vehicle_torque_in.write((torque, jacobian, rate, by_acceleration))
         else:
-            self.vehicle_torque_in.write((torque, 0.0, 0.0))
+            self.vehicle_torque_in.write((torque, 0.0, 0.0, 0.0))
         self.pump_acceleration = pump_acceleration
 
     # -- stepping -------------------------------------------------------------------------------
@@ -386,7 +386,7 @@ class Master:
             for _ in range(coupling.max_iterations - 1):
                 previous = self.torque
                 vehicle.set_state(vehicle_state)
-                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h))
+                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h, 0.0))
                 vehicle.do_step(t, h)
                 end_speed = self.vehicle_speed_out.read()[0]
                 engine.set_state(engine_state)

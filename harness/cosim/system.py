@@ -7,11 +7,14 @@ transmission with a shift schedule, the ShiftControl FMU with its signal connect
     vehicle.vehicle_speed     ──▶ shift_control.vehicle_speed
     vehicle.shift_in_progress ──▶ shift_control.shift_in_progress   (Boolean)
     engine.speed_ratio        ──▶ shift_control.speed_ratio
+    engine.lockup_engagement  ──▶ shift_control.lockup_engagement
     shift_control.gear_command ──▶ vehicle.gear_command             (Integer)
+    shift_control.lockup_command ──▶ engine.lockup_command
 
 The power bond (torque forward, speed back) is a connection with a coupling scheme: with the
-interface-Jacobian scheme it also carries ∂M_T/∂ω_T and the torque rate, and the engine ramps
-the turbine speed over each step (docs/coupling.md).
+interface-Jacobian scheme it also carries ∂M_T/∂ω_T, the torque rate and ∂M_T/∂α_T (the engine's
+inertia on the turbine while the lock-up is stuck), and the engine ramps the turbine speed over
+each step (docs/coupling.md).
 """
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,14 +59,17 @@ class PowerBond:
         return (speed, *torque)
 
 
-BOND_TORQUE = ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate")
+BOND_TORQUE = ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate",
+               "turbine_torque_acceleration_derivative")
 BOND_RAMP = ("turbine_acceleration",)  # the engine's input the master sets from the speed ramp
 SHIFT_CONTROL = "shift_control"
 SHIFT_CONNECTIONS = (
     Connection("vehicle", "vehicle_speed", SHIFT_CONTROL, "vehicle_speed"),
     Connection("vehicle", "shift_in_progress", SHIFT_CONTROL, "shift_in_progress"),
     Connection("engine", "speed_ratio", SHIFT_CONTROL, "speed_ratio"),
+    Connection("engine", "lockup_engagement", SHIFT_CONTROL, "lockup_engagement"),
     Connection(SHIFT_CONTROL, "gear_command", "vehicle", "gear_command"),
+    Connection(SHIFT_CONTROL, "lockup_command", "engine", "lockup_command"),
 )
 # The run's inputs (RunSettings.inputs_at) and the FMU inputs they drive, with their units.
 DRIVEN = (("fuel_supply", "engine", "fuel_supply", "1"),
@@ -94,12 +100,14 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
     if role == SHIFT_CONTROL:
         setup = scenario.transmission
         return {"schedule_file": str(setup.schedule_file), "sample_period": setup.sample_period,
-                "initial_gear": parameters.initial_gear}
+                "initial_gear": parameters.initial_gear,
+                "initial_lockup_command": parameters.initial_lockup_engagement}
     values = {name: getattr(parameters, name) for name in side_parameters(parameters.__dict__, role)}
     if role == "engine":
         values.update(full_load_curve_file=parameters.full_load_curve_file,
                       converter_file=parameters.converter_file, initial_mode=parameters.initial_mode,
-                      idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep)
+                      idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep,
+                      initial_lockup_engagement=parameters.initial_lockup_engagement)
     else:
         values.update(initial_speed=scenario.initial_speed, initial_gear=parameters.initial_gear,
                       max_substep=coupling.vehicle_max_substep)

@@ -299,23 +299,30 @@ def build_all(destination: Path = BUILD_DIR, models: Iterable[str] = MODELS,
 
 CONTAINER_STEP = 0.001  # s: the container steps its FMUs at this fixed rate (docs/interop.md)
 CONTAINER_INPUTS = (("fuel_supply", "Engine"), ("road_grade", "Vehicle"), ("brake_force", "Vehicle"))
-# The power bond, and the rate of the turbine torque from the pump's own acceleration, which the
-# Vehicle carries over each step (halves the coupling error for 3 % more time). The interface
+# The power bond, the rate of the turbine torque from the pump's own acceleration, which the
+# Vehicle carries over each step (halves the coupling error for 3 % more time), and the engine's
+# inertia on the turbine while the lock-up is stuck (without it the sequential coupling passes
+# that inertia's torque a step late: the added-mass instability, docs/coupling.md). The speed
 # Jacobian is left out: without the turbine-speed ramp, which a container cannot form, it makes
 # the coupling worse (docs/interop.md).
 CONTAINER_LINKS = (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
                    ("Engine", "turbine_torque", "Vehicle", "turbine_torque"),
-                   ("Engine", "turbine_torque_rate", "Vehicle", "turbine_torque_rate"))
+                   ("Engine", "turbine_torque_rate", "Vehicle", "turbine_torque_rate"),
+                   ("Engine", "turbine_torque_acceleration_derivative", "Vehicle",
+                    "turbine_torque_acceleration_derivative"))
 UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration",
-                   "Vehicle.fmu/gear_command")  # 0: the Vehicle holds its gear
+                   "Vehicle.fmu/gear_command",  # 0: the Vehicle holds its gear
+                   "Engine.fmu/lockup_command")  # 0: the lock-up stays open
 # The automatic container adds the shift control, stepped last: its gear command, which changes at
 # its sample instants, reaches the Vehicle at the next internal step, which begins there.
 AUTOMATIC_INPUTS = CONTAINER_INPUTS + (("fuel_supply", "ShiftControl"),)
 AUTOMATIC_LINKS = CONTAINER_LINKS + (("Vehicle", "vehicle_speed", "ShiftControl", "vehicle_speed"),
                                      ("Vehicle", "shift_in_progress", "ShiftControl", "shift_in_progress"),
                                      ("Engine", "speed_ratio", "ShiftControl", "speed_ratio"),
-                                     ("ShiftControl", "gear_command", "Vehicle", "gear_command"))
-AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + ("ShiftControl.fmu/lockup_engagement",)
+                                     ("Engine", "lockup_engagement", "ShiftControl", "lockup_engagement"),
+                                     ("ShiftControl", "gear_command", "Vehicle", "gear_command"),
+                                     ("ShiftControl", "lockup_command", "Engine", "lockup_command"))
+AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2]
 CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, inputs left unlinked on purpose)
     "Powertrain": (("Vehicle", "Engine"), CONTAINER_INPUTS, CONTAINER_LINKS, UNLINKED_INPUTS),
     "AutomaticPowertrain": (("Vehicle", "Engine", "ShiftControl"), AUTOMATIC_INPUTS, AUTOMATIC_LINKS,

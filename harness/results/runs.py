@@ -90,8 +90,8 @@ def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
     try:
         controller = scenario.transmission.controller() if scenario.transmission is not None else None
         result = solve_reference(model, scenario.run, initial_mode=parameters.initial_mode,
-                                 idle_speed=parameters.idle_speed, controller=controller, progress=bar.update,
-                                 **options)
+                                 idle_speed=parameters.idle_speed, controller=controller,
+                                 initial_lockup=parameters.initial_lockup_engagement, progress=bar.update, **options)
     except (ArithmeticError, ValueError) as error:  # the model has no solution there (overflow, NaN, ...)
         return Run(scenario, "reference", {}, {}, False, False, f"the reference solver failed: {error}", 0.0,
                    None, 0.0)

@@ -211,6 +211,11 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     initial_speed = initial.number("speed", 0.0, lower=low, upper=high, unit="m/s")
     if mode == STEADY and initial_speed <= 0.0:
         initial.fail("speed", f"= {initial_speed:g}: mode = \"steady\" needs a speed > 0 m/s to hold")
+    locked_start = initial.boolean("lockup", False)
+    if locked_start:  # the lock-up clutch closed at t = 0 (the Engine's and the ShiftControl's initial state)
+        if initial_speed <= 0.0:
+            initial.fail("lockup", "= true: needs a speed > 0 m/s (closed at rest, the engine would stall)")
+        parameters["initial_lockup_engagement"] = 1.0
     initial.finish()
     try:
         data.parameters.replaced(parameters, f"{path}: [parameters]")
@@ -262,7 +267,8 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
         model = make_powertrain(scenario.model_data)  # with an initial state
         if mode == STEADY:
-            cruise = cruise_fuel_supply(model, initial_speed, settings.grade_angle, settings.brake_force)
+            cruise = cruise_fuel_supply(model, initial_speed, settings.grade_angle, settings.brake_force,
+                                        locked=locked_start)
             scenario = replace(scenario, run=replace(scenario.run, initial_fuel_supply=cruise))
         initial_pump_speed(model.engine_side, values.initial_mode, values.idle_speed,
                            scenario.run.fuel_supply_at_start, model.vehicle_side.driveline.turbine_speed(initial_speed))
