@@ -57,14 +57,14 @@ class EngineSlave(HdtcSlave):
     def advance(self, step: float) -> None:
         self.state = advance_engine_lockup(
             self.model, self.model.lockup, self.state, self.turbine_speed, self.turbine_acceleration,
-            self.fuel_supply, self.lockup_command, step, self.max_substep,
+            self.fuel_supply, self.lockup_command, step, self.max_substep, self.time,
         )
 
     def _clutch_outputs(self) -> dict:
         state = self.state
         return {"pump_speed": state.pump_speed, "engine_speed": self.model.reducer.engine_speed(state.pump_speed),
                 "lockup_engagement": state.engagement, "lockup_locked": state.locked,
-                "lockup_clutch_heat": state.clutch_heat}
+                "lockup_clutch_heat": state.clutch_heat, "lockup_change_time": state.changed_at}
 
     def compute_state_outputs(self) -> dict:
         return self._clutch_outputs()

@@ -116,6 +116,8 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
                 depends_on=("turbine_speed",), display_unit=RPM),
     FmuVariable("lockup_clutch_heat", "output", "J", "Heat of the lock-up clutch since t = 0 (integral of M_c "
                 "times slip)"),
+    FmuVariable("lockup_change_time", "output", "s", "Time of the last stick or release of the lock-up clutch, "
+                "found within the step (-1 before the first)"),
 )
 
 VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (

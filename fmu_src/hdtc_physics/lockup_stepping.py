@@ -37,6 +37,7 @@ class LockupState(NamedTuple):
     direction: float             # sign of the slip ω_p − ω_T while slipping (±1)
     clutch_heat: float           # ∫ M_c (ω_p − ω_T) dt [J]
     turbine_acceleration: float  # α_T of the stuck pump over the last step [rad/s²]
+    changed_at: float = -1.0     # time of the last stick or release [s]; −1 before any
 
 
 def initial_lockup_state(pump_speed: float, turbine_speed: float, engagement: float) -> LockupState:
@@ -65,8 +66,9 @@ class _Step(NamedTuple):
 
 def advance_engine_lockup(side: EngineSide, clutch: LockupClutch, state: LockupState, turbine_speed: float,
                           turbine_acceleration: float, fuel_supply: float, command: float, step: float,
-                          max_substep: float) -> LockupState:
-    """The state at the end of a step of length `step` [s] with the lock-up `command` (0 … 1)."""
+                          max_substep: float, start_time: float = 0.0) -> LockupState:
+    """The state at the end of a step of length `step` [s] from `start_time` with the lock-up
+    `command` (0 … 1)."""
     if not state.locked and state.engagement == 0.0 and command == 0.0:
         pump_speed = advance_engine(side, state.pump_speed, turbine_speed, turbine_acceleration, fuel_supply, step,
                                     max_substep)
@@ -83,11 +85,14 @@ def advance_engine_lockup(side: EngineSide, clutch: LockupClutch, state: LockupS
             if events > MAX_EVENTS_PER_SUBSTEP:
                 raise ArithmeticError(f"the lock-up clutch sticks and slips more than {MAX_EVENTS_PER_SUBSTEP} "
                                       f"times within {h:g} s: chatter (reduce max_substep)")
-            if state.locked:
+            was_locked = state.locked
+            if was_locked:
                 state, start = _stuck(context, state, start, end, stuck_acceleration)
             else:
                 state, start = _slipping(context, state, start, end)
                 stuck_acceleration = turbine_acceleration  # stuck from here on: on the turbine's own ramp
+            if state.locked != was_locked:
+                state = state._replace(changed_at=start_time + start)
             events += 1
     return state._replace(engagement=clutch.engagement_after(state.engagement, command, step),
                           turbine_acceleration=stuck_acceleration if state.locked else 0.0)

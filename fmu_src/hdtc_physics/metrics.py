@@ -132,7 +132,25 @@ def compute_metrics(
         "max_grade_percent_exact": exact_grade_percent(d_max, f),
         "time_at_dynamic_factor_max": t_peak,
         "final_speed": float(speed[-1]),
+        "locked_time_share": locked_time_share(series),
     }
+
+
+LOCKED_SLIP = 0.1  # rad/s (about 1 rpm): the lock-up clutch counts as stuck below this slip with capacity
+
+
+def locked_time_share(series: Mapping[str, np.ndarray]) -> float:
+    """The share of the run's time with the lock-up clutch stuck (capacity and slip below
+    LOCKED_SLIP at both ends of a sample interval); 0 without the lock-up columns."""
+    if "lockup_engagement" not in series:
+        return 0.0
+    time = np.asarray(series["time"], dtype=float)
+    locked = (np.asarray(series["lockup_engagement"], dtype=float) > 0.0) & (
+        np.abs(np.asarray(series["lockup_slip"], dtype=float)) < LOCKED_SLIP)
+    if time[-1] <= time[0]:
+        return float(locked[0])
+    both = locked[1:] & locked[:-1]
+    return float(np.sum(np.diff(time)[both]) / (time[-1] - time[0]))
 
 
 def dynamic_factor_by_gear(series: Mapping[str, np.ndarray]) -> dict:

@@ -87,5 +87,6 @@ PAPER_METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in PAPER_METRICS)
 DIAGNOSTICS: Tuple[Quantity, ...] = (
     Quantity("time_at_dynamic_factor_max", "s", "Time at which D_max occurs", "t(D_max)"),
     Quantity("final_speed", "m/s", "Vehicle speed at the end of the run", "v_end"),
+    Quantity("locked_time_share", "1", "Share of the run's time with the lock-up clutch stuck", "locked"),
 )
 QUANTITIES = {q.name: q for q in SERIES_COLUMNS + METRICS + DIAGNOSTICS}

@@ -47,6 +47,7 @@ class ReferenceResult:
     solver: str
     function_evaluations: int
     shifts: List[dict] = field(default_factory=list)
+    lockups: List[dict] = field(default_factory=list)  # {time, event: "lock" or "release"}
 
 
 def sample_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float = 0.0,
@@ -181,6 +182,7 @@ def solve_reference(
     interval = settings.output_interval
     rows: List[tuple] = []
     shifts: List[dict] = []
+    lockups: List[dict] = []
     evaluations = 0
     steady = False
     t = 0.0
@@ -322,7 +324,10 @@ def solve_reference(
                 state[1] = 0.0
                 broke_away = motion == 0
             elif fired is clutch_event:  # stick, slip through, or release
+                was_locked = lock.locked
                 lock = _clutch_changed(model, inputs, lock, t_end, state)
+                if lock.locked != was_locked:
+                    lockups.append({"time": t_end, "event": "lock" if lock.locked else "release"})
             else:  # steady, or the stop speed reached
                 steady = fired is steady_event
                 stopped = True
@@ -342,7 +347,7 @@ def solve_reference(
         gravity=first_gear.gravity,
     )
     return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations,
-                           shifts)
+                           shifts, lockups)
 
 
 def _shift_record(time: float, from_gear: int, to_gear: int, speed: float, duration: float, heat: float) -> dict:
@@ -488,6 +493,7 @@ def _clutch_changed(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, s
     acceleration = stuck(t, state)[1]
     holding = holding_torque(side, turbine_speed, fuel, model.vehicle_side.driveline.turbine_speed(acceleration))
     if lock.locked:
+        state[0] = turbine_speed
         return lock.moved(t, locked=False, direction=release_direction(holding))
     if abs(holding) <= lock.capacity_at(t):
         state[0] = turbine_speed

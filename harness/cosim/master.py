@@ -62,6 +62,7 @@ class CosimResult:
     iterations: int
     warnings: List[str]
     shifts: List[dict] = field(default_factory=list)
+    lockups: List[dict] = field(default_factory=list)  # {time, event: "lock" or "release"}
 
 
 def connection_problems(system: System, fmus: Dict[str, FmuInstance],
@@ -150,8 +151,9 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
         )
     end_time = float(series["time"][-1]) if rows else 0.0
     shifts = master.shifts.records if master is not None and master.shifts is not None else []
+    lockups = master.lockups.records if master is not None and master.lockups is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
-                       wallclock.perf_counter() - started, iterations, warnings, shifts)
+                       wallclock.perf_counter() - started, iterations, warnings, shifts, lockups)
 
 
 class Recorder:
@@ -203,6 +205,22 @@ class ShiftLog:
             self.pending = None
 
 
+class LockupLog:
+    """The lock-up clutch's sticks and releases, at the instants the Engine found within its steps."""
+
+    def __init__(self, engine: FmuInstance):
+        self.port = engine.port(["lockup_change_time"])
+        self.locked = engine.port(["lockup_locked"], "Boolean")
+        self.records: List[dict] = []
+        self.last = -1.0
+
+    def stepped(self):
+        changed = self.port.read()[0]
+        if changed != self.last:
+            self.last = changed
+            self.records.append({"time": changed, "event": "lock" if self.locked.read()[0] else "release"})
+
+
 class Sampled:
     """An FMU stepped once per sample period, with the ports of its connections."""
 
@@ -250,6 +268,7 @@ class Master:
             self.driven.setdefault(input_name, []).append(fmus[role].port([name]))
         self.sampled = [Sampled(i, fmus[i.name], fmus, system.connections, self.step) for i in system.sampled]
         self.shifts = ShiftLog(vehicle) if self.sampled else None
+        self.lockups = LockupLog(engine) if self.sampled else None
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
 
     # -- initialization -------------------------------------------------------------------------
@@ -321,6 +340,7 @@ class Master:
             self.engine.time = self.vehicle.time = t_next
             if self.shifts is not None:
                 self.shifts.stepped()
+                self.lockups.stepped()
             if k in event_steps:
                 inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
             acceleration = record(t_next, inputs)  # every step: the metrics need full resolution

@@ -106,6 +106,7 @@ class Run:
     warnings: tuple = ()
     kick_down: Optional["Run"] = field(default=None, repr=False)  # the elasticity run (80 -> 120 km/h)
     shifts: list = field(default_factory=list)  # {time, from, to, vehicle_speed, duration, clutch_heat}
+    lockups: list = field(default_factory=list)  # {time, event}: the lock-up clutch's sticks and releases
     _frame: object = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -174,6 +175,7 @@ class Run:
             warnings=list(self.warnings),
             shifts=[{key: json_number(value) if isinstance(value, float) else value for key, value in shift.items()}
                     for shift in self.shifts],
+            lockups=[{"time": json_number(event["time"]), "event": event["event"]} for event in self.lockups],
         )
         transmission = self.transmission()
         if transmission is not None:

@@ -79,7 +79,7 @@ def _cosimulate_one(scenario: Scenario, progress: bool = False) -> Run:
     result = run_cosimulation(scenario, progress=progress)
     return Run(scenario, "cosimulation", result.series, result.metrics, result.steady_state_reached,
                result.complete, result.error, result.end_time, result.communication_steps,
-               result.wall_time, tuple(result.warnings), shifts=result.shifts)
+               result.wall_time, tuple(result.warnings), shifts=result.shifts, lockups=result.lockups)
 
 
 def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
@@ -98,7 +98,7 @@ def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
     finally:
         bar.close()
     return Run(scenario, "reference", result.series, result.metrics, result.steady_state_reached,
-               True, None, result.end_time, None, result.wall_time, shifts=result.shifts)
+               True, None, result.end_time, None, result.wall_time, shifts=result.shifts, lockups=result.lockups)
 
 
 def recorded(run: Run) -> Run:
