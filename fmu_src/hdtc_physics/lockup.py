@@ -113,3 +113,14 @@ def release_direction(holding: float) -> float:
 
 def slip_direction(pump_speed: float, turbine_speed: float) -> float:
     return math.copysign(1.0, pump_speed - turbine_speed)
+
+
+def added_mass_ratio(side: EngineSide, vehicle) -> float:
+    """r = J1 c² η / (m δ) in the engaged gear (c = i_o i / r_d): the engine's inertia riding on the
+    stuck clutch against the vehicle's own, referred to the car. A coupling that passes the
+    inertia torque −J1 α_T a step late multiplies a disturbance of α_T by −r each step: it
+    diverges where r > 1 (the added-mass instability)."""
+    driveline = vehicle.driveline
+    turbine_per_speed = driveline.overall_ratio / driveline.wheel_radius
+    return (side.inertia * turbine_per_speed**2 * driveline.overall_efficiency
+            / (vehicle.mass * vehicle.rotating_mass_coefficient))

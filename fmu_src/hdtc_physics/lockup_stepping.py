@@ -119,8 +119,10 @@ def _stuck(context: _Step, state: LockupState, start: float, end: float, acceler
         if high - low <= 1e-12 * max(1.0, end):
             break
     speed = pump_start + acceleration * (high - start)
-    holding = holding_torque(context.side, speed, context.fuel_supply, acceleration)
-    return state._replace(pump_speed=speed, locked=False, direction=release_direction(holding)), high
+    slip = speed - context.turbine(high)  # not 0 where the pump was carried to a held input's jump
+    direction = slip_direction(speed, context.turbine(high)) if abs(slip) > SYNC_TOLERANCE else release_direction(
+        holding_torque(context.side, speed, context.fuel_supply, acceleration))
+    return state._replace(pump_speed=speed, locked=False, direction=direction), high
 
 
 def _slipping(context: _Step, state: LockupState, start: float, end: float):
@@ -137,13 +139,15 @@ def _slipping(context: _Step, state: LockupState, start: float, end: float):
         y = rk4_vector_step(rates, start, (state.pump_speed, state.clutch_heat), length)
         return y, y[0] - turbine(start + length)
 
+    slip_start = state.pump_speed - turbine(start)
+    if slip_start * direction < -SYNC_TOLERANCE:  # the turbine input jumped past the pump: slip the other way
+        return state._replace(direction=-direction), start
     y, slip = advanced(end - start)
     if capacity_of(start) == 0.0 and capacity_of(end) == 0.0:  # no clutch: the slip's sign is the converter's
         return state._replace(pump_speed=y[0], clutch_heat=y[1], direction=slip_direction(y[0], turbine(end))), end
     if slip * direction > SYNC_TOLERANCE:
         return state._replace(pump_speed=y[0], clutch_heat=y[1]), end
-    length, y = illinois_crossing(advanced, end - start, state.pump_speed - turbine(start), (y, slip),
-                                  SYNC_TOLERANCE, SYNC_ITERATIONS)
+    length, y = illinois_crossing(advanced, end - start, slip_start, (y, slip), SYNC_TOLERANCE, SYNC_ITERATIONS)
     at = start + length
     speed = turbine(at)
     stuck = abs(holding_torque(side, speed, fuel, context.turbine_acceleration)) <= capacity_of(at)

@@ -98,9 +98,11 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
 
 def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                      step_callback: Optional[Callable[[float], None]] = None,
-                     instances: Optional[object] = None) -> CosimResult:
+                     instances: Optional[object] = None, carry_inertia: bool = True) -> CosimResult:
     """Co-simulate one scenario with fresh FMU instances (or the given ones: a dict by instance name,
-    or an (engine, vehicle) pair, anything with `FmuInstance`'s interface)."""
+    or an (engine, vehicle) pair, anything with `FmuInstance`'s interface). `carry_inertia=False`
+    keeps the engine's inertia term from the vehicle in the Jacobian schemes (the locked-mode
+    study's ablation, docs/coupling.md)."""
     started = wallclock.perf_counter()
     system = scenario_system(scenario)
     if isinstance(instances, tuple):
@@ -129,7 +131,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     master = None
     try:
         with interrupts.deferred():  # a signal stops the run at the next communication point
-            master = Master(scenario, system, fmus, Recorder(fmus, recorded, rows))
+            master = Master(scenario, system, fmus, Recorder(fmus, recorded, rows), carry_inertia)
             steps, steady, iterations = master.run(bar, step_callback)
     except SimulationError as failure:
         error = str(failure)
@@ -250,7 +252,8 @@ class Sampled:
 class Master:
     """The stepping loop (libcosim's algorithm role); one instance per run."""
 
-    def __init__(self, scenario: Scenario, system: System, fmus: Dict[str, FmuInstance], recorder: Recorder):
+    def __init__(self, scenario: Scenario, system: System, fmus: Dict[str, FmuInstance], recorder: Recorder,
+                 carry_inertia: bool = True):
         self.scenario, self.system, self.recorder = scenario, system, recorder
         self.fmus = fmus
         self.engine, self.vehicle = engine, vehicle = fmus[system.bond.engine], fmus[system.bond.vehicle]
@@ -270,6 +273,7 @@ class Master:
         self.shifts = ShiftLog(vehicle) if self.sampled else None
         self.lockups = LockupLog(engine) if self.sampled else None
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
+        self.carry_inertia = carry_inertia
 
     # -- initialization -------------------------------------------------------------------------
     def write_input(self, name: str, value: float):
@@ -308,7 +312,7 @@ class Master:
         torque, jacobian, rate, by_acceleration, pump_acceleration = self.engine_out.read()
         self.torque = torque
         if self.uses_jacobian:
-            self.vehicle_torque_in.write((torque, jacobian, rate, by_acceleration))
+            self.vehicle_torque_in.write((torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0))
         else:
             self.vehicle_torque_in.write((torque, 0.0, 0.0, 0.0))
         self.pump_acceleration = pump_acceleration
