@@ -288,15 +288,21 @@ def command_coupling_study(args) -> int:
     from .core.files import check_output_folder
     from .core.project import DOCS
     from .docs import regenerate
-    from .studies.coupling_study import study_markdown, study_plot
+    from .studies.coupling_study import DEFAULT_STEPS, study_markdown, study_plot
 
     path = Path(args.scenario)
     out = check_output_folder(args.out)
-    rows = api.coupling_study(path, steps=args.steps, repeats=args.repeats, out=_log)
-    study_plot(rows, out / "coupling_study.png", f"{path.stem}: error against step")
-    table = study_markdown(rows)
+    if args.locked:
+        from .studies.locked_coupling import STEPS, locked_coupling_study, locked_study_markdown
+
+        rows = locked_coupling_study(path, steps=args.steps or STEPS, out=_log)
+        table, block = locked_study_markdown(rows), "locked-study"
+    else:
+        rows = api.coupling_study(path, steps=args.steps or DEFAULT_STEPS, repeats=args.repeats, out=_log)
+        study_plot(rows, out / "coupling_study.png", f"{path.stem}: error against step")
+        table, block = study_markdown(rows), "coupling-study"
     if out.resolve() == DOCS.resolve():
-        regenerate(DOCS / "coupling.md", names=["coupling-study"], contents={"coupling-study": table})
+        regenerate(DOCS / "coupling.md", names=[block], contents={block: table})
     print(table)
     return EXIT_OK
 
@@ -470,9 +476,13 @@ def parser() -> argparse.ArgumentParser:
     study = command("coupling-study", command_coupling_study,
                     "metric error against communication step for each coupling scheme")
     study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
-    study.add_argument("--steps", type=within(1e-4, 10.0, "s"), nargs="+", default=[0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5],
-                       help="communication steps to try [s] (default: %(default)s)")
+    study.add_argument("--steps", type=within(1e-4, 10.0, "s"), nargs="+",
+                       help="communication steps to try [s] (default: 0.005 0.01 0.02 0.05 0.1 0.2 0.5; with --locked "
+                            "0.025 0.05 0.1 0.2)")
     study.add_argument("--repeats", type=count(100), default=3, help="runs per setting; the wall time is their median")
+    study.add_argument("--locked", action="store_true",
+                       help="the locked-mode study instead: a scenario that runs with the lock-up stuck, coupled with "
+                            "and without the engine's inertia term, plainly, and with a heavy flywheel (r > 1)")
     study.add_argument("--out", default=DEFAULT_OUT,
                        help="folder for coupling_study.png (default: %(default)s; docs also updates docs/coupling.md)")
 

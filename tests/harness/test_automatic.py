@@ -31,9 +31,10 @@ def both(request, fmus):
     return scenario, cosimulate(scenario), solve(scenario)
 
 
-def test_the_automatic_scenarios_shift(both):
+def test_the_automatic_scenarios_shift_or_lock_up(both):
     scenario, cosim, reference = both
-    assert scenario.transmission is not None and len(reference.shifts) >= 1
+    assert scenario.transmission is not None
+    assert reference.shifts or reference.metrics["locked_time_share"] > 0.0
     assert cosim.complete and reference.complete
 
 
@@ -54,6 +55,33 @@ def test_cosimulation_agrees_with_the_hybrid_reference(both):
         assert relative_error(ours["vehicle_speed"], theirs["vehicle_speed"]) < 1e-3, (ours, theirs)
         for key in ("duration", "clutch_heat"):
             assert relative_error(ours[key], theirs[key]) < 2e-3, (key, ours, theirs)
+
+
+def test_lockup_agrees_with_the_hybrid_reference(both):
+    """The lock-up clutch sticks and releases the same number of times, each within 1e-3 (relative)
+    of the reference's event (measured: within 2e-6), and the locked time share within 1e-3; while
+    stuck the slip stays below 1 rpm (the FMU carries the pump on the turbine: 0 to rounding)."""
+    scenario, cosim, reference = both
+    assert [e["event"] for e in cosim.lockups] == [e["event"] for e in reference.lockups]
+    for ours, theirs in zip(cosim.lockups, reference.lockups):
+        assert relative_error(ours["time"], theirs["time"]) < 1e-3, (ours, theirs)
+    assert cosim.metrics["locked_time_share"] == pytest.approx(reference.metrics["locked_time_share"], abs=1e-3)
+    data, time = cosim.data, cosim.data["time"]
+    locked_from = 0.0 if scenario.model_parameters.initial_lockup_engagement > 0.0 else None
+    intervals = []
+    for event in cosim.lockups:  # stuck from each lock event to the next release (or the end)
+        if event["event"] == "lock":
+            locked_from = event["time"]
+        elif locked_from is not None:
+            intervals.append((locked_from, event["time"]))
+            locked_from = None
+    if locked_from is not None:
+        intervals.append((locked_from, time[-1] + 1.0))
+    for start, end in intervals:
+        inside = (time > start + 0.05) & (time < end - 0.05)  # the samples a step clear of the events
+        assert inside.any()
+        slip_rpm = np.max(np.abs(data["lockup_slip"][inside])) * 30.0 / np.pi
+        assert slip_rpm < 1.0, (scenario.name, start, end, slip_rpm)
 
 
 def test_shift_times_do_not_depend_on_the_communication_step(fmus):

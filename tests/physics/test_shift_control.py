@@ -3,7 +3,9 @@ sample of delay, the schedule files and the shift map."""
 import pytest
 
 from hdtc_physics.data import DataError, format_shift_schedule, load_shift_schedule
-from hdtc_physics.shift_control import ShiftController, ShiftSchedule, initial_controller_state
+from dataclasses import replace
+
+from hdtc_physics.shift_control import LockupSchedule, ShiftController, ShiftSchedule, initial_controller_state
 from hdtc_physics.shift_map import gear_speed_limit, shift_map, upshift_speed
 from hdtc_physics.road_tests import steady_dynamic_factor
 
@@ -106,11 +108,41 @@ def test_a_step_at_time_zero_from_a_steady_start_is_a_kick_down():
     assert kick(17.0, [1.0, 1.0], None) == [3, 2]
 
 
-def test_no_shift_while_the_lockup_clutch_holds():
+def test_a_shift_opens_the_lockup_first_and_waits_for_it():
+    """Engaged, a wanted shift commands the lock-up open and is held pending (a kick-down too)
+    until the first sample at which the engagement is 0."""
     controller = ShiftController(SCHEDULE, PERIOD)
-    state = controller.sample(initial_controller_state(1), 30.0, 0.5, False, lockup_engagement=0.2)
-    assert state.decided_gear == 1
-    assert controller.sample(state, 30.0, 0.5, False, 0.0).decided_gear == 2
+    state = controller.sample(initial_controller_state(1, lockup=1.0), 30.0, 0.5, False, lockup_engagement=1.0)
+    assert (state.decided_gear, state.decided_lockup, state.pending_gear) == (1, 0.0, 2)
+    state = controller.sample(state, 30.0, 0.5, False, 0.2)
+    assert (state.decided_gear, state.output_lockup) == (1, 0.0)
+    state = controller.sample(state, 30.0, 0.5, False, 0.0)
+    assert (state.decided_gear, state.pending_gear) == (2, 0)
+
+
+LOCKUP = LockupSchedule(lowest_gear=3, close_speed=30.0, open_speed=25.0, close_speed_ratio=0.85,
+                        open_speed_ratio=0.8)
+
+
+def lockup_commands(samples, gear=3):
+    """The lock-up command on the output after each (speed, speed ratio) sample, in `gear` (no shifts)."""
+    controller = ShiftController(replace(SCHEDULE, upshift=((100.0, 100.0), (100.0, 100.0)),
+                                         downshift=((1.0, 1.0), (2.0, 2.0)), lockup=LOCKUP), PERIOD)
+    state = initial_controller_state(gear)
+    outputs = []
+    for speed, ratio in samples:
+        state = controller.sample(state, speed, 0.5, False, state.output_lockup, ratio)
+        outputs.append(state.output_lockup)
+    return outputs
+
+
+def test_lockup_closes_above_speed_and_ratio_and_opens_below_with_hysteresis():
+    """Closes (one sample later) above 30 m/s and 0.85; held between the lines; opens below 25 m/s or 0.8."""
+    assert lockup_commands([(29.0, 0.9), (31.0, 0.84), (31.0, 0.9), (31.0, 0.9)]) == [0.0, 0.0, 0.0, 1.0]
+    assert lockup_commands([(31.0, 0.9), (27.0, 0.82), (27.0, 1.0), (24.0, 1.0), (24.0, 1.0)]) == [
+        0.0, 1.0, 1.0, 1.0, 0.0]
+    assert lockup_commands([(31.0, 0.9), (31.0, 0.79), (31.0, 0.79)]) == [0.0, 1.0, 0.0]
+    assert lockup_commands([(40.0, 0.95)] * 3, gear=2) == [0.0, 0.0, 0.0], "below lowest_gear it stays open"
 
 
 def test_any_step_length_gives_the_same_output_times():
@@ -156,6 +188,17 @@ def test_bad_schedules_name_file_key_and_rule(tmp_path, edit, message):
 def test_the_bundled_schedules_load():
     for name in ("shift_schedule.toml", "four_speed_shift_schedule.toml", "four_speed_comfort_schedule.toml"):
         assert load_shift_schedule(DATA / name).gear_count in (2, 4)
+    locked = load_shift_schedule(DATA / "four_speed_comfort_lockup_schedule.toml").lockup
+    assert (locked.lowest_gear, locked.close_speed * 3.6, locked.open_speed_ratio) == pytest.approx((4, 70.0, 0.7))
+
+
+def test_lockup_table_round_trip_and_checks(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(format_shift_schedule(replace(SCHEDULE, lockup=LOCKUP), "test"))
+    assert load_shift_schedule(path).lockup == pytest.approx(LOCKUP)
+    path.write_text(path.read_text().replace("open_speed_kmh = 90", "open_speed_kmh = 120"))
+    with pytest.raises(DataError, match=r"\[lockup\] open_speed_kmh = 120: must be below close_speed_kmh = 108"):
+        load_shift_schedule(path)
 
 
 def test_shift_map_speeds_are_where_the_d_curves_cross():

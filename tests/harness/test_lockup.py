@@ -1,0 +1,108 @@
+"""The lock-up clutch through the harness: the locked-mode coupling (stable with the engine's
+inertia term at the default step and at 4x it; the added-mass instability without it), each FMU
+alone with a lock-up command, and what the runs report."""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hdtc.cosim.master import run_cosimulation
+from hdtc.results.runs import cosimulate, solve
+from hdtc.scenarios.scenario import load_scenario
+from hdtc_physics.assembly import make_powertrain
+from hdtc_physics.lockup import added_mass_ratio
+
+from support import DATA, ROOT, csv_number, relative_error
+
+LOCKED = ROOT / "scenarios" / "automatic" / "locked_first_gear.toml"
+FMPY = str(Path(sys.executable).with_name("fmpy"))
+COMPARED = ("dynamic_factor_max", "max_speed", "max_acceleration")
+
+
+@pytest.mark.parametrize("step", [0.05, 0.2])
+def test_locked_mode_is_stable_and_accurate_at_the_default_step_and_at_four_times_it(fmus, step):
+    """Stuck throughout (no release), every figure within 1e-4 of the reference (measured: 1.2e-5
+    on v_max at 0.2 s, round-off on D_max and j_max)."""
+    reference = solve(load_scenario(LOCKED)).metrics
+    run = cosimulate(load_scenario(LOCKED, communication_step=step))
+    assert run.complete and run.lockups == [] and run.metrics["locked_time_share"] == pytest.approx(1.0)
+    for key in COMPARED:
+        assert relative_error(run.metrics[key], reference[key]) < 1e-4, (key, run.metrics[key], reference[key])
+
+
+def test_without_the_inertia_term_the_coupling_is_wrong_and_past_r_1_unstable(fmus):
+    """The study's two findings: for this engine (r = 0.82) leaving dM_T/d(alpha_T) out passes the
+    throttle step with no inertia behind it (D_max far too high, > 50 %); with a 5 kg.m2 flywheel
+    (r = 1.33 > 1) plain Gauss-Seidel's oscillation grows until the clutch slips, over and over
+    (more than 20 sticks and releases), while the scheme with the term stays stuck and exact."""
+    reference = solve(load_scenario(LOCKED)).metrics
+    plain = run_cosimulation(load_scenario(LOCKED), carry_inertia=False).metrics
+    assert relative_error(plain["dynamic_factor_max"], reference["dynamic_factor_max"]) > 0.5
+    heavy = load_scenario(LOCKED, flywheel_inertia=5.0)
+    model = make_powertrain(heavy.model_data)
+    assert added_mass_ratio(model.engine_side, model.vehicle_side) == pytest.approx(1.33, abs=0.01)
+    gauss_seidel = cosimulate(load_scenario(LOCKED, flywheel_inertia=5.0, scheme="gauss-seidel"))
+    assert len(gauss_seidel.lockups) > 20 and gauss_seidel.metrics["locked_time_share"] < 0.9
+    carried = cosimulate(heavy)
+    assert carried.lockups == []
+    heavy_reference = solve(heavy).metrics
+    for key in COMPARED:
+        assert relative_error(carried.metrics[key], heavy_reference[key]) < 1e-4, key
+
+
+def simulate(fmu, inputs, tmp_path, *options):
+    source = tmp_path / "input.csv"
+    source.write_text(inputs)
+    out = tmp_path / "out.csv"
+    completed = subprocess.run([FMPY, "simulate", str(fmu), "--input-file", str(source), "--output-file", str(out),
+                                *options], capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr
+    with open(out, newline="") as handle:
+        return [{k: csv_number(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def test_engine_alone_locks_up_on_its_command(fmus, tmp_path):
+    """Turbine held at 300 rad/s, 80 % throttle, lock-up commanded at 2 s: the capacity ramps up, the
+    pump is pulled down to the turbine and sticks; then it turns at the turbine's speed (< 1 rpm
+    slip), the converter carrying nothing, and the clutch heat stays."""
+    rows = simulate(fmus[0], '"time","turbine_speed","fuel_supply","lockup_command"\n'
+                             '0,300,0.8,0\n2,300,0.8,0\n2,300,0.8,1\n6,300,0.8,1\n', tmp_path,
+                    "--stop-time", "6", "--output-interval", "0.05", "--start-values", "initial_mode", "stall")
+    before, after = [r for r in rows if r["time"] < 2.0], rows[-1]
+    assert all(not r["lockup_locked"] and r["lockup_engagement"] == 0.0 for r in before)
+    assert before[-1]["pump_speed"] > 301.0, "the converter slips before the lock-up"
+    assert after["lockup_locked"] and after["lockup_engagement"] == 1.0
+    assert abs(after["pump_speed"] - 300.0) * 30.0 / 3.141592653589793 < 1.0
+    assert 2.0 < after["lockup_change_time"] < 2.5 and after["lockup_clutch_heat"] > 0.0
+    assert after["turbine_torque_acceleration_derivative"] < 0.0
+
+
+def test_shift_control_alone_commands_the_lockup(fmus, tmp_path):
+    """The comfort lock-up schedule in 4th (closes above 70 km/h at a speed ratio above 0.8): with a
+    vehicle speed ramping 16 -> 30 m/s over 14 s (in 4th throughout: above its downshift lines) and a
+    speed ratio of 0.9, the command closes at the first sample above 70 km/h (19.44 m/s: t = 3.5 s),
+    on the output one sample later."""
+    schedule = DATA / "four_speed_comfort_lockup_schedule.toml"
+    rows = simulate(fmus[2], '"time","vehicle_speed","speed_ratio","fuel_supply"\n0,16,0.9,0.3\n14,30,0.9,0.3\n',
+                    tmp_path, "--stop-time", "14", "--start-values", "schedule_file", str(schedule),
+                    "initial_gear", "4")
+    first = next(r["time"] for r in rows if r["lockup_command"] == 1.0)
+    assert first == pytest.approx(3.6, abs=1e-9)
+    assert all(r["gear_command"] == 4 for r in rows)
+
+
+def test_run_json_reports_the_lockup(fmus, tmp_path):
+    scenario = ROOT / "scenarios" / "automatic" / "kick_down_lockup.toml"
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "run", str(scenario), "--out", str(tmp_path / "o"),
+                                "--json", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr
+    [run] = json.loads(completed.stdout)
+    assert [e["event"] for e in run["lockups"]] == ["release"] and 0.3 < run["lockups"][0]["time"] < 0.6
+    assert 0.0 < run["locked_time_share"] < 0.02 and run["units"]["locked_time_share"] == "1"
+    header = (tmp_path / "o" / "kick_down_lockup" / "cosimulation" / "series.csv").read_text().splitlines()[0]
+    assert "lockup_engagement" in header and "lockup_slip" in header
+    metrics = json.loads((tmp_path / "o" / "kick_down_lockup" / "cosimulation" / "metrics.json").read_text())
+    assert metrics["lockups"] == run["lockups"]
