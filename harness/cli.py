@@ -147,6 +147,10 @@ def _metrics_lines(run, folder) -> List[str]:
     for shift in run.shifts:
         lines.append(f"    shift {shift['from']}->{shift['to']} at {shift['time']:.2f} s, {shift['vehicle_speed'] * 3.6:.1f} "
                      f"km/h, {shift['duration']:.3f} s, clutch heat {shift['clutch_heat'] / 1000.0:.1f} kJ")
+    for event in run.lockups:
+        lines.append(f"    lock-up {'stuck' if event['event'] == 'lock' else 'released'} at {event['time']:.3f} s")
+    if run.lockups or run.metrics.get("locked_time_share"):
+        lines.append(f"    locked {100.0 * run.metrics['locked_time_share']:.1f} % of the run")
     return lines
 
 

@@ -105,6 +105,45 @@ def matched_table() -> str:
     return markdown_table(header, rows)
 
 
+LOCKUP_GEARS = (("paper car, i_m = 1.0", 1.0), ("paper car, i_m = 1.5", 1.5), ("four-speed, 4th (0.75)", 0.75))
+
+
+def lockup_table() -> str:
+    """Top speed at full fuel, and the fuel supply, engine speed and engine power that hold 80 and
+    120 km/h, with the converter open (the paper's car) and locked up, from the model alone."""
+    from hdtc_physics.assembly import make_powertrain
+    from hdtc_physics.equilibrium import pump_equilibrium_speed, steady_state
+    from hdtc_physics.road_tests import KMH, cruise_fuel_supply, locked_top_speed
+    from hdtc_physics.units import rad_s_to_rpm
+
+    from .core.tables import format_value
+
+    data = load_powertrain(PAPER_DATA)
+    rows = []
+    for label, ratio in LOCKUP_GEARS:
+        parameters = data.parameters.replaced({"planetary_ratio": ratio}, "lock-up table")
+        model = make_powertrain(type(data)(data.path, parameters, data.full_load, data.characteristic,
+                                           data.test_conditions))
+        side = model.engine_side
+        for locked in (False, True):
+            top = locked_top_speed(model, 1.0) if locked else steady_state(model, 1.0).vehicle_speed
+            cells = [label, "locked" if locked else "open", format_value(top / KMH, 5)]
+            for speed_kmh in (80.0, 120.0):
+                speed = speed_kmh * KMH
+                fuel = cruise_fuel_supply(model, speed, locked=locked)
+                turbine_speed = model.vehicle_side.driveline.turbine_speed(speed)
+                pump_speed = turbine_speed if locked else pump_equilibrium_speed(side, turbine_speed, fuel)
+                engine_speed = side.reducer.engine_speed(pump_speed)
+                power = side.engine.torque(engine_speed, fuel) * engine_speed
+                cells += [format_value(fuel, 4), f"{rad_s_to_rpm(engine_speed):.0f}",
+                          format_value(power / 1000.0, 4)]
+            rows.append(cells)
+    header = ["car", "converter", "top speed [km/h]", "fuel at 80 km/h [1]", "engine at 80 km/h [rpm]",
+              "engine power at 80 km/h [kW]", "fuel at 120 km/h [1]", "engine at 120 km/h [rpm]",
+              "engine power at 120 km/h [kW]"]
+    return markdown_table(header, rows)
+
+
 GENERATORS: Dict[str, Callable[[], str]] = {
     "engine-variables": lambda: variable_table(ENGINE_VARIABLES),
     "vehicle-variables": lambda: variable_table(VEHICLE_VARIABLES),
@@ -113,6 +152,7 @@ GENERATORS: Dict[str, Callable[[], str]] = {
     "road-test-table": road_test_table,
     "matched-table": matched_table,
     "parameter-ranges": parameter_ranges,
+    "lockup-table": lockup_table,
 }
 
 

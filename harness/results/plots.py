@@ -176,7 +176,8 @@ def _shift_marks(run, ax):
 
 
 def shifts_axes(run, axes=None):
-    """Speed, gear and engine speed against time (three axes), each shift's inertia phase shaded."""
+    """Speed, gear and engine speed against time (three axes), each shift's inertia phase shaded;
+    with a lock-up clutch, its engagement over the gear (stick and release dotted)."""
     if axes is None:
         import matplotlib.pyplot as plt
 
@@ -193,6 +194,15 @@ def shifts_axes(run, axes=None):
     for shift in run.shifts:
         gear_ax.annotate(f"{shift['from']}->{shift['to']}", (shift["time"], shift["to"]), textcoords="offset points",
                          xytext=(3, 3), fontsize=8)
+    engagement = np.asarray(data.get("lockup_engagement", np.zeros_like(time)))
+    if engagement.any():  # the lock-up's capacity on a second scale of the gear axis
+        lockup_ax = gear_ax.twinx()
+        lockup_ax.fill_between(time, engagement, step="post", color="tab:red", alpha=0.15)
+        lockup_ax.plot(time, engagement, color="tab:red", linewidth=0.8)
+        lockup_ax.set_ylim(0.0, 1.05)
+        lockup_ax.set_ylabel("lock-up engagement [1]", color="tab:red")
+        for event in run.lockups:
+            lockup_ax.axvline(event["time"], color="tab:red", linestyle=":", linewidth=0.8)
     engine_ax.plot(time, rad_s_to_rpm(np.asarray(data["engine_speed"])), color="tab:orange", label="engine")
     engine_ax.plot(time, rad_s_to_rpm(np.asarray(data["turbine_speed"])) * run.scenario.model_parameters.reducer_ratio,
                    color="tab:purple", linewidth=0.8, label="turbine x i_r (engine speed at a locked converter)")

@@ -59,6 +59,12 @@ def transmission_section(summary: dict) -> list:
         lines += [markdown_table(["start [s]", "shift", "speed [km/h]", "duration [s]", "clutch heat [kJ]"], rows), ""]
     else:
         lines += ["No shift in this run.", ""]
+    lockups = summary.get("lockups", [])
+    if lockups or summary.get("locked_time_share"):
+        rows = [[format_value(e["time"], 6), "stuck" if e["event"] == "lock" else "released"] for e in lockups]
+        lines += [f"Lock-up clutch: stuck {100.0 * summary['locked_time_share']:.1f} % of the run.", ""]
+        if rows:
+            lines += [markdown_table(["time [s]", "lock-up clutch"], rows), ""]
     return lines
 
 
