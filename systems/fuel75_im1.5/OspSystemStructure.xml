@@ -30,6 +30,12 @@
         <InitialValue variable="pump_inertia">
           <Real value="0.92"/>
         </InitialValue>
+        <InitialValue variable="lockup_torque_capacity">
+          <Real value="176.72009673002236"/>
+        </InitialValue>
+        <InitialValue variable="lockup_engage_time">
+          <Real value="0.5"/>
+        </InitialValue>
         <InitialValue variable="full_load_curve_file">
           <String value="data/engine_full_load.toml"/>
         </InitialValue>
@@ -44,6 +50,9 @@
         </InitialValue>
         <InitialValue variable="max_substep">
           <Real value="0.025"/>
+        </InitialValue>
+        <InitialValue variable="initial_lockup_engagement">
+          <Real value="0.0"/>
         </InitialValue>
         <InitialValue variable="fuel_supply">
           <Real value="0.75"/>

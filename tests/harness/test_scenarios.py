@@ -86,7 +86,7 @@ CASES = [
     ('name = "probe"\n', "", "[scenario] missing key 'name'"),
     ("fuel_supply = 0.5\n", "", "[events[0]] time = 10: the event changes nothing"),
     ("[[events]]", '[record]\nvariables = ["engine.torque_of_doom"]\n[[events]]',
-     "[record] variables entry 'engine.torque_of_doom' is not an FMU output; allowed: engine.lockup_clutch_heat"),
+     "[record] variables entry 'engine.torque_of_doom' is not an FMU output; allowed: engine.lockup_change_time"),
     ("[[events]]", '[record]\nvariables = ["vehicle.vehicle_speed"]\n[[events]]',
      "[record] variables entry 'vehicle.vehicle_speed' is recorded already"),
     ("[[events]]", "[record]\ninterval = 0.07\n[[events]]", "[record] interval = 0.07 s is not on the communication grid"),
