@@ -3,8 +3,6 @@
 State: pump speed ω_p and the lock-up clutch (`lockup_stepping.LockupState`). With the clutch
 open (no capacity, none commanded: the default) it is the paper's engine and converter.
 """
-import math
-
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
@@ -54,7 +52,10 @@ class EngineSlave(HdtcSlave):
                                             self.turbine_speed)
         return (initial_lockup_state(pump_speed, self.turbine_speed, engagement),)
 
+    last_step = 0.0  # s: the length of the last communication step (0 before the first)
+
     def advance(self, step: float) -> None:
+        self.last_step = step
         self.state = advance_engine_lockup(
             self.model, self.model.lockup, self.state, self.turbine_speed, self.turbine_acceleration,
             self.fuel_supply, self.lockup_command, step, self.max_substep, self.time,
@@ -85,8 +86,11 @@ class EngineSlave(HdtcSlave):
             clutch_torque = capacity * direction
             turbine_torque = out.turbine_torque + clutch_torque
             pump_acceleration = out.pump_acceleration - clutch_torque / side.inertia
-            change = self.lockup_command - state.engagement  # the capacity ramps toward the command
-            capacity_rate = math.copysign(clutch.torque_capacity / clutch.engage_time, change) if change else 0.0
+            # the capacity's mean rate over a step as long as the last one: exact along the ramp, and
+            # bounded where the ramp ends within the step (a short engage time)
+            horizon = self.last_step or clutch.engage_time
+            ahead = clutch.engagement_after(state.engagement, self.lockup_command, horizon)
+            capacity_rate = clutch.capacity(ahead - state.engagement) / horizon
             by_speed, by_acceleration = out.turbine_torque_by_turbine_speed, 0.0
             rate = out.turbine_torque_by_pump_speed * pump_acceleration + capacity_rate * direction
         return {

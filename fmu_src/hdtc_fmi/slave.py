@@ -256,7 +256,8 @@ class HdtcSlave(Fmi2Slave):
         low, high = variable.min, variable.max
         if not math.isfinite(value) or (low is not None and value < low) or (high is not None and value > high):
             bounds = "".join([f", >= {low:g}" if low is not None else "", f", <= {high:g}" if high is not None else ""])
-            raise StepRejected(f"input {name} = {value!r}: must be finite{bounds} {variable.unit}")
+            unit = f" {variable.unit}" if variable.unit not in ("", "1") else ""
+            raise StepRejected(f"input {name} = {value!r}: must be finite{bounds}{unit}")
 
     def get_real(self, vrs):
         """Like pythonfmu's, but the outputs are computed once for the whole request, and outputs of

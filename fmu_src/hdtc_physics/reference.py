@@ -241,6 +241,11 @@ def solve_reference(
             segment += 1
         end = boundaries[segment + 1]
         inputs = settings.inputs_at(t)
+        if shift is None and lock.locked and state[1] != 0.0 and not _holds(model, inputs, lock, t, state):
+            # stuck, but the clutch cannot hold here (a start it cannot hold, a torque step beyond its
+            # capacity at an event): it releases at once, as no crossing is left for the event to find
+            lock = _clutch_changed(model, inputs, lock, t, state)
+            lockups.append({"time": t, "event": "release"})
         if controller is not None and shift is None:
             sample_controller(t, True, lambda _s: state)
             if control.output_lockup != lock.command:
@@ -483,6 +488,15 @@ def _clutch_event(model: Powertrain, inputs: tuple, lock: _Lockup, rates):
 
     slip_zero.terminal, slip_zero.direction = True, -1.0
     return slip_zero
+
+
+def _holds(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, state) -> bool:
+    """Whether the stuck clutch can hold what the locked motion asks of it at `t`."""
+    turbine_per_speed = model.vehicle_side.driveline.turbine_speed(1.0)
+    acceleration = _tied_rates(model, inputs, 1, lock)(t, state)[1]
+    holding = holding_torque(model.engine_side, turbine_per_speed * float(state[1]), inputs[0],
+                             turbine_per_speed * acceleration)
+    return abs(holding) <= lock.capacity_at(t)
 
 
 def _clutch_changed(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, state) -> _Lockup:

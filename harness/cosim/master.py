@@ -151,6 +151,10 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
             rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
             gravity=first_gear.gravity,
         )
+    if master is not None and metrics.get("locked_time_share") and not master.uses_jacobian:
+        warnings.append(f"the lock-up clutch was stuck for {100.0 * metrics['locked_time_share']:.0f} % of the run "
+                        f"with the {master.scheme} scheme, which passes the engine's inertia torque a step late: "
+                        "D_max and j_max can be far off (docs/coupling.md, locked mode); use interface-jacobian")
     end_time = float(series["time"][-1]) if rows else 0.0
     shifts = master.shifts.records if master is not None and master.shifts is not None else []
     lockups = master.lockups.records if master is not None and master.lockups is not None else []
@@ -229,19 +233,26 @@ class Sampled:
     def __init__(self, instance, fmu: FmuInstance, fmus: Dict[str, FmuInstance], connections, step: float):
         self.instance, self.fmu, self.period = instance, fmu, instance.sample_period
         self.every = int(round(instance.sample_period / step))
+        self.delivered: Dict[str, object] = {}
         self.inputs = [(fmus[c.source].port([c.output], fmu.variables[c.input].type), fmu.port([c.input],
                         fmu.variables[c.input].type)) for c in connections if c.target == instance.name]
         self.outputs = [(fmu.port([c.output], fmu.variables[c.output].type),
                          fmus[c.target].port([c.input], fmu.variables[c.output].type), c)
                         for c in connections if c.source == instance.name]
 
-    def deliver(self, shifts: Optional[ShiftLog], time: float):
-        """Its outputs, which hold from this sample instant on, to their targets."""
+    def deliver(self, shifts: Optional[ShiftLog], time: float) -> bool:
+        """Its outputs, which hold from this sample instant on, to their targets; True if one
+        reaching the engine changed (the torque it reports depends on it)."""
+        engine_input_changed = False
         for source, target, connection in self.outputs:
             value = source.read()[0]
             if shifts is not None and connection.input == "gear_command":
                 shifts.commanded(time, value)
+            if connection.target == "engine" and value != self.delivered.get(connection.input):
+                engine_input_changed = True
+            self.delivered[connection.input] = value
             target.write((value,))
+        return engine_input_changed
 
     def sample(self, time: float):
         for source, target in self.inputs:
@@ -310,7 +321,7 @@ class Master:
         """Engine outputs at the current turbine speed → vehicle inputs; keeps the torque and the
         pump acceleration for the step and the stop test."""
         torque, jacobian, rate, by_acceleration, pump_acceleration = self.engine_out.read()
-        self.torque = torque
+        self.torque, self.by_acceleration = torque, by_acceleration
         if self.uses_jacobian:
             self.vehicle_torque_in.write((torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0))
         else:
@@ -336,7 +347,8 @@ class Master:
             t = k * h
             for sampled in self.sampled:
                 if k % sampled.every == 0:
-                    sampled.deliver(self.shifts, t)
+                    if sampled.deliver(self.shifts, t):
+                        self.exchange_torque()  # a new lock-up command moves the torque's rate at once
                     sampled.sample(t)
             iterations += take_step(t, h)
             k += 1
@@ -399,7 +411,11 @@ class Master:
         return 1
 
     def _iterative(self, t: float, h: float) -> int:
-        """Predict with the interface-Jacobian step, then correct with torque and speed ramps."""
+        """Predict with the interface-Jacobian step, then correct with torque and speed ramps. With
+        the lock-up stuck (the engine's inertia on the turbine) the prediction is kept: a torque
+        ramp would carry the inertia torque a second time beside the inertia the Vehicle carries."""
+        if self.by_acceleration != 0.0:
+            return self._interface_jacobian(t, h)
         engine, vehicle = self.engine, self.vehicle
         coupling = self.scenario.coupling
         start_speed, start_torque = self.turbine_speed, self.torque

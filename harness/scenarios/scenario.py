@@ -28,7 +28,7 @@ from hdtc_physics.parameters import IDLE_RPM_RANGE, MAX_GEARS, PARAMETERS_BY_NAM
 from hdtc_physics.road_tests import cruise_fuel_supply
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
-from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle
+from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle, rad_s_to_rpm
 
 from ..core.errors import ScenarioError
 from ..core.files import resolved, safe_name_problem
@@ -213,8 +213,13 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
         initial.fail("speed", f"= {initial_speed:g}: mode = \"steady\" needs a speed > 0 m/s to hold")
     locked_start = initial.boolean("lockup", False)
     if locked_start:  # the lock-up clutch closed at t = 0 (the Engine's and the ShiftControl's initial state)
-        if initial_speed <= 0.0:
-            initial.fail("lockup", "= true: needs a speed > 0 m/s (closed at rest, the engine would stall)")
+        if mode in ("stall", "idle"):
+            initial.fail("lockup", f"= true with mode = {mode!r}: a closed lock-up starts the pump at the turbine's "
+                                   "speed; leave mode out or use \"steady\"")
+        setup = gearset.get("setup")
+        if setup is None or setup.controller().schedule.lockup is None:
+            initial.fail("lockup", "= true: needs a [transmission] schedule with a [lockup] table, which keeps the "
+                                   "clutch closed (without one nothing commands it and it opens at once)")
         parameters["initial_lockup_engagement"] = 1.0
     initial.finish()
     try:
@@ -266,6 +271,13 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     values = scenario.model_parameters
     try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
         model = make_powertrain(scenario.model_data)  # with an initial state
+        if locked_start:
+            engine_speed = model.engine_side.reducer.engine_speed(model.vehicle_side.driveline.turbine_speed(initial_speed))
+            if engine_speed < values.idle_speed:
+                raise ScenarioError(
+                    f"{path}: [initial] lockup = true at speed = {initial_speed:g} m/s: the locked engine would turn at "
+                    f"{rad_s_to_rpm(engine_speed):.0f} rpm in gear {values.initial_gear}, below its idle speed "
+                    f"{rad_s_to_rpm(values.idle_speed):.0f} rpm; start faster or with the lock-up open")
         if mode == STEADY:
             cruise = cruise_fuel_supply(model, initial_speed, settings.grade_angle, settings.brake_force,
                                         locked=locked_start)

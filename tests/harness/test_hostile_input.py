@@ -119,6 +119,13 @@ CASES = [
                                         t / "o"], 2, "it looks like a sweep file: give it to hdtc sweep"),
     ("scenario file to sweep", lambda t, f: ["sweep", PAPER, "--out", t / "o"], 2,
      "it looks like a scenario file: give it to hdtc run"),
+    ("locked start without a schedule", lambda t, f: ["run", scenario_with(t, SHORT.replace(
+        "[inputs]", "[initial]\nspeed = 20.0\nlockup = true\n[inputs]")), "--out", t / "o"], 2,
+     "needs a [transmission] schedule with a [lockup] table"),
+    ("locked start with idle", lambda t, f: ["run", _locked_variant(t, 'mode = "steady"', 'mode = "idle"'), "--out",
+                                             t / "o"], 2, "= true with mode = 'idle'"),
+    ("locked start too slow", lambda t, f: ["run", _locked_variant(t, "speed = 22.22222222222222", "speed = 0.5"),
+                                            "--out", t / "o"], 2, "below its idle speed"),
     ("step too many", lambda t, f: ["run", PAPER, "--step", "0.0001", "--out", t / "out"], 2,
      "more than the 2,000,000 allowed"),
     ("scheme unknown", lambda t, f: ["run", PAPER, "--scheme", "magic", "--out", t / "out"], 2,
@@ -196,6 +203,14 @@ CASES = [
     ("export with events", lambda t, f: ["export", ROOT / "scenarios" / "tip_in.toml", "--format", "osp", "--out", t / "s"],
      2, "timed event(s)"),
 ]
+
+
+def _locked_variant(folder: Path, old: str, new: str) -> Path:
+    """kick_down_lockup.toml with one line changed, its relative paths made absolute."""
+    source = ROOT / "scenarios" / "automatic" / "kick_down_lockup.toml"
+    text = source.read_text().replace("../../", f"{ROOT}/").split("[expected]")[0]
+    assert old in text
+    return scenario_with(folder, text.replace(old, new), "locked.toml")
 
 
 def _loop(folder: Path) -> Path:

@@ -22,12 +22,13 @@ FMPY = str(Path(sys.executable).with_name("fmpy"))
 COMPARED = ("dynamic_factor_max", "max_speed", "max_acceleration")
 
 
-@pytest.mark.parametrize("step", [0.05, 0.2])
-def test_locked_mode_is_stable_and_accurate_at_the_default_step_and_at_four_times_it(fmus, step):
+@pytest.mark.parametrize("scheme, step", [("interface-jacobian", 0.05), ("interface-jacobian", 0.2), ("iterative", 0.2)])
+def test_locked_mode_is_stable_and_accurate_at_the_default_step_and_at_four_times_it(fmus, scheme, step):
     """Stuck throughout (no release), every figure within 1e-4 of the reference (measured: 1.2e-5
-    on v_max at 0.2 s, round-off on D_max and j_max)."""
+    on v_max at 0.2 s, round-off on D_max and j_max); the iterative scheme keeps its prediction
+    while stuck (its torque ramps would count the inertia twice)."""
     reference = solve(load_scenario(LOCKED)).metrics
-    run = cosimulate(load_scenario(LOCKED, communication_step=step))
+    run = cosimulate(load_scenario(LOCKED, communication_step=step, scheme=scheme))
     assert run.complete and run.lockups == [] and run.metrics["locked_time_share"] == pytest.approx(1.0)
     for key in COMPARED:
         assert relative_error(run.metrics[key], reference[key]) < 1e-4, (key, run.metrics[key], reference[key])
@@ -46,6 +47,7 @@ def test_without_the_inertia_term_the_coupling_is_wrong_and_past_r_1_unstable(fm
     assert added_mass_ratio(model.engine_side, model.vehicle_side) == pytest.approx(1.33, abs=0.01)
     gauss_seidel = cosimulate(load_scenario(LOCKED, flywheel_inertia=5.0, scheme="gauss-seidel"))
     assert len(gauss_seidel.lockups) > 20 and gauss_seidel.metrics["locked_time_share"] < 0.9
+    assert any("passes the engine's inertia torque a step late" in w for w in gauss_seidel.warnings)
     carried = cosimulate(heavy)
     assert carried.lockups == []
     heavy_reference = solve(heavy).metrics
@@ -106,3 +108,21 @@ def test_run_json_reports_the_lockup(fmus, tmp_path):
     assert "lockup_engagement" in header and "lockup_slip" in header
     metrics = json.loads((tmp_path / "o" / "kick_down_lockup" / "cosimulation" / "metrics.json").read_text())
     assert metrics["lockups"] == run["lockups"]
+
+
+@pytest.mark.parametrize("overrides", [{"lockup_torque_capacity": 1.0}, {"lockup_engage_time": 0.01}],
+                         ids=["a clutch that cannot hold", "a 10 ms engagement"])
+def test_edge_clutches_agree_with_the_reference(fmus, overrides):
+    """A locked start with a clutch that cannot hold releases at t = 0 in both (the reference has
+    no crossing to find there); a 10 ms engagement, over within one step, passes the Vehicle its
+    capacity's mean rate over the step (not the ramp's own, 50 times too much): the same shifts
+    and lock-up events as the reference, D_max, v_max and 0-100 km/h within 1e-3."""
+    name = "kick_down_lockup" if "lockup_torque_capacity" in overrides else "four_speed_lockup"
+    scenario = load_scenario(ROOT / "scenarios" / "automatic" / f"{name}.toml", **overrides)
+    reference, cosim = solve(scenario), cosimulate(scenario)
+    assert [s["time"] for s in cosim.shifts] == pytest.approx([s["time"] for s in reference.shifts], abs=1e-9)
+    assert [e["event"] for e in cosim.lockups] == [e["event"] for e in reference.lockups]
+    for ours, theirs in zip(cosim.lockups, reference.lockups):
+        assert ours["time"] == pytest.approx(theirs["time"], rel=1e-3, abs=1e-6)
+    for key in ("dynamic_factor_max", "max_speed", "time_0_100_kmh"):
+        assert relative_error(cosim.metrics[key], reference.metrics[key]) < 1e-3, key
