@@ -46,7 +46,8 @@ SOLVERS = ("cosimulation", "reference")
 INPUT_PARAMETERS = ("fuel_supply",)  # run inputs that can be swept besides the model parameters
 DEFAULT_MAX_POINTS = 2000
 DEFAULT_PLOTS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed")
-RESULT_FIELDS = ("point", "key", "status", "error") + METRIC_KEYS + (
+FIGURES = METRIC_KEYS + ("locked_time_share",)  # what each point reports, and the plots can show
+RESULT_FIELDS = ("point", "key", "status", "error") + FIGURES + (
     "simulated_time", "wall_time", "steady_state_reached", "worker", "finished_at")
 
 
@@ -139,9 +140,9 @@ def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     lhs = method == "latin-hypercube"
     samples = _integer(head, "samples", 1 if lhs else 0, required=lhs)
     seed = _integer(head, "seed", 0, required=lhs)
-    plots = head.get("plots", list(DEFAULT_PLOTS), what=f"metrics to plot, of {', '.join(METRIC_KEYS)}")
-    if not isinstance(plots, list) or not plots or any(p not in METRIC_KEYS for p in plots):
-        head.fail("plots", f"= {plots!r}: must be a non-empty array of metric keys, of {', '.join(METRIC_KEYS)}")
+    plots = head.get("plots", list(DEFAULT_PLOTS), what=f"metrics to plot, of {', '.join(FIGURES)}")
+    if not isinstance(plots, list) or not plots or any(p not in FIGURES for p in plots):
+        head.fail("plots", f"= {plots!r}: must be a non-empty array of metric keys, of {', '.join(FIGURES)}")
     head.finish()
     load_scenario(scenario_path, require_fmus=False)  # the base must be valid on its own
     tables = document.get("parameters", {})
@@ -217,7 +218,7 @@ def run_point(scenario_path: str, index: int, point: Dict[str, float], solver: s
             raise ScenarioError(run.error)
         row.update(status="ok", error="", simulated_time=run.simulated_time,
                    steady_state_reached=run.steady_state_reached,
-                   **{key: run.metrics[key] for key in METRIC_KEYS})
+                   **{key: run.metrics[key] for key in FIGURES})
     except (HdtcError, ValueError, ArithmeticError) as error:  # the physics raises ValueErrors
         row.update(status="failed", error=" ".join(str(error).split()))
     row["wall_time"] = time.perf_counter() - started

@@ -164,3 +164,9 @@ def test_sweep_command_writes_table_and_plots(fmus, tmp_path):
                                     "1", "--quiet", *options], capture_output=True, text=True, timeout=600, cwd=ROOT)
         assert completed.returncode == 0, completed.stderr
         assert sorted(p.name for p in out.glob("*.png")) == left, options
+
+
+def test_the_locked_time_share_is_a_sweep_column_and_plot_choice(tmp_path):
+    sweep = load_sweep(sweep_file(tmp_path, 'plots = ["locked_time_share"]\n[parameters.lockup_torque_capacity]\n'
+                                            'values = [100.0, 200.0]\n'))
+    assert sweep.plots == ("locked_time_share",) and "locked_time_share" in fieldnames(sweep)
