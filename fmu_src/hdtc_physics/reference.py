@@ -50,19 +50,27 @@ class ReferenceResult:
     lockups: List[dict] = field(default_factory=list)  # {time, event: "lock" or "release"}
 
 
+def _row(t: float, inputs: tuple, vehicle, distance: float, engine, turbine_torque: float, pump_speed: float,
+         pump_acceleration: float, gear: int, shifting: bool, clutch_heat: float, engagement: float) -> tuple:
+    """One row of the series, in the order of `outputs.SERIES_NAMES`."""
+    return (
+        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
+        vehicle.tractive_force, vehicle.aero_drag, distance, vehicle.turbine_speed,
+        turbine_torque, pump_speed, engine.engine_speed, engine.engine_torque,
+        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
+        pump_acceleration, float(gear), 1.0 if shifting else 0.0, clutch_heat, engagement,
+        pump_speed - vehicle.turbine_speed,
+    )
+
+
 def sample_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float = 0.0,
                lockup: Optional["_Lockup"] = None) -> tuple:
     """A row of the series with the turbine tied in `model.gear`; `state` = (ω_p, v, distance)."""
     if lockup is not None and not lockup.open:
         return _lockup_row(model, t, state, inputs, clutch_heat, lockup)
     engine, vehicle = model.outputs(float(state[0]), float(state[1]), *inputs)
-    return (
-        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
-        vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
-        engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
-        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
-        engine.pump_acceleration, float(model.gear), 0.0, clutch_heat, 0.0, engine.pump_speed - vehicle.turbine_speed,
-    )
+    return _row(t, inputs, vehicle, float(state[2]), engine, engine.turbine_torque, engine.pump_speed,
+                engine.pump_acceleration, model.gear, False, clutch_heat, 0.0)
 
 
 def _lockup_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: float, lockup: "_Lockup") -> tuple:
@@ -83,13 +91,8 @@ def _lockup_row(model: Powertrain, t: float, state, inputs: tuple, clutch_heat: 
         torques = slipping(side, pump_speed, turbine_speed, fuel, lockup.capacity_at(t), lockup.direction)
         vehicle = vehicle_side.outputs(speed, torques.turbine_torque, grade, brake)
         turbine_torque, pump_acceleration = torques.turbine_torque, torques.pump_acceleration
-    return (
-        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
-        vehicle.tractive_force, vehicle.aero_drag, float(state[2]), vehicle.turbine_speed,
-        turbine_torque, pump_speed, engine.engine_speed, engine.engine_torque,
-        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
-        pump_acceleration, float(model.gear), 0.0, clutch_heat, lockup.engagement_at(t), pump_speed - turbine_speed,
-    )
+    return _row(t, inputs, vehicle, float(state[2]), engine, turbine_torque, pump_speed, pump_acceleration,
+                model.gear, False, clutch_heat, lockup.engagement_at(t))
 
 
 def shift_row(model: Powertrain, target: int, t: float, state, inputs: tuple) -> tuple:
@@ -99,13 +102,8 @@ def shift_row(model: Powertrain, target: int, t: float, state, inputs: tuple) ->
     engine = model.engine_side.outputs(pump_speed, turbine_speed, inputs[0])
     vehicle = model.transmission.shift_outputs(model.gear, target, turbine_speed, speed, engine.turbine_torque,
                                                inputs[1], inputs[2])
-    return (
-        t, *inputs, vehicle.speed, vehicle.acceleration, vehicle.dynamic_factor,
-        vehicle.tractive_force, vehicle.aero_drag, distance, turbine_speed,
-        engine.turbine_torque, engine.pump_speed, engine.engine_speed, engine.engine_torque,
-        engine.pump_torque, engine.speed_ratio, engine.torque_ratio, engine.converter_efficiency,
-        engine.pump_acceleration, float(model.gear), 1.0, heat, 0.0, pump_speed - turbine_speed,
-    )
+    return _row(t, inputs, vehicle, distance, engine, engine.turbine_torque, engine.pump_speed,
+                engine.pump_acceleration, model.gear, True, heat, 0.0)
 
 
 class _Lockup:
@@ -490,22 +488,23 @@ def _clutch_event(model: Powertrain, inputs: tuple, lock: _Lockup, rates):
     return slip_zero
 
 
+def _holding(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, state) -> float:
+    """M_hold at `t`: what holding pump and turbine together in the locked motion takes."""
+    turbine_per_speed = model.vehicle_side.driveline.turbine_speed(1.0)
+    acceleration = _tied_rates(model, inputs, 1, lock.moved(t, locked=True))(t, state)[1]
+    return holding_torque(model.engine_side, turbine_per_speed * float(state[1]), inputs[0],
+                          turbine_per_speed * acceleration)
+
+
 def _holds(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, state) -> bool:
     """Whether the stuck clutch can hold what the locked motion asks of it at `t`."""
-    turbine_per_speed = model.vehicle_side.driveline.turbine_speed(1.0)
-    acceleration = _tied_rates(model, inputs, 1, lock)(t, state)[1]
-    holding = holding_torque(model.engine_side, turbine_per_speed * float(state[1]), inputs[0],
-                             turbine_per_speed * acceleration)
-    return abs(holding) <= lock.capacity_at(t)
+    return abs(_holding(model, inputs, lock, t, state)) <= lock.capacity_at(t)
 
 
 def _clutch_changed(model: Powertrain, inputs: tuple, lock: _Lockup, t: float, state) -> _Lockup:
     """The clutch after its event at `t` (`state` adjusted in place where it sticks)."""
-    side, fuel = model.engine_side, inputs[0]
     turbine_speed = model.vehicle_side.driveline.turbine_speed(float(state[1]))
-    stuck = _tied_rates(model, inputs, 1, lock.moved(t, locked=True))
-    acceleration = stuck(t, state)[1]
-    holding = holding_torque(side, turbine_speed, fuel, model.vehicle_side.driveline.turbine_speed(acceleration))
+    holding = _holding(model, inputs, lock, t, state)
     if lock.locked:
         state[0] = turbine_speed
         return lock.moved(t, locked=False, direction=release_direction(holding))
