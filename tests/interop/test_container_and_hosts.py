@@ -7,7 +7,6 @@ import subprocess
 import sys
 import sysconfig
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -50,18 +49,16 @@ def container_metrics(container, case, folder):
     return metrics, reference.metrics
 
 
-def test_container_fmu_matches_the_reference_on_the_six_paper_cases(fmus, tmp_path):
+@pytest.mark.parametrize("case", PAPER_CASES)
+def test_container_fmu_matches_the_reference_on_the_six_paper_cases(fmus, tmp_path, case):
     """Powertrain.fmu (its defaults: the paper data, stall start) through `fmpy simulate` with each
     case's fuel supply and planetary ratio: every metric within 1e-3 of the monolithic reference.
     The container steps Gauss–Seidel at 1 ms with the torque rate linked: D_max about 6e-4 high
-    at i_m = 1.5 (docs/interop.md). Two cases at a time (two cores)."""
-    container = built_container()
-    with ThreadPoolExecutor(2) as pool:
-        results = list(pool.map(lambda case: (case, *container_metrics(container, case, tmp_path)), PAPER_CASES))
-    for case, metrics, reference in results:
-        for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
-            error = relative_error(metrics[key], reference[key])
-            assert error < 1e-3, f"{case} {key}: container {metrics[key]:.6g}, reference {reference[key]:.6g}, error {error:.2e}"
+    at i_m = 1.5 (docs/interop.md). One test per case, so that the test workers share them."""
+    metrics, reference = container_metrics(built_container(), case, tmp_path)
+    for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
+        error = relative_error(metrics[key], reference[key])
+        assert error < 1e-3, f"{case} {key}: container {metrics[key]:.6g}, reference {reference[key]:.6g}, error {error:.2e}"
 
 
 def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
