@@ -10,13 +10,33 @@ from hdtc_physics.equilibrium import stall_pump_speed
 
 from support import build_paper_model, csv_number, relative_error
 
-FMPY = str(Path(sys.executable).with_name("fmpy"))
+# fmpy's own command line, with the exit-time guard docs/fmus.md gives Python hosts: pythonfmu 0.7.0's
+# library destructor frees a static twice at process exit, which, depending on the heap's layout,
+# aborts a process that has already written all its results ("corrupted double-linked list").
+FMPY_GUARDED = """
+import sys
+import fmpy.fmi1
+from fmpy.cli import main
+from hdtc.cosim.fmus import finalize_at_exit
+
+loaded = fmpy.fmi1._FMU.__init__
+
+
+def guarded(self, *args, **kwargs):
+    loaded(self, *args, **kwargs)
+    finalize_at_exit(self.dll)
+
+
+fmpy.fmi1._FMU.__init__ = guarded
+sys.argv[0] = "fmpy"
+sys.exit(main())
+"""
 
 
 def simulate(fmu: Path, output: Path, *options) -> dict:
     """Run `fmpy simulate` in a subprocess; returns the last row of the result CSV."""
-    completed = subprocess.run([FMPY, "simulate", str(fmu), "--output-file", str(output), *options],
-                               capture_output=True, text=True, timeout=300)
+    completed = subprocess.run([sys.executable, "-c", FMPY_GUARDED, "simulate", str(fmu), "--output-file",
+                                str(output), *options], capture_output=True, text=True, timeout=300)
     assert completed.returncode == 0, completed.stderr
     with open(output, newline="") as handle:
         rows = list(csv.DictReader(handle))
