@@ -72,8 +72,7 @@ def slipping(side: EngineSide, pump_speed: float, turbine_speed: float, fuel_sup
     """The pump equation with the clutch slipping; `direction` = sign(ω_p − ω_T) (±1), given
     rather than computed so that a sub-step keeps the sign it started with up to the zero of
     the slip, where the caller decides whether the clutch sticks."""
-    engine_speed = side.reducer.ratio * pump_speed
-    reducer_torque = side.reducer.pump_side_torque(side.engine.torque(engine_speed, fuel_supply), engine_speed)
+    reducer_torque = side.reducer_torque(pump_speed, fuel_supply)
     pump_torque, converter_turbine_torque = side.converter.torques(pump_speed, turbine_speed)
     clutch_torque = capacity * direction
     return ClutchTorques((reducer_torque - pump_torque - clutch_torque) / side.inertia,
@@ -83,18 +82,14 @@ def slipping(side: EngineSide, pump_speed: float, turbine_speed: float, fuel_sup
 def static_locked_torque(side: EngineSide, speed: float, fuel_supply: float) -> float:
     """M_r − (1 − k) M_p at ω_p = ω_T = `speed`: the locked turbine torque at zero acceleration
     (the converter's share vanishes at i = 1; kept for a characteristic that does not)."""
-    engine_speed = side.reducer.ratio * speed
-    reducer_torque = side.reducer.pump_side_torque(side.engine.torque(engine_speed, fuel_supply), engine_speed)
     pump_torque, converter_turbine_torque = side.converter.torques(speed, speed)
-    return reducer_torque - pump_torque + converter_turbine_torque
+    return side.reducer_torque(speed, fuel_supply) - pump_torque + converter_turbine_torque
 
 
 def holding_torque(side: EngineSide, speed: float, fuel_supply: float, turbine_acceleration: float) -> float:
     """M_hold = M_r − M_p − J1 α_T [N·m]: what the stuck clutch must carry."""
-    engine_speed = side.reducer.ratio * speed
-    reducer_torque = side.reducer.pump_side_torque(side.engine.torque(engine_speed, fuel_supply), engine_speed)
     pump_torque = side.converter.torques(speed, speed)[0]
-    return reducer_torque - pump_torque - side.inertia * turbine_acceleration
+    return side.reducer_torque(speed, fuel_supply) - pump_torque - side.inertia * turbine_acceleration
 
 
 def locked_torque_by_speed(side: EngineSide, speed: float, fuel_supply: float) -> float:

@@ -53,6 +53,11 @@ class EngineSide:
         pump_torque, turbine_torque = self.converter.torques(pump_speed, turbine_speed)
         return (reducer_torque - pump_torque) / self.inertia, turbine_torque
 
+    def reducer_torque(self, pump_speed: float, fuel_supply: float) -> float:
+        """M_r [N·m]: the engine's torque at the pump shaft (eq. 15) with the pump at `pump_speed`."""
+        engine_speed = self.reducer.ratio * pump_speed
+        return self.reducer.pump_side_torque(self.engine.torque(engine_speed, fuel_supply), engine_speed)
+
     def pump_acceleration(self, pump_speed: float, turbine_speed: float, fuel_supply: float) -> float:
         return self.pump_acceleration_and_turbine_torque(pump_speed, turbine_speed, fuel_supply)[0]
 
