@@ -198,7 +198,8 @@ def _incomplete(args, failed) -> int:
 def command_run(args) -> int:
     from . import api
 
-    overrides = {k: v for k, v in (("scheme", args.scheme), ("communication_step", args.step)) if v is not None}
+    overrides = {k: v for k, v in (("scheme", args.scheme), ("communication_step", args.step),
+                                   ("tolerance", args.tolerance)) if v is not None}
     progress = not (args.quiet or args.json)
     return _solve_all(args, lambda s: api.cosimulate(s, progress=progress), "cosimulation", **overrides)
 
@@ -448,8 +449,12 @@ def parser() -> argparse.ArgumentParser:
     run = command("run", command_run, "co-simulate scenarios through the FMUs")
     run.add_argument("scenario", nargs="+", help="scenario files (TOML)")
     run.add_argument("--scheme", choices=SCHEMES, help="override the coupling scheme (choices: %(choices)s)")
-    run.add_argument("--step", type=positive,
-                     help="override the communication step [s] (checked as the scenario's own step is)")
+    steps = run.add_mutually_exclusive_group()
+    steps.add_argument("--step", type=positive,
+                       help="fixed communication steps of this length [s] (checked as the scenario's own step is)")
+    steps.add_argument("--tolerance", type=within(1e-10, 0.1, ""),
+                       help="adaptive communication steps under this relative error tolerance "
+                            "(interface-jacobian scheme; docs/coupling.md)")
     outputs(run)
 
     reference = command("reference", command_reference, "solve scenarios with the monolithic reference only")

@@ -58,7 +58,7 @@ class EngineSlave(HdtcSlave):
         self.last_step = step
         self.state = advance_engine_lockup(
             self.model, self.model.lockup, self.state, self.turbine_speed, self.turbine_acceleration,
-            self.fuel_supply, self.lockup_command, step, self.max_substep, self.time,
+            self.fuel_supply, self.lockup_command, step, self.max_substep, self.time, self.tolerance,
         )
 
     def _clutch_outputs(self) -> dict:

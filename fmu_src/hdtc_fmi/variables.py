@@ -60,8 +60,19 @@ def _fmu_only(name, side, unit, description, start, **bounds) -> FmuVariable:
 
 def _max_substep(side: str, start: float) -> FmuVariable:
     return _fmu_only("max_substep", side, "s",
-                     "Longest internal RK4 sub-step; each communication step is split into equal sub-steps",
+                     "Longest internal RK4 sub-step (with tolerance = 0, and in the event phases: a slipping "
+                     "lock-up clutch, a shift's inertia phase); each step is split into equal sub-steps",
                      start, lower=0.0, lower_open=True)
+
+
+DEFAULT_INTEGRATION_TOLERANCE = 0.0  # fixed RK4 sub-steps, as a fixed-step master expects
+
+
+def _tolerance(side: str) -> FmuVariable:
+    return _fmu_only("tolerance", side, "1",
+                     "Relative local error tolerance of the error-controlled Dormand-Prince 5(4) integration "
+                     "within each communication step, of any length; 0: fixed RK4 sub-steps of max_substep",
+                     DEFAULT_INTEGRATION_TOLERANCE, lower=0.0, upper=0.1)
 
 
 RPM = "rpm"
@@ -72,6 +83,7 @@ BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, ins
 # 0 it is a stall test (start it at "idle" to watch the pump run up to the stall speed).
 ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     _max_substep("engine", 0.01),
+    _tolerance("engine"),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
                 start=0.0, display_unit=RPM),
@@ -123,6 +135,7 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
 VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
     _fmu_only("initial_speed", "vehicle", "m/s", "Vehicle speed at t = 0", 0.0, display_unit=KMH),
     _max_substep("vehicle", 0.05),
+    _tolerance("vehicle"),
     FmuVariable("turbine_torque", "input", "N.m", "Turbine torque M_T at the start of the step", start=70.0),
     FmuVariable("road_grade", "input", "rad", "Road grade angle u (uphill positive; 100 tan u in %)",
                 start=0.0, min=-math.pi / 2, max=math.pi / 2, display_unit="deg"),

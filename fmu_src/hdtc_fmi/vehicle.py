@@ -49,7 +49,7 @@ class VehicleSlave(HdtcSlave):
         self.state = advance_transmission(
             self.model, self.state, self._command(), self.turbine_torque, self.turbine_torque_speed_derivative,
             self.turbine_torque_rate, self.road_grade, self.brake_force, step, self.max_substep,
-            self.turbine_torque_acceleration_derivative,
+            self.turbine_torque_acceleration_derivative, self.tolerance,
         )
 
     def _gear_outputs(self) -> dict:

@@ -66,12 +66,13 @@ class _Step(NamedTuple):
 
 def advance_engine_lockup(side: EngineSide, clutch: LockupClutch, state: LockupState, turbine_speed: float,
                           turbine_acceleration: float, fuel_supply: float, command: float, step: float,
-                          max_substep: float, start_time: float = 0.0) -> LockupState:
+                          max_substep: float, start_time: float = 0.0, tolerance: float = 0.0) -> LockupState:
     """The state at the end of a step of length `step` [s] from `start_time` with the lock-up
-    `command` (0 … 1)."""
+    `command` (0 … 1). With the clutch open `tolerance` > 0 integrates the pump under error control
+    (`advance_engine`); a slipping clutch keeps RK4 sub-steps of `max_substep`, where its events are found."""
     if not state.locked and state.engagement == 0.0 and command == 0.0:
         pump_speed = advance_engine(side, state.pump_speed, turbine_speed, turbine_acceleration, fuel_supply, step,
-                                    max_substep)
+                                    max_substep, tolerance)
         return state._replace(pump_speed=pump_speed, turbine_acceleration=0.0)
     context = _Step(side, clutch, fuel_supply, command, state.engagement, turbine_speed, turbine_acceleration)
     # stuck from the start: carried from its own speed to the turbine's at the step's end

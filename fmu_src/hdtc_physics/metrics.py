@@ -22,6 +22,10 @@ from .road import exact_grade_percent
 from .road_tests import standing_start
 
 PEAK_POINTS = 5  # samples around the largest one that define the interpolating polynomial
+# s: the least half-width of the polynomial's window. Samples closer than a fifth of it (an adaptive
+# run's short steps) are fitted by least squares over the window: a flat maximum's location would
+# otherwise follow the samples' last digits.
+PEAK_HALF_WIDTH = 0.1
 
 
 def input_breaks(series: Mapping[str, np.ndarray]) -> Tuple[int, ...]:
@@ -43,13 +47,20 @@ class _Piece:
         self.time, self.index = time, index
 
     def polynomial(self, values: np.ndarray):
-        """The polynomial through up to PEAK_POINTS samples of the piece around the index, in a
-        scaled time x = (t − t_index)/scale; returns (polynomial, origin, scale)."""
+        """The polynomial of degree PEAK_POINTS − 1 through PEAK_POINTS samples of the piece around
+        the index (fewer where the piece is shorter), or fitted by least squares to all the piece's
+        samples within PEAK_HALF_WIDTH of the index where they are closer; in a scaled time
+        x = (t − t_index)/scale. Returns (polynomial, origin, scale)."""
         count = min(PEAK_POINTS, self.end - self.start)
         low = min(max(self.index - PEAK_POINTS // 2, self.start), self.end - count)
-        window = slice(low, low + count)
+        high = low + count
         time = self.time
         origin = float(time[self.index])
+        while low > self.start and origin - time[low - 1] <= PEAK_HALF_WIDTH * (1.0 + 1e-9):
+            low -= 1
+        while high < self.end and time[high] - origin <= PEAK_HALF_WIDTH * (1.0 + 1e-9):
+            high += 1
+        window = slice(low, high)
         scale = float(time[window][-1] - time[window][0])
         x = (time[window] - origin) / scale
         fit = np.polynomial.Polynomial.fit(x, values[window], count - 1, domain=[-1, 1], window=[-1, 1])

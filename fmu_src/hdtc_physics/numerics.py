@@ -155,3 +155,64 @@ def illinois_crossing(advanced: Callable[[float], Tuple[object, float]], length:
                 value_high *= 0.5
             kept = 1
     return length, result
+
+
+
+# Dormand–Prince 5(4) (the tableau of scipy's RK45): nodes, stage weights, fifth-order weights,
+# and the error weights of the embedded fourth-order solution (the last on the FSAL stage).
+DOPRI_NODES = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0)
+DOPRI_STAGES = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
+                (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+                (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656))
+DOPRI_WEIGHTS = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)
+DOPRI_ERROR = (-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40)
+GROWTH_LIMITS = (0.2, 5.0)  # smallest and largest factor from one sub-step's length to the next's
+MAX_CONTROLLED_SUBSTEPS = 100_000
+
+
+def dopri5_step(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], time: float,
+                state: Tuple[float, ...], step: float, first_rate: Tuple[float, ...]):
+    """One Dormand–Prince 5(4) step from (time, state) with rate(time, state) = `first_rate`:
+    (y at the end, the embedded error estimate, rate at the end: the next step's first rate)."""
+    rates = [first_rate]
+    for node, weights in zip(DOPRI_NODES[1:], DOPRI_STAGES[1:]):
+        stage = tuple(y + step * sum(w * k[i] for w, k in zip(weights, rates)) for i, y in enumerate(state))
+        rates.append(rate(time + node * step, stage))
+    end = tuple(y + step * sum(w * k[i] for w, k in zip(DOPRI_WEIGHTS, rates)) for i, y in enumerate(state))
+    rates.append(rate(time + step, end))
+    error = tuple(step * sum(w * k[i] for w, k in zip(DOPRI_ERROR, rates)) for i in range(len(state)))
+    return end, error, rates[-1]
+
+
+def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], state: Tuple[float, ...],
+                         step: float, tolerance: float, scales: Tuple[float, ...],
+                         after: Optional[Callable] = None) -> Tuple[float, ...]:
+    """y(step) of dy/dt = rate(t, y), y(0) = state, by Dormand–Prince 5(4) sub-steps under local
+    error control (cf. scipy's RK45): each accepted sub-step has max_i |error_i| / (tolerance
+    (|y_i| + scale_i)) <= 1. The whole step is tried first, so a smooth stretch costs seven rate
+    evaluations; a longer step takes as many sub-steps as its accuracy, and the stability of the
+    stiffest state (the pump, |∂f/∂ω_p| up to about 13 /s for the paper's car: 0.25 s), ask.
+    `after(elapsed, length, start, end)` may amend each accepted sub-step's end (a car stopping)."""
+    first = rate(0.0, state)
+    elapsed, length, smallest = 0.0, step, 1e-10 * step
+    shrink, grow = GROWTH_LIMITS
+    for _ in range(MAX_CONTROLLED_SUBSTEPS):
+        length = min(length, step - elapsed)
+        end, error, last = dopri5_step(rate, elapsed, state, length, first)
+        ratio = max(abs(e) / (tolerance * (abs(y) + s)) for e, y, s in zip(error, end, scales))
+        if not math.isfinite(ratio):
+            ratio = 1e10  # an unstable trial: retry far shorter
+            if length <= smallest:
+                raise ArithmeticError(f"the controlled integration met a non-finite state over {length:g} s")
+        if ratio <= 1.0 or length <= smallest:
+            if after is not None:
+                amended = after(elapsed, length, state, end)
+                if amended != end:
+                    end, last = amended, rate(elapsed + length, amended)
+            elapsed = step if step - elapsed - length <= smallest else elapsed + length
+            state, first = end, last
+            if elapsed >= step:
+                return state
+        length *= min(grow, max(shrink, 0.9 * ratio ** -0.2)) if ratio > 0.0 else grow
+    raise ArithmeticError(f"the controlled integration took more than {MAX_CONTROLLED_SUBSTEPS} sub-steps "
+                          f"over {step:g} s")

@@ -19,11 +19,14 @@ is a state of its own until the shift synchronises (found within the sub-step, s
 from typing import Callable, NamedTuple, Tuple
 
 from .gearset import Transmission
-from .numerics import illinois_crossing, rk4_step, rk4_vector_step, substep_count
+from .numerics import illinois_crossing, integrate_controlled, rk4_step, rk4_vector_step, substep_count
 from .powertrain import EngineSide, Powertrain, VehicleSide
 
 SYNC_TOLERANCE = 1e-9  # rad/s: the slip at which a shift counts as synchronised
 SYNC_ITERATIONS = 30
+# The scales of the controlled integration's error test |error| <= tolerance (|y| + scale):
+PUMP_SPEED_SCALE = 10.0           # rad/s (about 100 rpm)
+VEHICLE_SCALES = (1.0, 10.0)      # speed [m/s], distance [m]
 
 
 def advance_engine(
@@ -34,13 +37,18 @@ def advance_engine(
     fuel_supply: float,
     step: float,
     max_substep: float,
+    tolerance: float = 0.0,
 ) -> float:
-    """Pump speed ω_p [rad/s] at the end of a step of length `step` [s]."""
+    """Pump speed ω_p [rad/s] at the end of a step of length `step` [s]: by RK4 sub-steps no longer
+    than `max_substep`, or with `tolerance` > 0 by error-controlled Dormand–Prince 5(4) sub-steps (any step length)."""
     rate_of = side.pump_acceleration
 
     def rate(elapsed: float, omega_p: float) -> float:
         return rate_of(omega_p, turbine_speed + turbine_acceleration * elapsed, fuel_supply)
 
+    if tolerance > 0.0:
+        return integrate_controlled(lambda elapsed, y: (rate(elapsed, y[0]),), (pump_speed,), step, tolerance,
+                                    (PUMP_SPEED_SCALE,))[0]
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
@@ -61,8 +69,10 @@ def advance_vehicle(
     max_substep: float,
     torque_by_turbine_acceleration: float = 0.0,
     reference_acceleration: float = 0.0,
+    tolerance: float = 0.0,
 ) -> Tuple[float, float]:
-    """(v [m/s], travelled distance [m]) at the end of a step.
+    """(v [m/s], travelled distance [m]) at the end of a step: by RK4 sub-steps no longer than
+    `max_substep`, or with `tolerance` > 0 by error-controlled Dormand–Prince 5(4) sub-steps (any step length).
 
     A sub-step in which v changes sign ends at rest when rolling resistance can hold the car
     there (MODEL.md 2.4): the vehicle stops instead of creeping backwards. With
@@ -85,16 +95,27 @@ def advance_vehicle(
     def rate(elapsed: float, v: float) -> float:
         return acceleration_of(v, torque_at(elapsed, v), grade_angle, brake_force, added_inertia)
 
+    def stopped(speed_start: float, speed_end: float, end: float) -> float:
+        """The speed at a sub-step's end: 0 where it passed through rest and the car can stay there."""
+        if speed_start != 0.0 and speed_end * speed_start < 0.0 and side.holds_at_rest(
+                torque_at(end, 0.0), grade_angle, brake_force):
+            return 0.0
+        return speed_end
+
+    if tolerance > 0.0:
+        def rates(elapsed, y):
+            return rate(elapsed, y[0]), y[0]
+
+        def after(elapsed, length, start, end):
+            return stopped(start[0], end[0], elapsed + length), end[1]
+
+        return integrate_controlled(rates, (speed, distance), step, tolerance, VEHICLE_SCALES, after)
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
         new_speed, mean_speed = rk4_step(rate, k * h, speed, h)
-        if speed != 0.0 and new_speed * speed < 0.0 and side.holds_at_rest(
-            torque_at((k + 1) * h, 0.0), grade_angle, brake_force
-        ):
-            new_speed = 0.0
         distance += mean_speed * h
-        speed = new_speed
+        speed = stopped(speed, new_speed, (k + 1) * h)
     return speed, distance
 
 
@@ -158,20 +179,23 @@ def advance_transmission(
     step: float,
     max_substep: float,
     torque_by_turbine_acceleration: float = 0.0,
+    tolerance: float = 0.0,
 ) -> GearboxState:
     """The state at the end of a step. A `gear_command` other than the engaged gear starts a shift
     at the beginning of the step when none is in progress (a command during a shift waits for its
     end); a shift at rest synchronises at once. The engine's inertia term A is carried in gear;
-    in a shift's inertia phase it is left out (the shift control opens the lock-up first)."""
+    in a shift's inertia phase it is left out (the shift control opens the lock-up first). With
+    `tolerance` > 0 the car in gear is integrated under error control (`advance_vehicle`); the
+    inertia phase keeps RK4 sub-steps of `max_substep`, where its synchronisation is found."""
     turbine_start = state.turbine_speed
     end = _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed,
                                  torque_rate, grade_angle, brake_force, step, max_substep,
-                                 torque_by_turbine_acceleration)
+                                 torque_by_turbine_acceleration, tolerance)
     return end._replace(turbine_ramp=(end.turbine_speed - turbine_start) / step)
 
 
 def _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed, torque_rate,
-                           grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration):
+                           grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance):
     if not state.shifting and gear_command != state.gear:
         if state.speed == 0.0:
             state = state._replace(gear=gear_command, turbine_speed=0.0, last_shift_duration=0.0)
@@ -179,7 +203,7 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
             state = state._replace(target_gear=gear_command, shift_elapsed=0.0)
     if not state.shifting:
         return _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle,
-                     brake_force, step, max_substep, torque_by_turbine_acceleration)
+                     brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance)
     turbine_start = state.turbine_speed
 
     def torque_at(elapsed: float, turbine_speed: float) -> float:
@@ -196,15 +220,15 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
             if rest <= 1e-12 * step:
                 return state
             return _tied(transmission, state, torque_at(elapsed, state.turbine_speed), torque_by_turbine_speed,
-                         torque_rate, grade_angle, brake_force, rest, max_substep)
+                         torque_rate, grade_angle, brake_force, rest, max_substep, tolerance=tolerance)
     return state
 
 
 def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle, brake_force,
-          step, max_substep, torque_by_turbine_acceleration=0.0) -> GearboxState:
+          step, max_substep, torque_by_turbine_acceleration=0.0, tolerance=0.0) -> GearboxState:
     speed, distance = advance_vehicle(transmission.side(state.gear), state.speed, state.distance, turbine_torque,
                                       torque_by_turbine_speed, torque_rate, grade_angle, brake_force, step,
-                                      max_substep, torque_by_turbine_acceleration, state.turbine_ramp)
+                                      max_substep, torque_by_turbine_acceleration, state.turbine_ramp, tolerance)
     return state._replace(speed=speed, distance=distance, turbine_speed=transmission.turbine_speed(state.gear, speed))
 
 

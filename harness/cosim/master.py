@@ -36,6 +36,7 @@ from ..core.progress import RunProgress
 from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
 from .fmus import FmuInstance
+from .step_control import AdaptiveSteps, FixedSteps, on_time
 from .system import BOND_RAMP, BOND_TORQUE, System, scenario_system
 
 VEHICLE_RECORD = ("vehicle_speed", "acceleration", "dynamic_factor", "tractive_force", "aero_drag",
@@ -63,6 +64,7 @@ class CosimResult:
     warnings: List[str]
     shifts: List[dict] = field(default_factory=list)
     lockups: List[dict] = field(default_factory=list)  # {time, event: "lock" or "release"}
+    rejected_steps: int = 0  # adaptive: steps retaken shorter from saved FMU states
 
 
 def connection_problems(system: System, fmus: Dict[str, FmuInstance],
@@ -121,6 +123,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     steps = 0
     steady = False
     iterations = 0
+    rejected = 0
     recorded = RECORD + scenario.record_variables
     problems = connection_problems(system, fmus, recorded)
     if problems:
@@ -133,6 +136,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
         with interrupts.deferred():  # a signal stops the run at the next communication point
             master = Master(scenario, system, fmus, Recorder(fmus, recorded, rows), carry_inertia)
             steps, steady, iterations = master.run(bar, step_callback)
+            rejected = master.control.rejected
     except SimulationError as failure:
         error = str(failure)
     finally:
@@ -159,7 +163,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     shifts = master.shifts.records if master is not None and master.shifts is not None else []
     lockups = master.lockups.records if master is not None and master.lockups is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
-                       wallclock.perf_counter() - started, iterations, warnings, shifts, lockups)
+                       wallclock.perf_counter() - started, iterations, warnings, shifts, lockups, rejected)
 
 
 class Recorder:
@@ -230,9 +234,9 @@ class LockupLog:
 class Sampled:
     """An FMU stepped once per sample period, with the ports of its connections."""
 
-    def __init__(self, instance, fmu: FmuInstance, fmus: Dict[str, FmuInstance], connections, step: float):
+    def __init__(self, instance, fmu: FmuInstance, fmus: Dict[str, FmuInstance], connections):
         self.instance, self.fmu, self.period = instance, fmu, instance.sample_period
-        self.every = int(round(instance.sample_period / step))
+        self.last_sample = -1  # the index of the last sample instant it was stepped from
         self.delivered: Dict[str, object] = {}
         self.inputs = [(fmus[c.source].port([c.output], fmu.variables[c.input].type), fmu.port([c.input],
                         fmu.variables[c.input].type)) for c in connections if c.target == instance.name]
@@ -254,7 +258,13 @@ class Sampled:
             target.write((value,))
         return engine_input_changed
 
+    def due(self, time: float) -> bool:
+        """Whether `time` is a sample instant it has not yet been stepped from."""
+        index = round(time / self.period)
+        return index > self.last_sample and on_time(time, index * self.period)
+
     def sample(self, time: float):
+        self.last_sample = round(time / self.period)
         for source, target in self.inputs:
             target.write((source.read()[0],))
         self.fmu.do_step(time, self.period)
@@ -268,7 +278,6 @@ class Master:
         self.scenario, self.system, self.recorder = scenario, system, recorder
         self.fmus = fmus
         self.engine, self.vehicle = engine, vehicle = fmus[system.bond.engine], fmus[system.bond.vehicle]
-        self.step = scenario.coupling.communication_step
         self.scheme = system.bond.scheme
         self.engine_speed_in = engine.port(["turbine_speed"])
         self.engine_ramp_in = engine.port(list(BOND_RAMP))
@@ -280,7 +289,15 @@ class Master:
         self.driven = {}
         for input_name, role, name, _ in system.driven:
             self.driven.setdefault(input_name, []).append(fmus[role].port([name]))
-        self.sampled = [Sampled(i, fmus[i.name], fmus, system.connections, self.step) for i in system.sampled]
+        self.sampled = [Sampled(i, fmus[i.name], fmus, system.connections) for i in system.sampled]
+        coupling, periods = scenario.coupling, [i.sample_period for i in system.sampled]
+        self.control = (AdaptiveSteps(coupling.communication_step, coupling.min_step, coupling.max_step,
+                                      scenario.run, periods) if coupling.adaptive
+                        else FixedSteps(coupling.communication_step, scenario.run, periods))
+        self.tolerance = coupling.tolerance
+        self.ramp = 0.0  # the turbine speed's mean rate over the last step: the vehicle's α_0
+        self.torque_scale = 1.0  # N·m: the largest turbine torque so far, the error test's floor
+
         self.shifts = ShiftLog(vehicle) if self.sampled else None
         self.lockups = LockupLog(engine) if self.sampled else None
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
@@ -323,53 +340,124 @@ class Master:
         torque, jacobian, rate, by_acceleration, pump_acceleration = self.engine_out.read()
         self.torque, self.by_acceleration = torque, by_acceleration
         if self.uses_jacobian:
-            self.vehicle_torque_in.write((torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0))
+            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0)
         else:
-            self.vehicle_torque_in.write((torque, 0.0, 0.0, 0.0))
+            self.sent = (torque, 0.0, 0.0, 0.0)
+        self.vehicle_torque_in.write(self.sent)
         self.pump_acceleration = pump_acceleration
 
     # -- stepping -------------------------------------------------------------------------------
     def run(self, bar: RunProgress, step_callback) -> tuple:
-        scenario, settings = self.scenario, self.scenario.run
-        h = self.step
+        """Step to the end, a stop criterion or MAX_STEPS; returns (steps, steady, FMU step passes).
+
+        An adaptive step is taken from saved FMU states: one whose error estimate exceeds the
+        tolerance is retaken shorter, and the step in which a stop criterion is met is retaken to
+        the criterion's crossing (interpolated within the step), so the run ends on it."""
+        scenario, settings, control = self.scenario, self.scenario.run, self.control
         inputs = settings.inputs_at(0.0)
         self.initialize(inputs)
-        event_steps = {int(round(e.time / h)) for e in settings.sorted_events}
+        events = [e for e in settings.sorted_events if e.time > 0.0 and not on_time(0.0, e.time)]
         record = self.recorder.record
-        record(0.0, inputs)
+        acceleration = record(0.0, inputs)
         take_step = {"gauss-seidel": self._gauss_seidel, "jacobi": self._jacobi,
                      "interface-jacobian": self._interface_jacobian, "iterative": self._iterative}[self.scheme]
         iterations = 0
         steady = False
-        last = scenario.steps_limit
-        k = 0
-        while k < last:
-            t = k * h
+        t = 0.0
+        stop_value = self._stop_value(t, acceleration)
+        while control.count < scenario.steps_limit and not on_time(t, settings.max_time) and t < settings.max_time:
             for sampled in self.sampled:
-                if k % sampled.every == 0:
+                if sampled.due(t):
                     if sampled.deliver(self.shifts, t):
                         self.exchange_torque()  # a new lock-up command moves the torque's rate at once
                     sampled.sample(t)
-            iterations += take_step(t, h)
-            k += 1
-            t_next = k * h
-            self.engine.time = self.vehicle.time = t_next
+            h = control.propose(t)
+            saved = self._save() if control.adaptive else None
+            try:
+                iterations += take_step(t, h)
+                if saved is not None and not control.judge(self._error_ratio(saved, h), h):
+                    self._restore(saved)
+                    continue
+                t_next = control.end_of(t, h)
+                event = bool(events) and on_time(t_next, events[0].time)
+                if event:
+                    events.pop(0)
+                    inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
+                    control.restart()
+                acceleration = record(t_next, inputs)  # every step: the metrics need full resolution
+                value = self._stop_value(t_next, acceleration)
+                crossed = value is not None and stop_value is not None and value <= 0.0 < stop_value
+                if saved is not None and crossed and not event:
+                    # retake the step to the stop criterion's crossing, interpolated linearly within it
+                    shorter = max(control.min_step, h * stop_value / (stop_value - value))
+                    if shorter < h * (1.0 - 1e-6):
+                        self.recorder.rows.pop()
+                        self._restore(saved)
+                        h = shorter
+                        iterations += take_step(t, h)
+                        t_next = t + h
+                        acceleration = record(t_next, inputs)
+                        value = self._stop_value(t_next, acceleration)
+            finally:
+                if saved is not None:
+                    self._free(saved)
+            control.advance(t_next)
+            t = t_next
+            self.engine.time = self.vehicle.time = t
             if self.shifts is not None:
                 self.shifts.stepped()
                 self.lockups.stepped()
-            if k in event_steps:
-                inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
-            acceleration = record(t_next, inputs)  # every step: the metrics need full resolution
-            steady = settings.is_steady(t_next, acceleration, self.pump_acceleration)
+            stop_value = value
+            steady = settings.is_steady(t, acceleration, self.pump_acceleration)
             stop = steady or (settings.stop_speed is not None
                               and settings.reached_stop_speed(self.vehicle_state_out.read()[0]))
             if step_callback is not None:
-                step_callback(t_next)
-            bar.update(t_next, acceleration, self.pump_acceleration)
+                step_callback(t)
+            bar.update(t, acceleration, self.pump_acceleration)
             interrupts.check()
             if stop:
                 break
-        return k, steady, iterations
+        return control.count, steady, iterations
+
+    def _stop_value(self, time: float, acceleration: float) -> Optional[float]:
+        """The stop criteria as one number, > 0 while the run goes on, <= 0 where one is met;
+        None where the run cannot stop yet (before the earliest stop)."""
+        settings = self.scenario.run
+        values = []
+        if settings.stop_on_steady_state and time >= settings.earliest_stop - 1e-9 * max(1.0, time):
+            values.append(settings.steadiness(acceleration, self.pump_acceleration))
+        if settings.stop_speed is not None:
+            values.append((settings.stop_speed - self.vehicle_state_out.read()[0]) / max(settings.stop_speed, 1.0))
+        return min(values) if values else None
+
+    # -- adaptive steps ---------------------------------------------------------------------------
+    def _save(self) -> tuple:
+        """The FMU states and the master's coupling values at the start of a step."""
+        return (self.vehicle.get_state(), self.engine.get_state(), self.turbine_speed, self.torque,
+                self.by_acceleration, self.pump_acceleration, self.sent, self.ramp)
+
+    def _restore(self, saved: tuple):
+        vehicle_state, engine_state, *values = saved
+        self.vehicle.set_state(vehicle_state)
+        self.engine.set_state(engine_state)
+        (self.turbine_speed, self.torque, self.by_acceleration, self.pump_acceleration, self.sent,
+         self.ramp) = values
+
+    def _free(self, saved: tuple):
+        self.vehicle.free_state(saved[0])
+        self.engine.free_state(saved[1])
+
+    def _error_ratio(self, saved: tuple, h: float) -> float:
+        """The step's error estimate over the tolerance: how far the turbine torque the engine now
+        reports is from the torque the vehicle integrated with at the step's end, M_T0 +
+        ∂M_T/∂ω_T·Δω_T + rate·h + ∂M_T/∂α_T·Δα_T, relative to the torque (at least a tenth of the
+        largest so far). The miss is O(h²): the interface-Jacobian expansion is exact to first order."""
+        turbine_speed, _, _, _, (torque, by_speed, rate, by_acceleration), ramp = saved[2:]
+        ramp_now = (self.turbine_speed - turbine_speed) / h
+        predicted = torque + by_speed * (self.turbine_speed - turbine_speed) + rate * h + by_acceleration * (
+            ramp_now - ramp)
+        self.torque_scale = max(self.torque_scale, abs(self.torque))
+        return abs(self.torque - predicted) / (self.tolerance * max(abs(self.torque), 0.1 * self.torque_scale))
 
     def apply_inputs(self, new, old):
         if new[0] != old[0]:
@@ -404,7 +492,8 @@ class Master:
         start_speed = self.turbine_speed
         self.vehicle.do_step(t, h)
         self.turbine_speed = end_speed = self.vehicle_speed_out.read()[0]
-        self.engine_ramp_in.write(((end_speed - start_speed) / h,))
+        self.ramp = (end_speed - start_speed) / h  # the vehicle's α_0 of the next step
+        self.engine_ramp_in.write((self.ramp,))
         self.engine.do_step(t, h)
         self.engine_speed_in.write((end_speed,))
         self.exchange_torque()
@@ -437,7 +526,7 @@ class Master:
                 self.turbine_speed = end_speed
                 self.exchange_torque()
                 passes += 1
-                if abs(self.torque - previous) <= coupling.tolerance * (abs(self.torque) + 1.0):
+                if abs(self.torque - previous) <= coupling.iteration_tolerance * (abs(self.torque) + 1.0):
                     break
         finally:
             vehicle.free_state(vehicle_state)

@@ -107,10 +107,11 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
         values.update(full_load_curve_file=parameters.full_load_curve_file,
                       converter_file=parameters.converter_file, initial_mode=parameters.initial_mode,
                       idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep,
+                      tolerance=coupling.integration_tolerance,
                       initial_lockup_engagement=parameters.initial_lockup_engagement)
     else:
         values.update(initial_speed=scenario.initial_speed, initial_gear=parameters.initial_gear,
-                      max_substep=coupling.vehicle_max_substep)
+                      max_substep=coupling.vehicle_max_substep, tolerance=coupling.integration_tolerance)
     return values
 
 

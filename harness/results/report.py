@@ -85,8 +85,11 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
         f"- inputs (SI): {_inputs_line(run)}; planetary ratio {summary['planetary_ratio']:g}",
     ]
     if run.solver == "cosimulation":
-        settings.append(f"- coupling: {scenario.coupling.scheme}, communication step "
-                        f"{scenario.coupling.communication_step:g} s, {run.communication_steps} steps")
+        coupling = scenario.coupling
+        steps = (f"adaptive steps (tolerance {coupling.tolerance:g}), {run.communication_steps} steps, "
+                 f"{run.rejected_steps} retaken" if coupling.adaptive else
+                 f"communication step {coupling.communication_step:g} s, {run.communication_steps} steps")
+        settings.append(f"- coupling: {coupling.scheme}, {steps}")
     settings.append(f"- simulated {run.simulated_time:.2f} s in {run.wall_time:.2f} s wall time; "
                     f"steady state {'reached' if run.steady_state_reached else 'not reached'}")
     lines += settings + ["", "## Metrics", ""]

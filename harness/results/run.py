@@ -107,6 +107,7 @@ class Run:
     kick_down: Optional["Run"] = field(default=None, repr=False)  # the elasticity run (80 -> 120 km/h)
     shifts: list = field(default_factory=list)  # {time, from, to, vehicle_speed, duration, clutch_heat}
     lockups: list = field(default_factory=list)  # {time, event}: the lock-up clutch's sticks and releases
+    rejected_steps: Optional[int] = None  # adaptive co-simulation: steps retaken shorter
     _frame: object = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -171,6 +172,9 @@ class Run:
             wall_time=self.wall_time,
             coupling_scheme=scenario.coupling.scheme if cosimulated else None,
             communication_step=scenario.coupling.communication_step if cosimulated else None,
+            step_control=scenario.coupling.step_control if cosimulated else None,
+            tolerance=scenario.coupling.tolerance if cosimulated and scenario.coupling.adaptive else None,
+            rejected_steps=self.rejected_steps,
             inputs=input_schedule(scenario),
             warnings=list(self.warnings),
             shifts=[{key: json_number(value) if isinstance(value, float) else value for key, value in shift.items()}

@@ -79,7 +79,8 @@ def _cosimulate_one(scenario: Scenario, progress: bool = False) -> Run:
     result = run_cosimulation(scenario, progress=progress)
     return Run(scenario, "cosimulation", result.series, result.metrics, result.steady_state_reached,
                result.complete, result.error, result.end_time, result.communication_steps,
-               result.wall_time, tuple(result.warnings), shifts=result.shifts, lockups=result.lockups)
+               result.wall_time, tuple(result.warnings), shifts=result.shifts, lockups=result.lockups,
+               rejected_steps=result.rejected_steps)
 
 
 def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
@@ -106,11 +107,15 @@ def recorded(run: Run) -> Run:
     samples always kept). The runs are recorded at every communication step and their figures
     computed from that, so a coarse interval thins the files, never the figures."""
     time = run.data.get("time")
-    interval = run.scenario.run.output_interval * run.scenario.record_every
-    if time is None or run.scenario.record_every == 1 or len(time) < 2:
+    interval = run.scenario.record_interval
+    if time is None or interval is None or len(time) < 2:
         return run
     multiples = time / interval
-    keep = np.abs(multiples - np.round(multiples)) < 1e-9 * np.maximum(1.0, multiples)
+    if run.solver == "co-simulation" and run.scenario.coupling.adaptive:  # the first sample in each interval
+        keep = np.ones(len(time), dtype=bool)
+        keep[1:] = np.floor(multiples[1:] + 1e-9) > np.floor(multiples[:-1] + 1e-9)
+    else:
+        keep = np.abs(multiples - np.round(multiples)) < 1e-9 * np.maximum(1.0, multiples)
     keep[-1] = True
     return replace(run, data={name: values[keep] for name, values in run.data.items()})
 

@@ -48,16 +48,40 @@ MAX_TIME_LIMIT = 36000.0                # s (10 h of simulated time)
 MAX_STEPS = 2_000_000                   # communication steps of one run
 SMALLEST_STEP = 1e-5                    # s
 LARGEST_STEP = 10.0                     # s
+STEP_CONTROLS = ("adaptive", "fixed")
+ADAPTIVE_SCHEMES = ("interface-jacobian",)  # the schemes with an error estimate (docs/coupling.md)
+DEFAULT_TOLERANCE = 1e-5                # relative: the adaptive master's error per step
+DEFAULT_MIN_STEP = 1e-3                 # s
+DEFAULT_MAX_STEP = 5.0                  # s
+INTEGRATION_SHARE = 0.1                 # the FMUs' integration tolerance as a share of the master's
 
 
 @dataclass(frozen=True)
 class Coupling:
+    """How the master couples the FMUs (docs/coupling.md). With ``step_control = "adaptive"`` the
+    communication step follows an error estimate, between `min_step` and `max_step` from a first
+    step of `communication_step`, and the FMUs integrate under error control; "fixed" steps every
+    `communication_step` with RK4 sub-steps inside the FMUs (parity with fixed-step masters)."""
+
     scheme: str = DEFAULT_SCHEME
     communication_step: float = DEFAULT_COMMUNICATION_STEP
     max_iterations: int = 4
-    tolerance: float = 1e-9  # iterative: relative change of the turbine torque that ends the iteration
+    iteration_tolerance: float = 1e-9  # iterative: relative change of the turbine torque that ends the iteration
     engine_max_substep: float = 0.025
     vehicle_max_substep: float = 0.05
+    step_control: str = "fixed"
+    tolerance: float = DEFAULT_TOLERANCE
+    min_step: float = DEFAULT_MIN_STEP
+    max_step: float = DEFAULT_MAX_STEP
+
+    @property
+    def adaptive(self) -> bool:
+        return self.step_control == "adaptive"
+
+    @property
+    def integration_tolerance(self) -> float:
+        """The FMUs' `tolerance` parameter: error-controlled Dormand–Prince 5(4) when adaptive, else 0 (RK4 sub-steps)."""
+        return INTEGRATION_SHARE * self.tolerance if self.adaptive else 0.0
 
 
 @dataclass(frozen=True)
@@ -101,6 +125,7 @@ class Scenario:
     paper: Dict[str, float] = field(default_factory=dict)
     overrides: Dict[str, object] = field(default_factory=dict)  # as given to `load_scenario`
     transmission: Optional[TransmissionSetup] = None  # None: no shift control (the gear is held)
+    record_interval: Optional[float] = None  # [record] interval as given (None: every step)
 
     @property
     def model_parameters(self):
@@ -121,6 +146,9 @@ class Scenario:
 
     @property
     def steps_limit(self) -> int:
+        """The fixed-step run's steps; an adaptive run's most (MAX_STEPS)."""
+        if self.coupling.adaptive:
+            return MAX_STEPS
         return int(round(self.run.max_time / self.coupling.communication_step))
 
 
@@ -141,6 +169,8 @@ OVERRIDE_KEYS = {
     "brake_force": ("inputs", "brake_force"),
     "scheme": ("coupling", "scheme"),
     "communication_step": ("coupling", "communication_step"),
+    "step_control": ("coupling", "step_control"),
+    "tolerance": ("coupling", "tolerance"),
     "max_time": ("stop", "max_time"),
     "initial_gear": ("transmission", "initial_gear"),
 }
@@ -165,6 +195,14 @@ def _apply_overrides(path: Path, document: dict, overrides: dict) -> dict:
         if not isinstance(target, dict):
             raise ScenarioError(f"{path}: [{table}] must be a table")
         target[key] = value
+    coupling = document.get("coupling")
+    if isinstance(coupling, dict):  # a tolerance asks for adaptive steps, a step alone for fixed ones
+        if "tolerance" in overrides and "step_control" not in overrides:
+            coupling["step_control"] = "adaptive"
+        elif "communication_step" in overrides and "step_control" not in overrides and "tolerance" not in overrides:
+            coupling["step_control"] = "fixed"
+            for key in ("tolerance", "min_step", "max_step"):
+                coupling.pop(key, None)
     return document
 
 
@@ -255,18 +293,22 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
                              what=f"at most the run's max_time = {max_time:g} s")
     extra = _record_variables(record, record.get("variables", []))
     record.finish()
-    interval = coupling.communication_step if interval is None else interval
-    record_every = check_timing(path, settings, coupling.communication_step, interval)
+    record_interval = interval
     setup = gearset.get("setup")
-    if setup is not None:
-        _on_grid(path, "transmission", "sample_period", setup.sample_period, coupling.communication_step)
+    if coupling.adaptive:  # the master lands on every event, sample instant and the end; no grid
+        record_every = 1
+    else:
+        interval = coupling.communication_step if interval is None else interval
+        record_every = check_timing(path, settings, coupling.communication_step, interval)
+        if setup is not None:
+            _on_grid(path, "transmission", "sample_period", setup.sample_period, coupling.communication_step)
 
     expected = _expected(path, document.get("expected")) if "expected" in document else None
     paper = _paper(path, document.get("paper", {}))
     scenario = Scenario(path=path, name=name, description=description, data=data, engine_fmu=engine_fmu,
                         vehicle_fmu=vehicle_fmu, parameters=parameters, initial_speed=initial_speed,
                         run=replace(settings, output_interval=coupling.communication_step), coupling=coupling,
-                        record_every=record_every, expected=expected, paper=paper,
+                        record_every=record_every, record_interval=record_interval, expected=expected, paper=paper,
                         record_variables=extra, overrides=dict(overrides), transmission=setup)
     values = scenario.model_parameters
     try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
@@ -446,9 +488,25 @@ def _coupling(path: Path, table) -> Coupling:
     iterations = reader.get("max_iterations", Coupling.max_iterations)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or not 1 <= iterations <= 100:
         reader.fail("max_iterations", f"= {iterations!r}: must be an integer in [1, 100]")
+    control = reader.text("step_control", "fixed", choices=STEP_CONTROLS)
+    if control == "adaptive" and scheme not in ADAPTIVE_SCHEMES:
+        reader.fail("step_control", f"= \"adaptive\" needs the scheme {' or '.join(ADAPTIVE_SCHEMES)} (its error "
+                                    f"estimate); scheme = {scheme!r} steps with step_control = \"fixed\"")
+    for key in ("tolerance", "min_step", "max_step"):
+        if reader.has(key) and control != "adaptive":
+            reader.fail(key, "applies to step_control = \"adaptive\" only")
+    min_step = reader.number("min_step", DEFAULT_MIN_STEP, lower=SMALLEST_STEP, upper=LARGEST_STEP, unit="s")
+    max_step = reader.number("max_step", max(DEFAULT_MAX_STEP, min_step), lower=min_step, upper=MAX_TIME_LIMIT,
+                             unit="s", what=f"at least min_step = {min_step:g} s")
+    if control == "adaptive" and not min_step <= step <= max_step:
+        reader.fail("communication_step", f"= {step:g} s: the first adaptive step must lie in [min_step, max_step] "
+                                          f"= [{min_step:g}, {max_step:g}] s")
     coupling = Coupling(
         scheme=scheme, communication_step=step, max_iterations=iterations,
-        tolerance=reader.number("tolerance", Coupling.tolerance, lower=0.0, lower_open=True, upper=1.0),
+        iteration_tolerance=reader.number("iteration_tolerance", Coupling.iteration_tolerance, lower=0.0,
+                                          lower_open=True, upper=1.0),
+        step_control=control, min_step=min_step, max_step=max_step,
+        tolerance=reader.number("tolerance", DEFAULT_TOLERANCE, lower=1e-10, upper=1e-1),
         engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=SMALLEST_STEP,
                                          upper=LARGEST_STEP, unit="s"),
         vehicle_max_substep=reader.number("vehicle_max_substep", Coupling.vehicle_max_substep, lower=SMALLEST_STEP,

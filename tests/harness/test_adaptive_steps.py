@@ -1,0 +1,90 @@
+"""Adaptive communication steps (docs/coupling.md, "Adaptive steps"): the tolerance is honoured,
+events, sample instants and the stop criterion are hit, and adaptive runs agree with fixed ones."""
+import numpy as np
+import pytest
+
+from hdtc.cli import main
+from hdtc.core.errors import ScenarioError
+from hdtc.cosim.master import run_cosimulation
+from hdtc.results.runs import solve
+from hdtc.scenarios.scenario import load_scenario
+from hdtc.studies.paper import PAPER_FOLDER
+
+from support import relative_error
+
+FIGURES = ("dynamic_factor_max", "max_acceleration", "time_0_100_kmh", "time_0_400_m", "max_speed")
+
+
+def test_the_error_falls_with_the_tolerance(fmus):
+    """fuel100_im1.5 against the reference at tolerances 1e-3 and 1e-5: every standing-start figure
+    and D_max at least ten times closer at the tighter one (the estimate is O(h²) per step, so the
+    error should fall about as the tolerance), and the tight run within 2e-5."""
+    scenario = PAPER_FOLDER / "fuel100_im1.5.toml"
+    reference = solve(load_scenario(scenario)).metrics
+    errors = {}
+    for tolerance in (1e-3, 1e-5):
+        run = run_cosimulation(load_scenario(scenario, tolerance=tolerance))
+        assert run.complete and run.steady_state_reached, run.error
+        errors[tolerance] = {key: relative_error(run.metrics[key], reference[key]) for key in FIGURES}
+    for key in FIGURES:
+        loose, tight = errors[1e-3][key], errors[1e-5][key]
+        assert tight < 2e-5, f"{key}: error {tight:.2e} at tolerance 1e-5"
+        assert tight < loose / 10.0 or loose < 1e-6, f"{key}: error {loose:.2e} at 1e-3, {tight:.2e} at 1e-5"
+
+
+def test_steps_land_on_events_and_the_run_ends_on_its_stop_criterion(fmus):
+    """tip_in.toml changes the fuel at 30 s: a sample falls on 30 s exactly. The fixed master stops on
+    the first grid point past steady state; the adaptive one retakes that step to the criterion's
+    crossing (interpolated), so the run ends with the steadiness measure just at 0, not past it."""
+    path = "scenarios/tip_in.toml"
+    scenario = load_scenario(path, tolerance=1e-5)
+    adaptive = run_cosimulation(scenario)
+    fixed = run_cosimulation(load_scenario(path))
+    assert adaptive.steady_state_reached
+    assert np.any(adaptive.series["time"] == 30.0), "no sample at the fuel event's time"
+
+    def steadiness(run):
+        return scenario.run.steadiness(run.series["acceleration"][-1], run.series["pump_acceleration"][-1])
+
+    assert -1e-3 < steadiness(adaptive) <= 0.0, f"the adaptive run ends at steadiness {steadiness(adaptive):.2e}"
+    assert steadiness(fixed) < steadiness(adaptive), "the fixed run should end past the crossing"
+    for key in ("dynamic_factor_max", "max_speed"):
+        assert relative_error(adaptive.metrics[key], fixed.metrics[key]) < 1e-4, key
+
+
+def test_automatic_transmission_shifts_at_the_same_times(fmus):
+    """two_speed.toml: the ShiftControl is stepped at its sample instants in both runs, so the shift
+    starts at the same instant; the adaptive run lands on every instant (steps never pass one)."""
+    path = "scenarios/automatic/two_speed.toml"
+    adaptive = run_cosimulation(load_scenario(path, tolerance=1e-5))
+    fixed = run_cosimulation(load_scenario(path))
+    assert [s["time"] for s in adaptive.shifts] == pytest.approx([s["time"] for s in fixed.shifts], abs=1e-9)
+    assert [s["to"] for s in adaptive.shifts] == [s["to"] for s in fixed.shifts]
+    time = adaptive.series["time"]
+    period = load_scenario(path).transmission.sample_period
+    instants = np.arange(0.0, time[-1], period)
+    assert np.all(np.min(np.abs(time[:, None] - instants[None, :]), axis=0) < 1e-9), "a sample instant was passed"
+    assert relative_error(adaptive.metrics["max_speed"], fixed.metrics["max_speed"]) < 1e-5
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"step_control": "fixed", "tolerance": 1e-5}, 'tolerance applies to step_control = "adaptive" only'),
+    ({"scheme": "gauss-seidel", "step_control": "adaptive"}, "needs the scheme interface-jacobian"),
+    ({"step_control": "adaptive", "min_step": 0.1, "communication_step": 0.05}, "must lie in [min_step, max_step]"),
+    ({"step_control": "sometimes"}, "step_control"),
+])
+def test_bad_step_control_is_refused_naming_the_field(tmp_path, table, message):
+    lines = "\n".join(f"{key} = {value!r}".replace("'", '"') for key, value in table.items())
+    source = (PAPER_FOLDER / "fuel100_im1.toml").read_text().replace(
+        'data = "../../data/paper/powertrain.toml"', f'data = "{(PAPER_FOLDER / "../../data/paper/powertrain.toml").resolve()}"')
+    path = tmp_path / "bad.toml"
+    path.write_text(source.split("[expected]")[0] + f"\n[coupling]\n{lines}\n")
+    with pytest.raises(ScenarioError) as failure:
+        load_scenario(path)
+    assert message in str(failure.value) and str(path) in str(failure.value)
+
+
+def test_step_and_tolerance_options_exclude_each_other(capsys):
+    code = main(["run", str(PAPER_FOLDER / "fuel100_im1.toml"), "--step", "0.1", "--tolerance", "1e-5"])
+    assert code == 2
+    assert "argument --tolerance: not allowed with argument --step" in capsys.readouterr().err
