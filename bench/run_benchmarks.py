@@ -21,7 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hdtc.cosim.fmus import FmuInstance  # noqa: E402
-from hdtc.cosim.master import ENGINE_RECORD, VEHICLE_RECORD, fmu_parameters  # noqa: E402
+from hdtc.cosim.master import ENGINE_RECORD, VEHICLE_RECORD  # noqa: E402
+from hdtc.cosim.system import fmu_parameters  # noqa: E402
 from hdtc.studies.paper import paper_scenarios  # noqa: E402
 from hdtc.core.tables import markdown_table  # noqa: E402
 from hdtc.core.files import atomic_write  # noqa: E402
@@ -86,6 +87,44 @@ def paper_table(repeats: int, out=print):
     header = ["case", "simulated [s]", "co-sim [s]", "(a) RK4 1 ms [s]", "(b) scipy [s]", "co-sim / (a)",
               "co-sim / (b)", "sim s per wall s", "co-sim worst metric error", "(a) worst metric error"]
     return markdown_table(header, rows), totals, worst
+
+
+# -- 7. adaptive steps ---------------------------------------------------------------------------------
+ADAPTIVE_TOLERANCES = (1e-3, 1e-4, 1e-5)
+FIXED_STEPS = (0.1, 0.05)
+
+
+def adaptive_steps(repeats: int, out=print) -> str:
+    """The six paper cases co-simulated with fixed steps and adaptive ones at several tolerances,
+    beside scipy's LSODA at rtol 1e-10 (the reference) and 1e-5: total wall time, total steps, the
+    largest metric error against the reference, and the worst case's worst metric."""
+    scenarios = paper_scenarios()
+    references = [solve(s) for s in scenarios]
+    variants = [(f"fixed {h:g} s", dict(communication_step=h)) for h in FIXED_STEPS] + [
+        (f"adaptive, tolerance {t:g}", dict(tolerance=t)) for t in ADAPTIVE_TOLERANCES]
+    rows = []
+    for rtol in (1e-10, 1e-5):
+        wall = 0.0
+        worst = (0.0, "")
+        for scenario, reference in zip(scenarios, references):
+            time_taken, record = median_of(lambda: (lambda r: (r.wall_time, r))(solve(scenario, rtol=rtol)), repeats)
+            wall += time_taken
+            worst = max(worst, (worst_error(record.metrics, reference.metrics), scenario.name))
+        rows.append([f"scipy LSODA, rtol {rtol:g}", "-", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]})"])
+        out(f"  LSODA rtol {rtol:g}: {wall:.3f} s")
+    for label, overrides in variants:
+        wall, steps, rejected = 0.0, 0, 0
+        worst = (0.0, "")
+        for scenario, reference in zip(scenarios, references):
+            variant = load_scenario(scenario.path, **overrides)
+            time_taken, record = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(variant)), repeats)
+            wall += time_taken
+            steps += record.communication_steps
+            rejected += record.rejected_steps or 0
+            worst = max(worst, (worst_error(record.metrics, reference.metrics), scenario.name))
+        rows.append([label, f"{steps} ({rejected} retaken)", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]})"])
+        out(f"  {label}: {steps} steps, {wall:.3f} s, worst {worst[0]:.1e}")
+    return markdown_table(["run", "steps, six cases", "wall time, six cases [s]", "worst metric error (case)"], rows)
 
 
 # -- 2. cost per communication step -----------------------------------------------------------------
@@ -329,6 +368,8 @@ def main(argv=None) -> int:
     profile_text = profile(say)
     say("6. start-up")
     startup_table = startup(repeats, say)
+    say("7. adaptive steps")
+    adaptive_table = adaptive_steps(repeats, say)
     speedup = (sweep_results[2]["points"] / sweep_results[2]["wall"]) / (sweep_results[1]["points"] / sweep_results[1]["wall"])
     running_speedup = sweep_results[2]["running_rate"] / sweep_results[1]["running_rate"]
     command = " ".join(["python", "bench/run_benchmarks.py", *(argv if argv is not None else sys.argv[1:])])
@@ -338,6 +379,7 @@ def main(argv=None) -> int:
         worst=worst, cost_table=cost, study_table=study_table, sweep_table=sweep_table, speedup=speedup,
         running_speedup=running_speedup,
         single=single, profile=profile_text, startup_table=startup_table, before=BEFORE, startup_case=STARTUP_CASE,
+        adaptive_table=adaptive_table,
         duration=time.perf_counter() - started,
         accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
     )
@@ -439,6 +481,14 @@ uses: the reference imports scipy when it solves, plots import matplotlib when t
 is written without pandas), in interleaved rounds:
 
 {startup_table}
+
+## 7. Adaptive communication steps
+
+The six paper cases with fixed steps and with adaptive ones (`[coupling] step_control = "adaptive"`,
+docs/coupling.md), beside scipy's LSODA at the reference's rtol 10⁻¹⁰ and at 10⁻⁵. Errors against
+the reference, all metrics.
+
+{adaptive_table}
 """
 
 if __name__ == "__main__":
