@@ -79,6 +79,7 @@ class EngineSlave(HdtcSlave):
             turbine_torque = static_locked_torque(side, speed, fuel) - side.inertia * state.turbine_acceleration
             by_speed, rate, by_acceleration = locked_torque_by_speed(side, speed, fuel), 0.0, -side.inertia
             clutch_torque, pump_acceleration = turbine_torque - out.turbine_torque, state.turbine_acceleration
+            decay = by_turbine = 0.0
         else:
             out = side.outputs(state.pump_speed, self.turbine_speed, fuel)
             capacity = clutch.capacity(state.engagement)
@@ -93,11 +94,15 @@ class EngineSlave(HdtcSlave):
             capacity_rate = clutch.capacity(ahead - state.engagement) / horizon
             by_speed, by_acceleration = out.turbine_torque_by_turbine_speed, 0.0
             rate = out.turbine_torque_by_pump_speed * pump_acceleration + capacity_rate * direction
+            decay, by_turbine = side.pump_model(state.pump_speed, self.turbine_speed, fuel,
+                                                out.turbine_torque_by_pump_speed)
         return {
             "turbine_torque": turbine_torque,
             "turbine_torque_speed_derivative": by_speed,
             "turbine_torque_rate": rate,
             "turbine_torque_acceleration_derivative": by_acceleration,
+            "turbine_torque_rate_decay": decay,
+            "turbine_torque_rate_turbine_derivative": by_turbine,
             "engine_torque": out.engine_torque,
             "reducer_torque": out.reducer_torque,
             "pump_torque": out.pump_torque,

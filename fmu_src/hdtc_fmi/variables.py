@@ -100,6 +100,12 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     FmuVariable("turbine_torque_rate", "output", "N.m/s",
                 "Rate of change of M_T from the pump's own acceleration, dM_T/d(omega_p) * d(omega_p)/dt",
                 depends_on=("fuel_supply", "turbine_speed")),
+    FmuVariable("turbine_torque_rate_decay", "output", "1/s",
+                "Pump model for the vehicle: d(alpha_p)/d(omega_p), the rate at which the pump part of M_T "
+                "settles (0 with the lock-up stuck)", depends_on=("fuel_supply", "turbine_speed")),
+    FmuVariable("turbine_torque_rate_turbine_derivative", "output", "N.m/rad",
+                "Pump model for the vehicle: dM_T/d(omega_p) * d(alpha_p)/d(omega_T), how the turbine speed "
+                "drives the pump part of M_T (0 with the lock-up stuck)", depends_on=("fuel_supply", "turbine_speed")),
     FmuVariable("pump_speed", "output", "rad/s", "Pump speed omega_p (state)", display_unit=RPM),
     FmuVariable("engine_speed", "output", "rad/s", "Engine speed omega_e = i_r omega_p", display_unit=RPM),
     FmuVariable("engine_torque", "output", "N.m", "Engine torque M_e at the current fuel supply",
@@ -146,6 +152,12 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
                 "Interface Jacobian dM_T/d(omega_T) from the engine (0: torque held)", start=0.0),
     FmuVariable("turbine_torque_rate", "input", "N.m/s",
                 "Rate of change of M_T over the step from the engine side (0: torque held)", start=0.0),
+    FmuVariable("turbine_torque_rate_decay", "input", "1/s",
+                "Pump model from the engine: the pump part tau of M_T follows d(tau)/dt = rate + decay tau + "
+                "turbine_derivative (omega_T - omega_T0) over the step (0 and 0: tau = rate t)", start=0.0),
+    FmuVariable("turbine_torque_rate_turbine_derivative", "input", "N.m/rad",
+                "Pump model from the engine: how the turbine speed drives the pump part of M_T (see "
+                "turbine_torque_rate_decay)", start=0.0),
     FmuVariable("turbine_torque_acceleration_derivative", "input", "N.m.s2/rad",
                 "Interface Jacobian dM_T/d(alpha_T) from the engine, -J1 with its lock-up stuck: the vehicle "
                 "carries that inertia within its step, about its previous step's turbine acceleration (0: none)",
@@ -172,6 +184,9 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
     FmuVariable("shift_in_progress", "output", "", "True during the inertia phase of a shift", type="Boolean"),
     FmuVariable("clutch_heat", "output", "J", "Heat of the shift clutches since t = 0 (integral of T_s times slip)"),
     FmuVariable("last_shift_duration", "output", "s", "Duration of the last completed shift's inertia phase"),
+    FmuVariable("turbine_torque_pump_change", "output", "N.m",
+                "The pump part of M_T the vehicle integrated with, at the end of the last step: "
+                "turbine_torque_rate times the step without the pump model"),
 )
 
 # The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
@@ -219,6 +234,8 @@ UNITS = {
     "N.m/s": {"kg": 1, "m": 2, "s": -3},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.m.s2/rad": {"kg": 1, "m": 2, "rad": -1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "1/s": {"s": -1},
     "N.s2/m2": {"kg": 1, "m": -1},
     "kg.m2": {"kg": 1, "m": 2},
     "kg/m3": {"kg": 1, "m": -3},

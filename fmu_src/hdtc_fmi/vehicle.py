@@ -50,12 +50,14 @@ class VehicleSlave(HdtcSlave):
             self.model, self.state, self._command(), self.turbine_torque, self.turbine_torque_speed_derivative,
             self.turbine_torque_rate, self.road_grade, self.brake_force, step, self.max_substep,
             self.turbine_torque_acceleration_derivative, self.tolerance,
+            (self.turbine_torque_rate_decay, self.turbine_torque_rate_turbine_derivative),
         )
 
     def _gear_outputs(self) -> dict:
         state = self.state
         return {"gear": state.gear, "shift_in_progress": state.shifting, "clutch_heat": state.clutch_heat,
-                "last_shift_duration": state.last_shift_duration, "distance": state.distance}
+                "last_shift_duration": state.last_shift_duration, "distance": state.distance,
+                "turbine_torque_pump_change": state.pump_torque_change}
 
     def compute_state_outputs(self) -> dict:
         state = self.state

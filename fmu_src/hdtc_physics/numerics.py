@@ -186,20 +186,22 @@ def dopri5_step(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], t
 
 def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], state: Tuple[float, ...],
                          step: float, tolerance: float, scales: Tuple[float, ...],
-                         after: Optional[Callable] = None) -> Tuple[float, ...]:
+                         after: Optional[Callable] = None,
+                         relative: Optional[Tuple[float, ...]] = None) -> Tuple[float, ...]:
     """y(step) of dy/dt = rate(t, y), y(0) = state, by Dormand–Prince 5(4) sub-steps under local
     error control (cf. scipy's RK45): each accepted sub-step has max_i |error_i| / (tolerance
-    (|y_i| + scale_i)) <= 1. The whole step is tried first, so a smooth stretch costs seven rate
+    (relative_i |y_i| + scale_i)) <= 1 (`relative` 1 for every component by default). The whole step is tried first, so a smooth stretch costs seven rate
     evaluations; a longer step takes as many sub-steps as its accuracy, and the stability of the
     stiffest state (the pump, |∂f/∂ω_p| up to about 13 /s for the paper's car: 0.25 s), ask.
     `after(elapsed, length, start, end)` may amend each accepted sub-step's end (a car stopping)."""
     first = rate(0.0, state)
+    relative = relative or (1.0,) * len(state)
     elapsed, length, smallest = 0.0, step, 1e-10 * step
     shrink, grow = GROWTH_LIMITS
     for _ in range(MAX_CONTROLLED_SUBSTEPS):
         length = min(length, step - elapsed)
         end, error, last = dopri5_step(rate, elapsed, state, length, first)
-        ratio = max(abs(e) / (tolerance * (abs(y) + s)) for e, y, s in zip(error, end, scales))
+        ratio = max(abs(e) / (tolerance * (r * abs(y) + s)) for e, y, s, r in zip(error, end, scales, relative))
         if not math.isfinite(ratio):
             ratio = 1e10  # an unstable trial: retry far shorter
             if length <= smallest:

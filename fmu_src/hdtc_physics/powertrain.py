@@ -61,6 +61,18 @@ class EngineSide:
     def pump_acceleration(self, pump_speed: float, turbine_speed: float, fuel_supply: float) -> float:
         return self.pump_acceleration_and_turbine_torque(pump_speed, turbine_speed, fuel_supply)[0]
 
+    def pump_model(self, pump_speed: float, turbine_speed: float, fuel_supply: float,
+                   turbine_torque_by_pump_speed: float) -> Tuple[float, float]:
+        """The linear pump model the vehicle integrates with (docs/coupling.md, "The pump model"):
+        (∂α_p/∂ω_p [1/s], ∂M_T/∂ω_p · ∂α_p/∂ω_T [N·m/rad]), by forward differences. The pump part τ of
+        the turbine torque then follows dτ/dt = R + ∂α_p/∂ω_p τ + ∂M_T/∂ω_p ∂α_p/∂ω_T (ω_T − ω_T0)."""
+        rate = self.pump_acceleration
+        base = rate(pump_speed, turbine_speed, fuel_supply)
+        pump_delta, turbine_delta = 1e-6 * (abs(pump_speed) + 1.0), 1e-6 * (abs(turbine_speed) + 1.0)
+        decay = (rate(pump_speed + pump_delta, turbine_speed, fuel_supply) - base) / pump_delta
+        by_turbine = (rate(pump_speed, turbine_speed + turbine_delta, fuel_supply) - base) / turbine_delta
+        return decay, turbine_torque_by_pump_speed * by_turbine
+
     def outputs(self, pump_speed: float, turbine_speed: float, fuel_supply: float) -> EngineOutputs:
         converter = self.converter
         engine_speed = self.reducer.ratio * pump_speed

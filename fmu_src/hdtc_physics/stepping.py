@@ -24,9 +24,11 @@ from .powertrain import EngineSide, Powertrain, VehicleSide
 
 SYNC_TOLERANCE = 1e-9  # rad/s: the slip at which a shift counts as synchronised
 SYNC_ITERATIONS = 30
-# The scales of the controlled integration's error test |error| <= tolerance (|y| + scale):
+# The scales of the controlled integration's error test |error| <= tolerance (|y| + scale), and
+# for the pump |error| <= tolerance · scale: the turbine torque answers the pump speed at about
+# 9 N·m per rad/s, so an error relative to ω_p (≈ 1800 rad/s) would be 150 times one relative to M_T.
 PUMP_SPEED_SCALE = 10.0           # rad/s (about 100 rpm)
-VEHICLE_SCALES = (1.0, 10.0)      # speed [m/s], distance [m]
+VEHICLE_SCALES = (1.0, 10.0, 1.0)  # speed [m/s], distance [m], pump part of the torque [N·m]
 
 
 def advance_engine(
@@ -48,7 +50,7 @@ def advance_engine(
 
     if tolerance > 0.0:
         return integrate_controlled(lambda elapsed, y: (rate(elapsed, y[0]),), (pump_speed,), step, tolerance,
-                                    (PUMP_SPEED_SCALE,))[0]
+                                    (PUMP_SPEED_SCALE,), relative=(0.0,))[0]
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
@@ -70,9 +72,16 @@ def advance_vehicle(
     torque_by_turbine_acceleration: float = 0.0,
     reference_acceleration: float = 0.0,
     tolerance: float = 0.0,
-) -> Tuple[float, float]:
-    """(v [m/s], travelled distance [m]) at the end of a step: by RK4 sub-steps no longer than
-    `max_substep`, or with `tolerance` > 0 by error-controlled Dormand–Prince 5(4) sub-steps (any step length).
+    torque_rate_decay: float = 0.0,
+    torque_rate_by_turbine_speed: float = 0.0,
+) -> Tuple[float, float, float]:
+    """(v [m/s], travelled distance [m], the pump part τ of the torque [N·m]) at the end of a step:
+    by RK4 sub-steps no longer than `max_substep`, or with `tolerance` > 0 by error-controlled
+    Dormand–Prince 5(4) sub-steps (any step length).
+
+    The turbine torque over the step is M_T0 + J (ω_T − ω_T0) + τ, where the pump part τ(0) = 0
+    follows the engine's linear pump model dτ/dt = R + D τ + G (ω_T − ω_T0) (`EngineSide.pump_model`;
+    with D = G = 0, τ = R t: the interface-Jacobian expansion of docs/coupling.md).
 
     A sub-step in which v changes sign ends at rest when rolling resistance can hold the car
     there (MODEL.md 2.4): the vehicle stops instead of creeping backwards. With
@@ -85,38 +94,46 @@ def advance_vehicle(
     static_torque = turbine_torque - torque_by_turbine_acceleration * reference_acceleration
     added_inertia = -torque_by_turbine_acceleration
 
-    def torque_at(elapsed: float, v: float) -> float:
-        return (
-            static_torque
-            + torque_by_turbine_speed * (turbine_speed_of(v) - turbine_speed_start)
-            + torque_rate * elapsed
-        )
+    def torque_of(v: float, pump_part: float) -> float:
+        return static_torque + torque_by_turbine_speed * (turbine_speed_of(v) - turbine_speed_start) + pump_part
 
-    def rate(elapsed: float, v: float) -> float:
-        return acceleration_of(v, torque_at(elapsed, v), grade_angle, brake_force, added_inertia)
-
-    def stopped(speed_start: float, speed_end: float, end: float) -> float:
+    def stopped(speed_start: float, speed_end: float, pump_part: float) -> float:
         """The speed at a sub-step's end: 0 where it passed through rest and the car can stay there."""
         if speed_start != 0.0 and speed_end * speed_start < 0.0 and side.holds_at_rest(
-                torque_at(end, 0.0), grade_angle, brake_force):
+                torque_of(0.0, pump_part), grade_angle, brake_force):
             return 0.0
         return speed_end
 
+    if tolerance == 0.0 and torque_rate_decay == 0.0 and torque_rate_by_turbine_speed == 0.0:
+        def rate(elapsed: float, v: float) -> float:
+            return acceleration_of(v, torque_of(v, torque_rate * elapsed), grade_angle, brake_force, added_inertia)
+
+        n = substep_count(step, max_substep)
+        h = step / n
+        for k in range(n):
+            new_speed, mean_speed = rk4_step(rate, k * h, speed, h)
+            distance += mean_speed * h
+            speed = stopped(speed, new_speed, torque_rate * (k + 1) * h)
+        return speed, distance, torque_rate * step
+
+    def rates(_elapsed, y):
+        v, _, pump_part = y
+        turbine_change = turbine_speed_of(v) - turbine_speed_start
+        torque = static_torque + torque_by_turbine_speed * turbine_change + pump_part
+        return (acceleration_of(v, torque, grade_angle, brake_force, added_inertia), v,
+                torque_rate + torque_rate_decay * pump_part + torque_rate_by_turbine_speed * turbine_change)
+
+    def after(_elapsed, _length, start, end):
+        return stopped(start[0], end[0], end[2]), end[1], end[2]
+
+    state = (speed, distance, 0.0)
     if tolerance > 0.0:
-        def rates(elapsed, y):
-            return rate(elapsed, y[0]), y[0]
-
-        def after(elapsed, length, start, end):
-            return stopped(start[0], end[0], elapsed + length), end[1]
-
-        return integrate_controlled(rates, (speed, distance), step, tolerance, VEHICLE_SCALES, after)
+        return integrate_controlled(rates, state, step, tolerance, VEHICLE_SCALES, after)
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
-        new_speed, mean_speed = rk4_step(rate, k * h, speed, h)
-        distance += mean_speed * h
-        speed = stopped(speed, new_speed, (k + 1) * h)
-    return speed, distance
+        state = after(k * h, h, state, rk4_vector_step(rates, k * h, state, h))
+    return state
 
 
 def advance_powertrain(
@@ -157,6 +174,7 @@ class GearboxState(NamedTuple):
     shift_elapsed: float        # time since the shift in progress began [s]
     last_shift_duration: float  # duration of the last completed shift [s]
     turbine_ramp: float = 0.0   # mean dω_T/dt over the last step [rad/s²]: α_0 of the next one
+    pump_torque_change: float = 0.0  # the pump part τ of M_T the last step ended with [N·m]
 
     @property
     def shifting(self) -> bool:
@@ -180,22 +198,26 @@ def advance_transmission(
     max_substep: float,
     torque_by_turbine_acceleration: float = 0.0,
     tolerance: float = 0.0,
+    pump_model: Tuple[float, float] = (0.0, 0.0),
 ) -> GearboxState:
     """The state at the end of a step. A `gear_command` other than the engaged gear starts a shift
     at the beginning of the step when none is in progress (a command during a shift waits for its
     end); a shift at rest synchronises at once. The engine's inertia term A is carried in gear;
     in a shift's inertia phase it is left out (the shift control opens the lock-up first). With
     `tolerance` > 0 the car in gear is integrated under error control (`advance_vehicle`); the
-    inertia phase keeps RK4 sub-steps of `max_substep`, where its synchronisation is found."""
+    inertia phase keeps RK4 sub-steps of `max_substep`, where its synchronisation is found. The
+    engine's `pump_model` (D, G) of `advance_vehicle` is used in gear; a shift's inertia phase
+    takes the torque's pump part as R t."""
     turbine_start = state.turbine_speed
     end = _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed,
                                  torque_rate, grade_angle, brake_force, step, max_substep,
-                                 torque_by_turbine_acceleration, tolerance)
+                                 torque_by_turbine_acceleration, tolerance, pump_model)
     return end._replace(turbine_ramp=(end.turbine_speed - turbine_start) / step)
 
 
 def _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed, torque_rate,
-                           grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance):
+                           grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance,
+                           pump_model):
     if not state.shifting and gear_command != state.gear:
         if state.speed == 0.0:
             state = state._replace(gear=gear_command, turbine_speed=0.0, last_shift_duration=0.0)
@@ -203,7 +225,7 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
             state = state._replace(target_gear=gear_command, shift_elapsed=0.0)
     if not state.shifting:
         return _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle,
-                     brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance)
+                     brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance, pump_model)
     turbine_start = state.turbine_speed
 
     def torque_at(elapsed: float, turbine_speed: float) -> float:
@@ -218,18 +240,21 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
             elapsed = k * h + synchronised_after
             rest = step - elapsed
             if rest <= 1e-12 * step:
-                return state
-            return _tied(transmission, state, torque_at(elapsed, state.turbine_speed), torque_by_turbine_speed,
+                return state._replace(pump_torque_change=torque_rate * step)
+            tied = _tied(transmission, state, torque_at(elapsed, state.turbine_speed), torque_by_turbine_speed,
                          torque_rate, grade_angle, brake_force, rest, max_substep, tolerance=tolerance)
-    return state
+            return tied._replace(pump_torque_change=torque_rate * step)
+    return state._replace(pump_torque_change=torque_rate * step)
 
 
 def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle, brake_force,
-          step, max_substep, torque_by_turbine_acceleration=0.0, tolerance=0.0) -> GearboxState:
-    speed, distance = advance_vehicle(transmission.side(state.gear), state.speed, state.distance, turbine_torque,
-                                      torque_by_turbine_speed, torque_rate, grade_angle, brake_force, step,
-                                      max_substep, torque_by_turbine_acceleration, state.turbine_ramp, tolerance)
-    return state._replace(speed=speed, distance=distance, turbine_speed=transmission.turbine_speed(state.gear, speed))
+          step, max_substep, torque_by_turbine_acceleration=0.0, tolerance=0.0, pump_model=(0.0, 0.0)) -> GearboxState:
+    speed, distance, pump_part = advance_vehicle(
+        transmission.side(state.gear), state.speed, state.distance, turbine_torque, torque_by_turbine_speed,
+        torque_rate, grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, state.turbine_ramp,
+        tolerance, *pump_model)
+    return state._replace(speed=speed, distance=distance, turbine_speed=transmission.turbine_speed(state.gear, speed),
+                          pump_torque_change=pump_part)
 
 
 ShiftVector = Tuple[float, float, float, float]  # (ω_T, v, distance, clutch heat)

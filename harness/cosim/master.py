@@ -295,6 +295,8 @@ class Master:
                                       scenario.run, periods) if coupling.adaptive
                         else FixedSteps(coupling.communication_step, scenario.run, periods))
         self.tolerance = coupling.tolerance
+        self.pump_model = coupling.adaptive  # the engine's linear pump model reaches the vehicle (adaptive steps)
+        self.vehicle_pump_part = vehicle.port(["turbine_torque_pump_change"])
         self.ramp = 0.0  # the turbine speed's mean rate over the last step: the vehicle's α_0
         self.torque_scale = 1.0  # N·m: the largest turbine torque so far, the error test's floor
 
@@ -337,12 +339,14 @@ class Master:
     def exchange_torque(self):
         """Engine outputs at the current turbine speed → vehicle inputs; keeps the torque and the
         pump acceleration for the step and the stop test."""
-        torque, jacobian, rate, by_acceleration, pump_acceleration = self.engine_out.read()
+        torque, jacobian, rate, by_acceleration, decay, by_turbine, pump_acceleration = self.engine_out.read()
         self.torque, self.by_acceleration = torque, by_acceleration
-        if self.uses_jacobian:
-            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0)
+        if not self.uses_jacobian:
+            self.sent = (torque, 0.0, 0.0, 0.0, 0.0, 0.0)
+        elif self.pump_model:
+            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, decay, by_turbine)
         else:
-            self.sent = (torque, 0.0, 0.0, 0.0)
+            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, 0.0, 0.0)
         self.vehicle_torque_in.write(self.sent)
         self.pump_acceleration = pump_acceleration
 
@@ -452,9 +456,10 @@ class Master:
         reports is from the torque the vehicle integrated with at the step's end, M_T0 +
         ∂M_T/∂ω_T·Δω_T + rate·h + ∂M_T/∂α_T·Δα_T, relative to the torque (at least a tenth of the
         largest so far). The miss is O(h²): the interface-Jacobian expansion is exact to first order."""
-        turbine_speed, _, _, _, (torque, by_speed, rate, by_acceleration), ramp = saved[2:]
+        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _), ramp = saved[2:]
         ramp_now = (self.turbine_speed - turbine_speed) / h
-        predicted = torque + by_speed * (self.turbine_speed - turbine_speed) + rate * h + by_acceleration * (
+        pump_part = self.vehicle_pump_part.read()[0]
+        predicted = torque + by_speed * (self.turbine_speed - turbine_speed) + pump_part + by_acceleration * (
             ramp_now - ramp)
         self.torque_scale = max(self.torque_scale, abs(self.torque))
         return abs(self.torque - predicted) / (self.tolerance * max(abs(self.torque), 0.1 * self.torque_scale))
@@ -515,7 +520,7 @@ class Master:
             for _ in range(coupling.max_iterations - 1):
                 previous = self.torque
                 vehicle.set_state(vehicle_state)
-                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h, 0.0))
+                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h, 0.0, 0.0, 0.0))
                 vehicle.do_step(t, h)
                 end_speed = self.vehicle_speed_out.read()[0]
                 engine.set_state(engine_state)

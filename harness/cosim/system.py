@@ -60,7 +60,8 @@ class PowerBond:
 
 
 BOND_TORQUE = ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate",
-               "turbine_torque_acceleration_derivative")
+               "turbine_torque_acceleration_derivative", "turbine_torque_rate_decay",
+               "turbine_torque_rate_turbine_derivative")
 BOND_RAMP = ("turbine_acceleration",)  # the engine's input the master sets from the speed ramp
 SHIFT_CONTROL = "shift_control"
 SHIFT_CONNECTIONS = (

@@ -310,9 +310,12 @@ CONTAINER_LINKS = (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
                    ("Engine", "turbine_torque_rate", "Vehicle", "turbine_torque_rate"),
                    ("Engine", "turbine_torque_acceleration_derivative", "Vehicle",
                     "turbine_torque_acceleration_derivative"))
+# The pump model (docs/coupling.md, adaptive steps) is left out with the speed Jacobian it extends.
+PUMP_MODEL_INPUTS = ("Vehicle.fmu/turbine_torque_rate_decay", "Vehicle.fmu/turbine_torque_rate_turbine_derivative")
 UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration",
                    "Vehicle.fmu/gear_command",  # 0: the Vehicle holds its gear
-                   "Engine.fmu/lockup_command")  # 0: the lock-up stays open
+                   "Engine.fmu/lockup_command",  # 0: the lock-up stays open
+                   ) + PUMP_MODEL_INPUTS
 # The automatic container adds the shift control, stepped last: its gear command, which changes at
 # its sample instants, reaches the Vehicle at the next internal step, which begins there.
 AUTOMATIC_INPUTS = CONTAINER_INPUTS + (("fuel_supply", "ShiftControl"),)
@@ -322,7 +325,7 @@ AUTOMATIC_LINKS = CONTAINER_LINKS + (("Vehicle", "vehicle_speed", "ShiftControl"
                                      ("Engine", "lockup_engagement", "ShiftControl", "lockup_engagement"),
                                      ("ShiftControl", "gear_command", "Vehicle", "gear_command"),
                                      ("ShiftControl", "lockup_command", "Engine", "lockup_command"))
-AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2]
+AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + PUMP_MODEL_INPUTS
 CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, inputs left unlinked on purpose)
     "Powertrain": (("Vehicle", "Engine"), CONTAINER_INPUTS, CONTAINER_LINKS, UNLINKED_INPUTS),
     "AutomaticPowertrain": (("Vehicle", "Engine", "ShiftControl"), AUTOMATIC_INPUTS, AUTOMATIC_LINKS,

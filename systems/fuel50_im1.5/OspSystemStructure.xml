@@ -51,6 +51,9 @@
         <InitialValue variable="max_substep">
           <Real value="0.025"/>
         </InitialValue>
+        <InitialValue variable="tolerance">
+          <Real value="0.0"/>
+        </InitialValue>
         <InitialValue variable="initial_lockup_engagement">
           <Real value="0.0"/>
         </InitialValue>
@@ -150,6 +153,9 @@
         </InitialValue>
         <InitialValue variable="max_substep">
           <Real value="0.05"/>
+        </InitialValue>
+        <InitialValue variable="tolerance">
+          <Real value="0.0"/>
         </InitialValue>
         <InitialValue variable="road_grade">
           <Real value="0.0"/>

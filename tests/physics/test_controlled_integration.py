@@ -64,7 +64,7 @@ def test_controlled_vehicle_step_matches_fine_rk4():
     arguments = (side, 20.0, 100.0, 150.0, -9.0, 2.0, 0.0, 0.0, 1.0)
     fine = advance_vehicle(*arguments, max_substep=1e-3)
     controlled = advance_vehicle(*arguments, max_substep=1e-3, tolerance=1e-11)
-    for got, expected, name in zip(controlled, fine, ("speed", "distance")):
+    for got, expected, name in zip(controlled, fine, ("speed", "distance", "pump part of the torque")):
         assert relative_error(got, expected) < 1e-9, f"{name}: controlled {got!r}, RK4 {expected!r}"
 
 
@@ -72,3 +72,34 @@ def test_zero_tolerance_keeps_the_fixed_rk4_sub_steps():
     side = build_paper_model()[0].engine_side
     arguments = (side, 1400.0, 1390.0, 8.0, 1.0, 0.05, 0.025)
     assert advance_engine(*arguments, 0.0) == advance_engine(*arguments)
+
+
+@pytest.mark.parametrize("step", [0.05, 0.2])
+def test_the_pump_model_carries_the_torque_the_engine_then_reports(step):
+    """The vehicle's pump part τ of the turbine torque over a step, against the true change from a
+    monolithic fine RK4 of both states (M_T(h) − M_T(0) − J Δω_T): with the engine's linear pump
+    model (D, G of `EngineSide.pump_model`) the miss is at least five times smaller than with the
+    interface-Jacobian expansion alone (τ = R t), at 80 s of fuel100_im1 (v ≈ 44 m/s)."""
+    from hdtc_physics.stepping import advance_powertrain
+
+    model, _ = build_paper_model()
+    engine, vehicle = model.engine_side, model.vehicle_side
+    speed, fuel = 44.0, 1.0
+    turbine_speed = vehicle.driveline.turbine_speed(speed)
+    pump_speed = turbine_speed + 10.0
+    out = engine.outputs(pump_speed, turbine_speed, fuel)
+    rate = out.turbine_torque_by_pump_speed * out.pump_acceleration
+    pump, car = pump_speed, speed
+    for _ in range(1000):  # the truth: both states together, 1000 RK4 steps
+        pump, car = advance_powertrain(model, pump, car, fuel, 0.0, 0.0, step / 1000)
+    end_turbine = vehicle.driveline.turbine_speed(car)
+    truth = (engine.outputs(pump, end_turbine, fuel).turbine_torque - out.turbine_torque
+             - out.turbine_torque_by_turbine_speed * (end_turbine - turbine_speed))
+    arguments = (vehicle, speed, 0.0, out.turbine_torque, out.turbine_torque_by_turbine_speed, rate, 0.0, 0.0, step,
+                 step / 1000)
+    plain = advance_vehicle(*arguments)[2]
+    model_part = advance_vehicle(*arguments, 0.0, 0.0, 0.0,
+                                 *engine.pump_model(pump_speed, turbine_speed, fuel, out.turbine_torque_by_pump_speed))[2]
+    assert plain == rate * step
+    assert abs(model_part - truth) < abs(plain - truth) / 5.0, (
+        f"h = {step}: true pump part {truth:.6e}, with the model {model_part:.6e}, R h {plain:.6e}")

@@ -85,8 +85,8 @@ def test_one_gear_steps_exactly_as_the_single_gear_vehicle():
     transmission = model.transmission
     state = GearboxState(12.0, 3.0, 1, 0, transmission.turbine_speed(1, 12.0), 0.0, 0.0, 0.0)
     new = advance_transmission(transmission, state, 1, 80.0, -0.05, 3.0, 0.01, 0.0, 0.05, 0.05)
-    assert (new.speed, new.distance) == advance_vehicle(model.vehicle_side, 12.0, 3.0, 80.0, -0.05, 3.0, 0.01, 0.0,
-                                                        0.05, 0.05)
+    assert (new.speed, new.distance, new.pump_torque_change) == advance_vehicle(
+        model.vehicle_side, 12.0, 3.0, 80.0, -0.05, 3.0, 0.01, 0.0, 0.05, 0.05)
 
 
 def _energy_run(model, from_gear, to_gear, fuel, speed):

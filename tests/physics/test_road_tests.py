@@ -43,7 +43,7 @@ def test_a_constant_force_car_without_drag_has_the_closed_form_times():
     step, speed, distance = 0.05, 0.0, 0.0
     rows = [(0.0, 0.0, 0.0)]
     for k in range(1, 2000):
-        speed, distance = advance_vehicle(vehicle, speed, distance, torque, 0.0, 0.0, 0.0, 0.0, step, 0.05)
+        speed, distance, _ = advance_vehicle(vehicle, speed, distance, torque, 0.0, 0.0, 0.0, 0.0, step, 0.05)
         rows.append((k * step, speed, distance))
     time, v, s = (np.array(column) for column in zip(*rows))
     figures = standing_start(time, v, np.full_like(time, a), s)
