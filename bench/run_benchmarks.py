@@ -42,7 +42,12 @@ def median_of(function, repeats):
 
 
 def worst_error(metrics, reference):
-    return max(abs(metrics[k] - reference[k]) / abs(reference[k]) for k in METRIC_KEYS
+    return worst_metric(metrics, reference)[0]
+
+
+def worst_metric(metrics, reference):
+    """(the largest relative error of any metric against the reference, that metric)."""
+    return max((abs(metrics[k] - reference[k]) / abs(reference[k]), k) for k in METRIC_KEYS
                if metrics.get(k) is not None and reference.get(k))
 
 
@@ -105,26 +110,27 @@ def adaptive_steps(repeats: int, out=print) -> str:
     rows = []
     for rtol in (1e-10, 1e-5):
         wall = 0.0
-        worst = (0.0, "")
+        worst = (0.0, "", "")
         for scenario, reference in zip(scenarios, references):
             time_taken, record = median_of(lambda: (lambda r: (r.wall_time, r))(solve(scenario, rtol=rtol)), repeats)
             wall += time_taken
-            worst = max(worst, (worst_error(record.metrics, reference.metrics), scenario.name))
-        rows.append([f"scipy LSODA, rtol {rtol:g}", "-", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]})"])
+            worst = max(worst, (*worst_metric(record.metrics, reference.metrics), scenario.name))
+        rows.append([f"scipy LSODA, rtol {rtol:g}", "-", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]}, {worst[2]})"])
         out(f"  LSODA rtol {rtol:g}: {wall:.3f} s")
     for label, overrides in variants:
         wall, steps, rejected = 0.0, 0, 0
-        worst = (0.0, "")
+        worst = (0.0, "", "")
         for scenario, reference in zip(scenarios, references):
             variant = load_scenario(scenario.path, **overrides)
             time_taken, record = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(variant)), repeats)
             wall += time_taken
             steps += record.communication_steps
             rejected += record.rejected_steps or 0
-            worst = max(worst, (worst_error(record.metrics, reference.metrics), scenario.name))
-        rows.append([label, f"{steps} ({rejected} retaken)", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]})"])
+            worst = max(worst, (*worst_metric(record.metrics, reference.metrics), scenario.name))
+        rows.append([label, f"{steps} ({rejected} retaken)", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]}, {worst[2]})"])
         out(f"  {label}: {steps} steps, {wall:.3f} s, worst {worst[0]:.1e}")
-    return markdown_table(["run", "steps, six cases", "wall time, six cases [s]", "worst metric error (case)"], rows)
+    return markdown_table(["run", "steps, six cases", "wall time, six cases [s]", "worst metric error (metric, case)"],
+                          rows)
 
 
 # -- 2. cost per communication step -----------------------------------------------------------------
