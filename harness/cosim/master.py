@@ -293,7 +293,7 @@ class Master:
         coupling, periods = scenario.coupling, [i.sample_period for i in system.sampled]
         self.control = (AdaptiveSteps(coupling.communication_step, coupling.min_step, coupling.max_step,
                                       scenario.run, periods) if coupling.adaptive
-                        else FixedSteps(coupling.communication_step, scenario.run, periods))
+                        else FixedSteps(coupling.communication_step))
         self.tolerance = coupling.tolerance
         self.pump_model = coupling.adaptive  # the engine's linear pump model reaches the vehicle (adaptive steps)
         self.vehicle_pump_part = vehicle.port(["turbine_torque_pump_change"])
@@ -368,7 +368,7 @@ class Master:
         iterations = 0
         steady = False
         t = 0.0
-        stop_value = self._stop_value(t, acceleration)
+        stop_value = self._stop_value(t, acceleration) if control.adaptive else None
         while control.count < scenario.steps_limit and not on_time(t, settings.max_time) and t < settings.max_time:
             for sampled in self.sampled:
                 if sampled.due(t):
@@ -389,9 +389,9 @@ class Master:
                     inputs = self.apply_inputs(settings.inputs_at(t_next), inputs)
                     control.restart()
                 acceleration = record(t_next, inputs)  # every step: the metrics need full resolution
-                value = self._stop_value(t_next, acceleration)
+                value = self._stop_value(t_next, acceleration) if saved is not None else None
                 crossed = value is not None and stop_value is not None and value <= 0.0 < stop_value
-                if saved is not None and crossed and not event:
+                if crossed and not event:
                     # retake the step to the stop criterion's crossing, interpolated linearly within it
                     shorter = max(control.min_step, h * stop_value / (stop_value - value))
                     if shorter < h * (1.0 - 1e-6):
@@ -405,7 +405,7 @@ class Master:
             finally:
                 if saved is not None:
                     self._free(saved)
-            control.advance(t_next)
+            control.advance()
             t = t_next
             self.engine.time = self.vehicle.time = t
             if self.shifts is not None:

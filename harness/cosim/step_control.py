@@ -31,7 +31,7 @@ class FixedSteps:
 
     adaptive = False
 
-    def __init__(self, step: float, settings: RunSettings, periods: Sequence[float] = ()):
+    def __init__(self, step: float):
         self.step, self.count, self.rejected = step, 0, 0
 
     def propose(self, time: float) -> float:
@@ -43,7 +43,7 @@ class FixedSteps:
     def judge(self, ratio: float, step: float) -> bool:
         return True
 
-    def advance(self, time_next: float):
+    def advance(self):
         self.count += 1
 
     def restart(self):
@@ -65,7 +65,6 @@ class AdaptiveSteps:
         if settings.stop_on_steady_state and 0.0 < settings.earliest_stop < settings.max_time:
             boundaries.add(settings.earliest_stop)
         self.boundaries = sorted(boundaries) + [settings.max_time]
-        self.max_time = settings.max_time
         self.after_rejection = False
 
     def _boundary(self, time: float) -> float:
@@ -100,7 +99,7 @@ class AdaptiveSteps:
         self.next_step = min(self.max_step, max(self.min_step, candidate))
         return True
 
-    def advance(self, time_next: float):
+    def advance(self):
         self.count += 1
 
     def restart(self):
