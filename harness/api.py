@@ -18,7 +18,8 @@ from .results.run import Run
 from .scenarios.scenario import Scenario, load_scenario, overridable
 
 PathLike = Union[str, Path]
-__all__ = ["load_scenario", "overridable", "scenario_files", "cosimulate", "reference", "paper", "paper_cases", "sweep", "regress",
+__all__ = ["load_scenario", "overridable", "scenario_files", "cosimulate", "reference", "paper", "paper_cases", "sweep",
+           "optimize", "regress",
            "regen", "check", "build", "export", "match", "j643", "coupling_study", "libcosim"]
 
 
@@ -82,6 +83,22 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
     frame = pandas.DataFrame([typed(r) for r in result.rows])
     frame.attrs.update(name=definition.name, files=files, failed=len(result.failed), points=len(result.rows))
     return frame
+
+
+def optimize(optimization_file: PathLike, out: PathLike = "out/optimize", *, trials: Optional[int] = None,
+             scheduler: Optional[str] = None, workers: Optional[int] = None, resume: bool = False,
+             timeout: Optional[float] = None, progress: bool = False, plots: bool = True, evaluate=None) -> dict:
+    """Optimise a design with Optuna on Dask (docs/optimize.md). Returns the summary `hdtc optimize
+    --json` prints: best (parameters, objective, figures, scenario file), base, evaluations,
+    failed, and the files written. `evaluate` replaces the point runner (a stand-in, for tests)."""
+    from .studies.cluster import DEFAULT_TIMEOUT
+    from .studies.optimize import load_optimization, run_optimization, summarise
+
+    definition = load_optimization(optimization_file)
+    options = {} if evaluate is None else {"evaluate": evaluate}
+    result = run_optimization(definition, Path(out), trials=trials, scheduler=scheduler, workers=workers,
+                              resume=resume, progress=progress, timeout=timeout or DEFAULT_TIMEOUT, **options)
+    return summarise(result, Path(out), plots=plots, stand_in=evaluate is not None)
 
 
 def scenario_files(paths: Optional[Sequence[PathLike]] = None) -> List[Path]:

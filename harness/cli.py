@@ -349,6 +349,52 @@ def command_sweep(args) -> int:
     return EXIT_OK
 
 
+def command_optimize(args) -> int:
+    from . import api
+    from .core.files import check_output_folder
+
+    check_output_folder(args.out)
+    summary = api.optimize(args.optimization, args.out, trials=args.trials, scheduler=args.scheduler,
+                           workers=args.workers, resume=args.resume, timeout=args.timeout,
+                           progress=not (args.quiet or args.json), plots=not args.no_plots)
+    if args.json:
+        _print_json(summary)
+    else:
+        print(optimize_report(summary))
+    if summary["evaluations"] and summary["failed"] == summary["evaluations"]:
+        _log(f"hdtc optimize: error: every one of the {summary['evaluations']} trial(s) failed")
+        return EXIT_SIMULATION
+    if summary["best"] is None:
+        _log(f"hdtc optimize: error: none of the {summary['evaluations']} trial(s) meets the constraints "
+             f"({'; '.join(summary['constraints'])})")
+        return EXIT_SIMULATION
+    return EXIT_OK
+
+
+def optimize_report(summary: dict) -> str:
+    """The optimum against the base scenario, as text."""
+    from .studies.optimize import figure_unit
+
+    lines = [f"{summary['evaluations']} trial(s), {summary['failed']} failed; objective {summary['objective']}"
+             + (f"; constraints {', '.join(summary['constraints'])}" if summary["constraints"] else "")]
+    best, base = summary["best"], summary["base"]
+    if best is not None:
+        lines.append(f"optimum (trial {best['trial']}): " + ", ".join(f"{k} = {v:.6g}" for k, v in best["parameters"].items())
+                     + f"; objective {best['objective']:.6g}"
+                     + (f" (base {base['objective']:.6g})" if base["objective"] is not None else ""))
+        keys = sorted({*summary["objective"].replace("-", " ").replace("+", " ").split(),
+                       *(c.split()[0] for c in summary["constraints"])} & set(best["figures"]))
+        for key in keys:
+            before = base["figures"].get(key)
+            lines.append(f"  {key}: {best['figures'][key]:.6g} {figure_unit(key)}"
+                         + (f" (base {before:.6g})" if before is not None else ""))
+        lines.append(f"scenario of the optimum: {best['scenario']}")
+    for key in ("table", "parquet"):
+        lines.append(f"{key}: {summary['files'][key]}")
+    lines += [f"plot {p}" for p in summary["files"].get("plots", [])]
+    return "\n".join(lines)
+
+
 def command_match(args) -> int:
     from . import api
     from .core.files import check_output_folder
@@ -514,6 +560,22 @@ def parser() -> argparse.ArgumentParser:
                        help="allow a sweep of more points than the default limit (2000)")
     outputs(sweep)
     sweep.set_defaults(out="out/sweeps")
+
+    optimize = command("optimize", command_optimize,
+                       "optimise a design with Optuna, evaluating on Dask (docs/optimize.md)")
+    optimize.add_argument("optimization", help="optimisation file (TOML)")
+    optimize.add_argument("--trials", type=count(100_000),
+                          help="evaluations in all, those of a resumed study included (default: the file's trials)")
+    optimize.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
+                          "(default: a local cluster)")
+    optimize.add_argument("--timeout", type=within(0.1, 3600.0, "s"), default=None,
+                          help="seconds to wait for the scheduler (default: 10)")
+    optimize.add_argument("--workers", type=count(256),
+                          help="worker processes of the local cluster (default: one per core)")
+    optimize.add_argument("--resume", action="store_true",
+                          help="continue the study in the journal: its trials are told again, the rest asked")
+    outputs(optimize)
+    optimize.set_defaults(out="out/optimize")
 
     match = command("match", command_match, "reducer ratio for a target stall speed (eq. 56) and the matching chart")
     match.add_argument("--data", default=str(PAPER_DATA), help="hdtc-powertrain data file (default: the paper's)")

@@ -336,6 +336,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
 
 # The top-level table that tells each kind of file, and the command that takes it.
 FILE_KINDS = {"scenario": ("a scenario file", "hdtc run"), "sweep": ("a sweep file", "hdtc sweep"),
+              "optimize": ("an optimisation file", "hdtc optimize"),
               "vehicle": ("a data file", "a scenario as its [scenario] data"),
               "schedule": ("a shift schedule", "a scenario as its [transmission] schedule")}
 

@@ -1,0 +1,159 @@
+"""`hdtc optimize` (docs/optimize.md): Optuna finds a known optimum, beats a grid on the example,
+resumes after a kill, records failed points, and refuses bad files naming the field."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from hdtc import api
+from hdtc.core.errors import ScenarioError
+from hdtc.results.runs import solve
+from hdtc.scenarios.scenario import load_scenario
+from hdtc.studies.journal import read_journal
+from hdtc.studies.optimize import fieldnames, load_optimization, run_optimization
+from hdtc.studies.sweep import load_sweep, run_sweep
+
+from support import ROOT, relative_error
+
+BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
+EXAMPLE = ROOT / "scenarios" / "optimize" / "quickest_0_100.toml"
+
+
+def stand_in(scenario_path, index, point, solver):
+    """A smooth stand-in for a run: 0-100 km/h time with its minimum 30 s at i_r = 0.5, D = 0.115 m;
+    top speed 40 + 100 (0.55 − i_r) m/s; no solution above i_r = 0.65."""
+    ratio, diameter = point["reducer_ratio"], point["active_diameter"]
+    row = {"point": index, "key": "", **point, "worker": os.getpid(), "wall_time": 0.0, "simulated_time": 0.0,
+           "steady_state_reached": True}
+    if ratio > 0.65:
+        return {**row, "status": "failed", "error": "the stand-in has no solution there"}
+    return {**row, "status": "ok", "error": "", "time_0_100_kmh": 30.0 + 100.0 * (ratio - 0.5) ** 2
+            + 1e4 * (diameter - 0.115) ** 2, "max_speed": 40.0 + 100.0 * (0.55 - ratio)}
+
+
+@pytest.fixture(autouse=True)
+def _stand_in_by_value():
+    """The Dask workers get the stand-in by value (this test module is not importable there)."""
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    yield
+    cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+
+
+def optimization_file(tmp_path, body="", name="probe", sampler="tpe", solver="reference", trials=40):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'[optimize]\nname = "{name}"\nscenario = "{BASE}"\nobjective = "time_0_100_kmh"\n'
+                    f'constraints = ["max_speed >= 40"]\ntrials = {trials}\nseed = 3\nsampler = "{sampler}"\n'
+                    f'solver = "{solver}"\n{body}'
+                    '[variables.reducer_ratio]\nlower = 0.30\nupper = 0.70\n'
+                    '[variables.active_diameter]\nlower = 0.10\nupper = 0.13\n')
+    return path
+
+
+@pytest.mark.parametrize("sampler", ["tpe", "cmaes"])
+def test_the_optimiser_finds_a_known_optimum(tmp_path, sampler):
+    """40 trials on 2 workers find the stand-in's minimum (30 s at 0.5, 0.115) to within 10 % of each
+    range and 0.5 s; the failing region's trials are recorded with their message, not fatal."""
+    optimization = load_optimization(optimization_file(tmp_path, sampler=sampler))
+    result = run_optimization(optimization, tmp_path / "out", workers=2, progress=False, evaluate=stand_in)
+    assert len(result.rows) == 40 and [r["point"] for r in result.rows] == list(range(40))
+    best = result.best
+    assert abs(best["reducer_ratio"] - 0.5) < 0.04 and abs(best["active_diameter"] - 0.115) < 0.003, best
+    assert best["objective"] < 30.5 and best["max_speed"] >= 40.0
+    for row in result.failed:
+        assert row["reducer_ratio"] > 0.65 and row["error"] == "the stand-in has no solution there"
+    journal = read_journal(tmp_path / "out" / "probe.csv", fieldnames(optimization))
+    assert len(journal) == 40 and sum(r["status"] == "failed" for r in journal) == len(result.failed)
+
+
+def test_the_example_beats_a_five_by_five_grid_and_keeps_its_constraint(fmus, tmp_path):
+    """scenarios/optimize/quickest_0_100.toml (with the reference solver, for time): the optimum's
+    0-100 km/h time is below that of every point of a 5 × 5 grid over the same bounds that keeps
+    v_max >= 40 m/s; the optimum keeps it too, and its scenario file reproduces its figures."""
+    text = EXAMPLE.read_text().replace('solver = "cosimulation"', 'solver = "reference"').replace(
+        '"../paper/fuel100_im1.5.toml"', f'"{BASE}"')
+    path = tmp_path / "quickest_0_100.toml"
+    path.write_text(text)
+    summary = api.optimize(path, tmp_path / "out", workers=2, plots=False)
+    best = summary["best"]
+    assert best["figures"]["max_speed"] >= 40.0
+    grid = tmp_path / "grid.toml"
+    grid.write_text(f'[sweep]\nname = "grid"\nscenario = "{BASE}"\nmethod = "grid"\n'
+                    '[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.70\ncount = 5\n'
+                    '[parameters.active_diameter]\nstart = 0.10\nstop = 0.13\ncount = 5\n')
+    rows = run_sweep(load_sweep(grid), tmp_path / "grid", solver="reference", workers=2, progress=False).rows
+    feasible = [float(r["time_0_100_kmh"]) for r in rows
+                if r["status"] == "ok" and r["time_0_100_kmh"] != "" and float(r["max_speed"]) >= 40.0]
+    assert feasible, "no grid point keeps the constraint"
+    assert best["objective"] < min(feasible), f"optimum {best['objective']:.4f} s, grid best {min(feasible):.4f} s"
+    assert best["objective"] < summary["base"]["objective"]
+    again = solve(load_scenario(best["scenario"]))
+    for key in ("time_0_100_kmh", "max_speed", "dynamic_factor_max"):
+        assert relative_error(again.metrics[key], best["figures"][key]) < 1e-9, key
+
+
+def test_resume_after_a_kill_continues_the_study(fmus, tmp_path):
+    path = optimization_file(tmp_path, trials=8)
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out),
+                                "--workers", "1", "--quiet"], cwd=ROOT, start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = out / "probe.partial.csv"
+    fields = fieldnames(load_optimization(path))
+    deadline = time.time() + 300
+    while time.time() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < 3):
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    before = read_journal(journal, fields)
+    assert 3 <= len(before) < 8, f"{len(before)} trials were done when the study was killed"
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers",
+                                "1", "--resume", "--json", "--no-plots"], cwd=ROOT, capture_output=True, text=True,
+                               timeout=600)
+    assert completed.returncode == 0, completed.stderr
+    summary = json.loads(completed.stdout)
+    after = read_journal(out / "probe.csv", fields)
+    assert [int(r["point"]) for r in after] == list(range(8)), "every trial once, in order"
+    assert after[:len(before)] == before, "the trials before the kill are kept as they were"
+    failures = [r for r in after if r["status"] != "ok"]
+    assert summary["evaluations"] == 8 and summary["failed"] == len(failures)
+    assert all(r["error"] for r in failures), "a failed trial keeps its message"
+    assert set(summary) >= {"best", "base", "evaluations", "failed"}
+    assert set(summary["best"]) >= {"parameters", "objective", "figures", "scenario"}
+    assert set(summary["best"]["parameters"]) == {"reducer_ratio", "active_diameter"}
+    assert set(summary["base"]) == {"objective", "figures"}
+    best_row = min((r for r in after if r["feasible"] == "True"), key=lambda r: float(r["objective"]))
+    assert summary["best"]["objective"] == float(best_row["objective"])
+
+
+@pytest.mark.parametrize("body, message", [
+    ('objective = "top_speed"\n', "[optimize] objective names 'top_speed', not a figure"),
+    ('constraints = ["max_speed > 40"]\n', 'must read "<figure> >= <number>"'),
+])
+def test_bad_heads_are_refused_naming_the_field(tmp_path, body, message):
+    text = optimization_file(tmp_path).read_text()
+    key = body.split(" = ")[0]
+    lines = [line for line in text.splitlines() if not line.startswith(key + " = ")]
+    path = tmp_path / "bad.toml"
+    path.write_text("\n".join(lines[:1] + [body.strip()] + lines[1:]) + "\n")
+    with pytest.raises(ScenarioError) as failure:
+        load_optimization(path)
+    assert message in str(failure.value) and str(path) in str(failure.value)
+
+
+@pytest.mark.parametrize("variables, message", [
+    ("[variables.planetary_efficiency]\nlower = 0.9\nupper = 1.2\n", "[variables.planetary_efficiency] upper = 1.2"),
+    ("[variables.gearbox]\nlower = 1.0\nupper = 2.0\n", "[variables.gearbox] is not a design variable"),
+    ("[variables.mass]\nlower = 1400.0\nupper = 1000.0\n", "upper = 1000: must be greater than lower = 1400"),
+])
+def test_bad_variables_are_refused_naming_the_field(tmp_path, variables, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[optimize]\nname = "bad"\nscenario = "{BASE}"\nobjective = "time_0_100_kmh"\n{variables}')
+    with pytest.raises(ScenarioError) as failure:
+        load_optimization(path)
+    assert message in str(failure.value)
