@@ -173,6 +173,7 @@ OVERRIDE_KEYS = {
     "tolerance": ("coupling", "tolerance"),
     "max_time": ("stop", "max_time"),
     "initial_gear": ("transmission", "initial_gear"),
+    "shift_schedule": ("transmission", "schedule"),
 }
 
 

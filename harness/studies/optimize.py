@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
+from hdtc_physics.data import MAX_SHIFT_SPEED_KMH
 from hdtc_physics.outputs import QUANTITIES
 from hdtc_physics.parameters import PARAMETERS_BY_NAME
 from hdtc_physics.tomlfile import StrictTable, read_toml
@@ -47,7 +48,7 @@ from ..core.files import atomic_write, resolved, safe_name_problem
 from ..scenarios.scenario import kind_hint, load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
-from .sweep import FIGURES, SOLVERS, parquet_bytes, run_point, sweepable, typed
+from .sweep import FIGURES, SOLVERS, parquet_bytes, point_key, run_point, sweepable, typed
 
 SAMPLERS = ("tpe", "cmaes")
 DEFAULT_TRIALS = 40
@@ -179,16 +180,26 @@ def load_optimization(path) -> Optimization:
     if not isinstance(tables, dict) or not tables:
         raise ScenarioError(f"{path}: [variables] must name at least one design variable")
     variables = {}
+    pairs = _gear_pairs(scenario_path)
     for variable, table in tables.items():
-        if variable not in sweepable():
+        pair = shift_pair(variable)
+        if pair is not None and not 1 <= pair <= pairs:
+            raise ScenarioError(f"{path}: [variables.{variable}] needs a shift schedule with gear pair {pair}; the base "
+                                f"scenario's has {pairs} pair(s)" if pairs else
+                                f"{path}: [variables.{variable}] needs a base scenario with a shift schedule")
+        if pair is None and variable not in sweepable():
             raise ScenarioError(f"{path}: [variables.{variable}] is not a design variable; allowed: "
-                                f"{', '.join(sweepable())}")
+                                f"{', '.join(sweepable())}, or upshift_kmh_<pair> (the full-fuel upshift speed of "
+                                "a gear pair, 1 for 1-2)")
         reader = StrictTable(path, f"variables.{variable}", table, ScenarioError)
         lower, upper = reader.number("lower"), reader.number("upper")
         if not upper > lower:
             reader.fail("upper", f"= {upper:g}: must be greater than lower = {lower:g}")
         for key, value in (("lower", lower), ("upper", upper)):  # every point must be a valid value
-            if variable == "fuel_supply":
+            if pair is not None:
+                if not 0.0 < value <= MAX_SHIFT_SPEED_KMH:
+                    reader.fail(key, f"= {value:g}: must be in (0, {MAX_SHIFT_SPEED_KMH:g}] km/h")
+            elif variable == "fuel_supply":
                 if not 0.0 <= value <= 1.0:
                     reader.fail(key, f"= {value:g}: must be in [0, 1] (fuel_supply)")
             else:
@@ -222,9 +233,72 @@ def _constraint_map(optimization: Optimization, violations: Sequence[float]) -> 
 
 
 def _distributions(optimization: Optimization) -> dict:
-    from optuna.distributions import FloatDistribution
+    """Optuna's distributions: whole numbers for integer parameters (gear_count), else floats."""
+    from optuna.distributions import FloatDistribution, IntDistribution
 
-    return {name: FloatDistribution(lower, upper) for name, (lower, upper) in optimization.variables.items()}
+    def distribution(name, lower, upper):
+        spec = PARAMETERS_BY_NAME.get(name)
+        if spec is not None and spec.integer:
+            return IntDistribution(math.ceil(lower), math.floor(upper))
+        return FloatDistribution(lower, upper)
+
+    return {name: distribution(name, *bounds) for name, bounds in optimization.variables.items()}
+
+
+# -- shift speeds as design variables -------------------------------------------------------------------
+SHIFT_VARIABLE = re.compile(r"^upshift_kmh_(?P<pair>[1-9])$")
+
+
+def shift_pair(variable: str) -> Optional[int]:
+    """The gear pair (1 for 1-2) of a shift-speed variable `upshift_kmh_<pair>`; None for others."""
+    match = SHIFT_VARIABLE.match(variable)
+    return int(match["pair"]) if match else None
+
+
+def _gear_pairs(scenario_path: Path) -> int:
+    setup = load_scenario(scenario_path, require_fmus=False).transmission
+    if setup is None:
+        return 0
+    from hdtc_physics.data import load_shift_schedule
+
+    return len(load_shift_schedule(setup.schedule_file).upshift)
+
+
+def scaled_schedule_text(schedule_file: Path, speeds: Dict[int, float]) -> str:
+    """The shift schedule with gear pair k's up- and downshift rows scaled so that its upshift at
+    the last (highest) fuel supply is `speeds[k]` km/h: the lines keep their shape over the fuel
+    supply and their hysteresis."""
+    document = read_toml(schedule_file, ScenarioError, "shift schedule")
+    schedule = document["schedule"]
+    for pair, speed in speeds.items():
+        factor = speed / schedule["upshift_kmh"][pair - 1][-1]
+        for key in ("upshift_kmh", "downshift_kmh"):
+            schedule[key][pair - 1] = [value * factor for value in schedule[key][pair - 1]]
+    lines = [f"# {schedule_file.name} with the full-fuel upshift speeds "
+             + ", ".join(f"{pair}-{pair + 1}: {speed:.6g} km/h" for pair, speed in sorted(speeds.items()))
+             + " (hdtc optimize)"]
+    return "\n".join(lines + toml_lines(document)) + "\n"
+
+
+def run_design_point(scenario_path: str, index: int, point: Dict[str, float], solver: str) -> dict:
+    """One trial on a worker: model parameters as overrides, shift speeds as a scaled copy of the
+    base scenario's schedule (in a temporary folder of the worker); the row of `sweep.run_point`."""
+    speeds = {shift_pair(name): value for name, value in point.items() if shift_pair(name) is not None}
+    if not speeds:
+        return run_point(scenario_path, index, point, solver)
+    import tempfile
+
+    overrides = {name: value for name, value in point.items() if shift_pair(name) is None}
+    with tempfile.TemporaryDirectory(prefix="hdtc_schedule_") as folder:
+        schedule = Path(folder) / "schedule.toml"
+        try:
+            base = load_scenario(scenario_path, require_fmus=False).transmission.schedule_file
+            schedule.write_text(scaled_schedule_text(base, speeds))
+        except (ScenarioError, OSError) as error:
+            return {"point": index, **point, "status": "failed", "error": " ".join(str(error).split())}
+        row = run_point(scenario_path, index, {**overrides, "shift_schedule": str(schedule)}, solver)
+    row.pop("shift_schedule", None)
+    return {**row, **point, "key": point_key(point)}
 
 
 def _missing(row: dict, figure: str) -> bool:
@@ -297,7 +371,7 @@ class OptimizationResult:
     rows: List[dict]           # every trial, in trial order
     table: Path
     parquet: Path
-    evaluate: Callable = run_point  # what ran each point
+    evaluate: Callable = None  # what ran each point (`run_design_point`, or a test's stand-in)
 
     @property
     def failed(self) -> List[dict]:
@@ -313,13 +387,14 @@ class OptimizationResult:
 def run_optimization(optimization: Optimization, out: Path, *, trials: Optional[int] = None,
                      scheduler: Optional[str] = None, workers: Optional[int] = None, resume: bool = False,
                      progress: bool = True, timeout: float = DEFAULT_TIMEOUT,
-                     evaluate: Callable[[str, int, dict, str], dict] = run_point) -> OptimizationResult:
+                     evaluate: Callable[[str, int, dict, str], dict] = None) -> OptimizationResult:
     """Run the study to `trials` evaluations in all (the file's budget by default); returns every trial.
 
     `evaluate(scenario_path, index, point, solver)` runs one point on a worker (a sweep point by
     default) and returns its row: status, error and the figures."""
     if scheduler:
         check_address(scheduler)
+    evaluate = evaluate or run_design_point
     out = Path(out)
     budget = trials or optimization.trials
     names = fieldnames(optimization)
@@ -440,7 +515,9 @@ def best_scenario_text(optimization: Optimization, best: dict, folder: Path) -> 
         if spec is not None and spec.is_text and key.endswith("_file") and isinstance(value, str):
             parameters[key] = moved(value)
     for name in optimization.variables:
-        if name == "fuel_supply":
+        if shift_pair(name) is not None:
+            document["transmission"]["schedule"] = best_schedule_name(optimization)
+        elif name == "fuel_supply":
             document.setdefault("inputs", {})["fuel_supply"] = float(best[name])
         else:
             parameters[name] = float(best[name])
@@ -453,6 +530,10 @@ def best_scenario_text(optimization: Optimization, best: dict, folder: Path) -> 
     lines = [f"# Written by `hdtc optimize {optimization.path.name}`: the base scenario "
              f"{optimization.scenario_path.name} with the optimum's design values."]
     return "\n".join(lines + toml_lines(document)) + "\n"
+
+
+def best_schedule_name(optimization: Optimization) -> str:
+    return f"{optimization.name}_best_schedule.toml"
 
 
 def toml_lines(document: dict) -> List[str]:
@@ -517,6 +598,12 @@ def summarise(result: OptimizationResult, out: Path, plots: bool = True, stand_i
     best_row = result.best
     best = None
     if best_row is not None:
+        speeds = {shift_pair(n): float(best_row[n]) for n in optimization.variables if shift_pair(n) is not None}
+        if speeds:
+            base_schedule = load_scenario(optimization.scenario_path, require_fmus=False).transmission.schedule_file
+            schedule_file = out / best_schedule_name(optimization)
+            atomic_write(schedule_file, scaled_schedule_text(base_schedule, speeds).encode())
+            files["schedule"] = str(schedule_file)
         scenario_file = out / f"{optimization.name}_best.toml"
         atomic_write(scenario_file, best_scenario_text(optimization, best_row, out).encode())
         best = {"parameters": {name: float(best_row[name]) for name in optimization.variables},
@@ -547,7 +634,13 @@ def run_point_stand_in(result: OptimizationResult, optimization: Optimization) -
 
 
 def base_value(optimization: Optimization, name: str) -> float:
+    """The base scenario's value of a design variable (a shift speed in km/h)."""
     scenario = load_scenario(optimization.scenario_path, require_fmus=False)
+    pair = shift_pair(name)
+    if pair is not None:
+        from hdtc_physics.data import load_shift_schedule
+
+        return load_shift_schedule(scenario.transmission.schedule_file).upshift[pair - 1][-1] * 3.6
     return scenario.run.fuel_supply if name == "fuel_supply" else float(getattr(scenario.model_parameters, name))
 
 

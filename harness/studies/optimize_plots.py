@@ -6,7 +6,7 @@ from typing import List
 import numpy as np
 
 from ..results.plots import new_figure, save_figure
-from .optimize import Optimization
+from .optimize import Optimization, shift_pair
 from .sweep_plots import metric_label, parameter_label
 
 
@@ -62,7 +62,8 @@ def variables_plot(optimization: Optimization, rows: List[dict], best: dict, bas
         if best is not None:
             ax.plot([best[name]], [best["objective"]], "*", color="tab:green", markersize=12, label="optimum")
         ax.set_xlim(*optimization.variables[name])
-        ax.set_xlabel(parameter_label(name))
+        pair = shift_pair(name)
+        ax.set_xlabel(parameter_label(name) if pair is None else f"upshift {pair}-{pair + 1} at full fuel [km/h]")
         ax.set_ylabel(objective_label(optimization))
         ax.grid(True, alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)

@@ -157,3 +157,34 @@ def test_bad_variables_are_refused_naming_the_field(tmp_path, variables, message
     with pytest.raises(ScenarioError) as failure:
         load_optimization(path)
     assert message in str(failure.value)
+
+
+def test_shift_speeds_are_design_variables(fmus, tmp_path):
+    """two_speed.toml over the 1-2 upshift at full fuel (8 trials, reference solver): the optimum's
+    schedule file has that speed, its scenario file reproduces the objective, the car upshifts
+    there (within 1 km/h: the shift control samples every 0.1 s), and an earlier upshift than the
+    base's 134 km/h is quicker to 100 km/h (docs/transmission.md explains why)."""
+    path = tmp_path / "shift.toml"
+    path.write_text(f'[optimize]\nname = "shift"\nscenario = "{ROOT / "scenarios" / "automatic" / "two_speed.toml"}"\n'
+                    'objective = "time_0_100_kmh"\ntrials = 8\nseed = 2\nsolver = "reference"\n'
+                    '[variables.upshift_kmh_1]\nlower = 60.0\nupper = 140.0\n')
+    summary = api.optimize(path, tmp_path / "out", workers=2, plots=False)
+    best = summary["best"]
+    speed = best["parameters"]["upshift_kmh_1"]
+    from hdtc_physics.data import load_shift_schedule
+
+    schedule = load_shift_schedule(summary["files"]["schedule"])
+    assert schedule.upshift[0][-1] * 3.6 == pytest.approx(speed, rel=1e-12)
+    again = solve(load_scenario(best["scenario"]))
+    assert relative_error(again.metrics["time_0_100_kmh"], best["objective"]) < 1e-9
+    assert abs(again.shifts[0]["vehicle_speed"] * 3.6 - speed) < 1.0, again.shifts
+    assert best["objective"] < summary["base"]["objective"] and speed < 134.0
+
+
+def test_a_shift_speed_needs_a_schedule(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[optimize]\nname = "bad"\nscenario = "{BASE}"\nobjective = "time_0_100_kmh"\n'
+                    '[variables.upshift_kmh_1]\nlower = 60.0\nupper = 140.0\n')
+    with pytest.raises(ScenarioError) as failure:
+        load_optimization(path)
+    assert "[variables.upshift_kmh_1] needs a base scenario with a shift schedule" in str(failure.value)
