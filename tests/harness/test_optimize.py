@@ -188,3 +188,14 @@ def test_a_shift_speed_needs_a_schedule(tmp_path):
     with pytest.raises(ScenarioError) as failure:
         load_optimization(path)
     assert "[variables.upshift_kmh_1] needs a base scenario with a shift schedule" in str(failure.value)
+
+
+@pytest.mark.parametrize("objective, figures, expected", [
+    ('"-dynamic_factor_max"', {"dynamic_factor_max": 0.3}, -0.3),
+    ("{ time_0_100_kmh = 1.0, time_0_400_m = 0.5 }", {"time_0_100_kmh": 40.0, "time_0_400_m": 30.0}, 55.0),
+])
+def test_objectives_by_hand(tmp_path, objective, figures, expected):
+    path = tmp_path / "o.toml"
+    path.write_text(f'[optimize]\nname = "o"\nscenario = "{BASE}"\nobjective = {objective}\n'
+                    '[variables.mass]\nlower = 1000.0\nupper = 1400.0\n')
+    assert load_optimization(path).objective_of(figures) == pytest.approx(expected, rel=1e-15)
