@@ -56,3 +56,22 @@ def csv_number(text: str) -> float:
     """A value of an fmpy result CSV as a number (fmpy writes Boolean outputs as True/False)."""
     booleans = {"True": 1.0, "False": 0.0}
     return booleans[text] if text in booleans else float(text)
+
+
+def kill_when_journaled(command, journal, fields, rows: int = 3, timeout: float = 300.0):
+    """Run a study's `command` in a session of its own and SIGKILL it (and its workers) once its
+    partial `journal` holds `rows` rows (or after `timeout` s)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from hdtc.studies.journal import read_journal
+
+    process = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    deadline = time.time() + timeout
+    while time.time() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < rows):
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()

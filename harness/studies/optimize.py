@@ -27,7 +27,6 @@ error) is told as failed and recorded; a point that breaks a constraint is told 
 violations (`Trial.set_constraint`: TPE's constrained optimisation prefers feasible points, then
 the least violation). CMA-ES in Optuna has no constraint support: there an infeasible point is told as failed.
 """
-import hashlib
 import json
 import math
 import os
@@ -44,11 +43,12 @@ from hdtc_physics.tomlfile import StrictTable, read_toml
 
 from ..core import interrupts
 from ..core.errors import ScenarioError
-from ..core.files import atomic_write, resolved, safe_name_problem
-from ..scenarios.scenario import kind_hint, load_scenario
+from ..core.files import atomic_write
+from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
-from .sweep import FIGURES, SOLVERS, parquet_bytes, point_key, run_point, sweepable, typed
+from .sweep import (FIGURES, SOLVERS, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
+                    study_digest, sweepable, typed)
 
 SAMPLERS = ("tpe", "cmaes")
 DEFAULT_TRIALS = 40
@@ -95,15 +95,9 @@ class Optimization:
 
     def digest(self) -> str:
         """What the trials depend on: the definition (budget aside) and the base scenario's files."""
-        scenario = load_scenario(self.scenario_path, require_fmus=False)
-        content = {"variables": {k: list(v) for k, v in self.variables.items()}, "objective": self.objective,
-                   "constraints": [str(c) for c in self.constraints], "seed": self.seed, "sampler": self.sampler,
-                   "solver": self.solver}
-        digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode())
-        for path in (self.scenario_path, scenario.data.path, scenario.data.parameters.full_load_curve_file,
-                     scenario.data.parameters.converter_file):
-            digest.update(Path(path).read_bytes())
-        return digest.hexdigest()
+        return study_digest({"variables": {k: list(v) for k, v in self.variables.items()},
+                             "objective": self.objective, "constraints": [str(c) for c in self.constraints],
+                             "seed": self.seed, "sampler": self.sampler, "solver": self.solver}, self.scenario_path)
 
 
 def _figure(table: StrictTable, key: str, figure: str) -> str:
@@ -156,18 +150,8 @@ def _integer(head: StrictTable, key: str, default: int, lowest: int, highest: in
 
 def load_optimization(path) -> Optimization:
     """An optimisation file, checked whole: the base scenario, variables, objective, constraints."""
-    path = resolved(path, ScenarioError)
-    document = read_toml(path, ScenarioError, "optimisation file")
-    unknown = sorted(set(document) - {"optimize", "variables"})
-    if unknown:
-        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: optimize, variables"
-                            f"{kind_hint(document, 'optimize')}")
-    head = StrictTable(path, "optimize", document.get("optimize", {}), ScenarioError)
-    name = head.text("name")
-    problem = safe_name_problem(name)
-    if problem:
-        head.fail("name", f"= {name!r}: {problem} (it names the result files)")
-    scenario_path = resolved(path.parent / head.text("scenario"), ScenarioError)
+    path, document, head, name, scenario_path = open_study_file(path, "optimize", ("optimize", "variables"),
+                                                                "optimisation file")
     objective = _objective(head)
     constraints = _constraints(head)
     trials = _integer(head, "trials", DEFAULT_TRIALS, 1, MAX_TRIALS)
@@ -420,7 +404,7 @@ def _run_trials(optimization, journal, client, study, rows, budget, parallel, pr
 
     journal.start(rows)
     rows = [typed_trial(r) for r in rows]
-    bar = _progress(progress, budget, len(rows))
+    bar = progress_bar(progress, budget, len(rows), "trial", "optimize")
     distributions = _distributions(optimization)
     pending: Dict[object, Tuple[object, int, dict]] = {}
     asked = len(rows)
@@ -480,16 +464,6 @@ def typed_trial(row: dict) -> dict:
 def _best_text(rows) -> str:
     feasible = [float(r["objective"]) for r in rows if r["status"] == "ok" and r["feasible"] is True]
     return f"{min(feasible):.6g}" if feasible else "-"
-
-
-def _progress(enabled: bool, total: int, initial: int):
-    import sys
-
-    if not enabled or not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="trial", desc="optimize")
 
 
 # -- the optimum as a scenario file -------------------------------------------------------------------

@@ -86,14 +86,19 @@ class Sweep:
 
     def digest(self, solver: str) -> str:
         """What the results depend on: the definition, the solver, the base scenario and data files."""
-        scenario = load_scenario(self.scenario_path, require_fmus=False)
-        content = {"method": self.method, "parameters": {k: list(v) for k, v in self.parameters.items()},
-                   "samples": self.samples, "seed": self.seed, "solver": solver}
-        digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode())
-        for path in (self.scenario_path, scenario.data.path, scenario.data.parameters.full_load_curve_file,
-                     scenario.data.parameters.converter_file):
-            digest.update(Path(path).read_bytes())
-        return digest.hexdigest()
+        return study_digest({"method": self.method, "parameters": {k: list(v) for k, v in self.parameters.items()},
+                             "samples": self.samples, "seed": self.seed, "solver": solver}, self.scenario_path)
+
+
+def study_digest(content: dict, scenario_path: Path) -> str:
+    """The digest of a study (sweep or optimisation): its definition `content` and the base
+    scenario's files (the scenario, its data set and curve files)."""
+    scenario = load_scenario(scenario_path, require_fmus=False)
+    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode())
+    for path in (scenario_path, scenario.data.path, scenario.data.parameters.full_load_curve_file,
+                 scenario.data.parameters.converter_file):
+        digest.update(Path(path).read_bytes())
+    return digest.hexdigest()
 
 
 def latin_hypercube(bounds: Dict[str, tuple], samples: int, seed: int) -> List[Dict[str, float]]:
@@ -123,19 +128,25 @@ def _integer(head: StrictTable, key: str, lowest: int, required: bool) -> int:
     return value
 
 
-def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
+def open_study_file(path, kind: str, tables: Tuple[str, str], what: str):
+    """(path, document, head table, name, base scenario path) of a study file whose tables are
+    `tables` (the head first, e.g. "sweep" and "parameters"); the name and the scenario checked."""
     path = resolved(path, ScenarioError)
-    document = read_toml(path, ScenarioError, "sweep file")
-    unknown = sorted(set(document) - {"sweep", "parameters"})
+    document = read_toml(path, ScenarioError, what)
+    unknown = sorted(set(document) - set(tables))
     if unknown:
-        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: sweep, parameters"
-                            f"{kind_hint(document, 'sweep')}")
-    head = _table(path, "sweep", document.get("sweep", {}))
+        raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(tables)}"
+                            f"{kind_hint(document, kind)}")
+    head = _table(path, tables[0], document.get(tables[0], {}))
     name = head.text("name")
     problem = safe_name_problem(name)
     if problem:
         head.fail("name", f"= {name!r}: {problem} (it names the result files)")
-    scenario_path = resolved(path.parent / head.text("scenario"), ScenarioError)
+    return path, document, head, name, resolved(path.parent / head.text("scenario"), ScenarioError)
+
+
+def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
+    path, document, head, name, scenario_path = open_study_file(path, "sweep", ("sweep", "parameters"), "sweep file")
     method = head.text("method", "grid", choices=METHODS)
     lhs = method == "latin-hypercube"
     samples = _integer(head, "samples", 1 if lhs else 0, required=lhs)
@@ -280,7 +291,7 @@ def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, p
 
     total = len(rows) + len(missing)
     journal.start(rows)
-    bar = _progress(progress, total, len(rows))
+    bar = progress_bar(progress, total, len(rows))
     futures = []
     try:
         futures = [client.submit(run_point, str(sweep.scenario_path), k, p, solver, pure=False) for k, p in missing]
@@ -308,14 +319,15 @@ def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, p
     return SweepResult(sweep, rows, table, parquet)
 
 
-def _progress(enabled: bool, total: int, initial: int):
+def progress_bar(enabled: bool, total: int, initial: int, unit: str = "point", desc: str = "sweep"):
+    """A tqdm bar on a terminal's stderr; None when disabled or not on a terminal."""
     import sys
 
     if not enabled or not sys.stderr.isatty():
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="point", desc="sweep")
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc)
 
 
 def typed(row: dict) -> dict:

@@ -2,10 +2,8 @@
 resumes after a kill, records failed points, and refuses bad files naming the field."""
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -17,7 +15,7 @@ from hdtc.studies.journal import read_journal
 from hdtc.studies.optimize import fieldnames, load_optimization, run_optimization
 from hdtc.studies.sweep import load_sweep, run_sweep
 
-from support import ROOT, relative_error
+from support import ROOT, kill_when_journaled, relative_error
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 EXAMPLE = ROOT / "scenarios" / "optimize" / "quickest_0_100.toml"
@@ -100,16 +98,10 @@ def test_the_example_beats_a_five_by_five_grid_and_keeps_its_constraint(fmus, tm
 def test_resume_after_a_kill_continues_the_study(fmus, tmp_path):
     path = optimization_file(tmp_path, trials=8)
     out = tmp_path / "out"
-    process = subprocess.Popen([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out),
-                                "--workers", "1", "--quiet"], cwd=ROOT, start_new_session=True,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = out / "probe.partial.csv"
     fields = fieldnames(load_optimization(path))
-    deadline = time.time() + 300
-    while time.time() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < 3):
-        time.sleep(0.2)
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
+    kill_when_journaled([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers", "1",
+                         "--quiet"], journal, fields)
     before = read_journal(journal, fields)
     assert 3 <= len(before) < 8, f"{len(before)} trials were done when the study was killed"
     completed = subprocess.run([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers",

@@ -1,10 +1,7 @@
 """Design sweeps on Dask: same numbers as point by point, resume, failed points, file errors."""
 import json
-import os
-import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -12,7 +9,7 @@ from hdtc.studies.journal import read_journal
 from hdtc.studies.sweep import fieldnames, load_sweep, point_key, run_point, run_sweep
 from hdtc.core.errors import ScenarioError
 
-from support import ROOT
+from support import ROOT, kill_when_journaled
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 
@@ -57,16 +54,10 @@ def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp
 def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_path):
     path = sweep_file(tmp_path, 'method = "grid"\n[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.44\ncount = 8\n')
     out = tmp_path / "out"
-    process = subprocess.Popen([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out),
-                                "--workers", "1", "--quiet"], cwd=ROOT, start_new_session=True,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = out / "probe.partial.csv"  # the journal of a sweep still running
     fields = fieldnames(load_sweep(path))
-    deadline = time.time() + 300
-    while time.time() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < 3):
-        time.sleep(0.2)
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
+    kill_when_journaled([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--workers", "1",
+                         "--quiet"], journal, fields)
     before = read_journal(journal, fields)
     assert 3 <= len(before) < 8, f"{len(before)} points were done when the sweep was killed"
     assert not (out / "probe.csv").exists(), "no complete table before the sweep is complete"
