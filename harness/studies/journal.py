@@ -40,7 +40,13 @@ class Journal:
         """Claim the journal for this process: a second study with the same name and folder is refused
         (two writers would interleave their rows and rename each other's journal away)."""
         make_folder(self.folder)
-        self._lock = open(self.folder / f".{self.name}.lock", "w")
+        path = self.folder / f".{self.name}.lock"
+        try:  # never through a link: a planted link would have the lock truncate a file elsewhere
+            descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as error:
+            raise ScenarioError(f"{path}: cannot create the study's lock file ({error.strerror}; a link is refused)") \
+                from None
+        self._lock = os.fdopen(descriptor, "w")
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -87,8 +93,11 @@ class Journal:
                                       lineterminator="\n")
 
     def append(self, row: dict) -> None:
-        self._writer.writerow(row)
-        self._handle.flush()
+        try:
+            self._writer.writerow(row)
+            self._handle.flush()
+        except OSError as error:  # a full disk: name the journal (it stays resumable up to its last line)
+            raise OSError(error.errno, error.strerror, str(self.partial)) from None
 
     def close(self) -> None:
         if self._handle is not None:

@@ -42,7 +42,7 @@ from hdtc_physics.parameters import PARAMETERS_BY_NAME
 from hdtc_physics.tomlfile import StrictTable, read_toml
 
 from ..core import interrupts
-from ..core.errors import ScenarioError
+from ..core.errors import ClusterError, ScenarioError, one_line
 from ..core.files import atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
@@ -51,10 +51,14 @@ from .sweep import (FIGURES, SOLVERS, open_study_file, parquet_bytes, point_key,
                     study_digest, sweepable, typed)
 
 SAMPLERS = ("tpe", "cmaes")
+STRUCTURAL = ("gear_count",)  # parameters that cannot vary alone
 DEFAULT_TRIALS = 40
 MAX_TRIALS = 100_000
 CONSTRAINT = re.compile(r"^\s*(?P<figure>[a-z_0-9]+)\s*(?P<op>>=|<=)\s*(?P<bound>[-+0-9.eE]+)\s*$")
 TRIAL_FIELDS = ("objective", "feasible", "violation")
+# the files of a study besides its journal: tables, the optimum's scenario (and schedule), the plots
+OUTPUT_SUFFIXES = (".csv", ".partial.csv", ".json", ".partial.json", ".parquet", "_best.toml", "_best_schedule.toml",
+                   "_history.png", "_variables.png", "_dynamic_factor.png")
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,7 @@ def _objective(head: StrictTable) -> Dict[str, float]:
     if isinstance(value, str):
         figure = value.strip()
         weight = -1.0 if figure.startswith("-") else 1.0
-        return {_figure(head, "objective", figure.lstrip("-").strip()): weight}
+        return {_figure(head, "objective", figure.removeprefix("-").strip()): weight}
     if isinstance(value, dict) and value:
         weights = {}
         for figure, weight in value.items():
@@ -136,7 +140,9 @@ def _constraints(head: StrictTable) -> Tuple[Constraint, ...]:
         try:
             bound = float(match["bound"])
         except ValueError:
-            head.fail("constraints", f"entry {text!r}: {match['bound']!r} is not a number")
+            bound = math.nan
+        if not math.isfinite(bound):
+            head.fail("constraints", f"entry {text!r}: {match['bound']!r} is not a finite number")
         constraints.append(Constraint(_figure(head, "constraints", match["figure"]), match["op"], bound))
     return tuple(constraints)
 
@@ -171,6 +177,9 @@ def load_optimization(path) -> Optimization:
             raise ScenarioError(f"{path}: [variables.{variable}] needs a shift schedule with gear pair {pair}; the base "
                                 f"scenario's has {pairs} pair(s)" if pairs else
                                 f"{path}: [variables.{variable}] needs a base scenario with a shift schedule")
+        if variable in STRUCTURAL:
+            raise ScenarioError(f"{path}: [variables.{variable}] changes the gearset's structure (the schedule and "
+                                "the gear tables are made for one gear count); not a design variable")
         if pair is None and variable not in sweepable():
             raise ScenarioError(f"{path}: [variables.{variable}] is not a design variable; allowed: "
                                 f"{', '.join(sweepable())}, or upshift_kmh_<pair> (the full-fuel upshift speed of "
@@ -323,24 +332,35 @@ def _tell(study, optimization: Optimization, trial, row: dict) -> None:
     study.tell(trial, float(row["_told"]))
 
 
-def _replay(study, optimization: Optimization, rows: Sequence[dict]) -> None:
-    """The journaled trials, told again in their order, so that the sampler continues the study."""
+def _replay(study, optimization: Optimization, rows: Sequence[dict], journal: Path) -> None:
+    """The journaled trials, told again in their order, so that the sampler continues the study; a
+    value that is not a number, or outside its variable's bounds, is an error naming the line."""
+    for line, row in enumerate(rows, start=2):
+        try:
+            _replay_one(study, optimization, row)
+        except ValueError as error:
+            raise ScenarioError(f"{journal}: line {line}: {one_line(error)} (the journal is corrupt: run without "
+                                "--resume to start again)") from None
+
+
+def _replay_one(study, optimization: Optimization, row: dict) -> None:
     import optuna
     from optuna.trial import TrialState
 
     distributions = _distributions(optimization)
-    for row in rows:
-        values = typed_trial(row)
-        params = {name: values[name] for name in optimization.variables}
-        judged = _judged(optimization, {**values, "status": row["status"]})
-        if row["status"] != "ok" or (optimization.sampler == "cmaes" and not judged["feasible"]):
-            trial = optuna.trial.create_trial(state=TrialState.FAIL, params=params, distributions=distributions)
-        else:
-            trial = optuna.trial.create_trial(value=float(judged["_told"]), params=params,
-                                              distributions=distributions,
-                                              constraints=_constraint_map(optimization, judged["_violations"])
-                                              if optimization.sampler == "tpe" else None)
-        study.add_trial(trial)
+    values = typed_trial(row)
+    params = {name: values[name] for name in optimization.variables}
+    for name, value in params.items():
+        if not distributions[name].low <= value <= distributions[name].high:
+            raise ValueError(f"{name} = {value!r} is outside the bounds {optimization.variables[name]}")
+    judged = _judged(optimization, {**values, "status": row["status"]})
+    if row["status"] != "ok" or (optimization.sampler == "cmaes" and not judged["feasible"]):
+        trial = optuna.trial.create_trial(state=TrialState.FAIL, params=params, distributions=distributions)
+    else:
+        trial = optuna.trial.create_trial(value=float(judged["_told"]), params=params, distributions=distributions,
+                                          constraints=_constraint_map(optimization, judged["_violations"])
+                                          if optimization.sampler == "tpe" else None)
+    study.add_trial(trial)
 
 
 # -- running ----------------------------------------------------------------------------------------
@@ -380,6 +400,7 @@ def run_optimization(optimization: Optimization, out: Path, *, trials: Optional[
         check_address(scheduler)
     evaluate = evaluate or run_design_point
     out = Path(out)
+    check_outputs(optimization, out)
     budget = trials or optimization.trials
     names = fieldnames(optimization)
     journal = Journal(out, optimization.name, names, optimization.digest())
@@ -389,9 +410,9 @@ def run_optimization(optimization: Optimization, out: Path, *, trials: Optional[
         journal.lock()
         try:
             rows = journal.rows_to_resume() if resume else []
-            rows = rows[:budget]
+            budget = max(budget, len(rows))  # a smaller budget keeps every journaled trial and asks for none
             study = _study(optimization)
-            _replay(study, optimization, rows)
+            _replay(study, optimization, rows, journal.partial if journal.partial.is_file() else journal.complete)
             parallel = max(1, len(client.scheduler_info().get("workers", {})) or workers or 1)
             return _run_trials(optimization, journal, client, study, rows, budget, parallel, progress, out, names,
                                evaluate)
@@ -400,6 +421,8 @@ def run_optimization(optimization: Optimization, out: Path, *, trials: Optional[
 
 
 def _run_trials(optimization, journal, client, study, rows, budget, parallel, progress, out, names, evaluate):
+    from concurrent.futures import CancelledError
+
     from distributed import as_completed
 
     journal.start(rows)
@@ -425,7 +448,12 @@ def _run_trials(optimization, journal, client, study, rows, budget, parallel, pr
             ask()
         for future in queue:
             trial, index, point = pending.pop(future)
-            row = _judged(optimization, {**future.result(), "point": index, "finished_at": time.time()})
+            try:
+                result = future.result()
+            except (CancelledError, OSError) as error:  # the scheduler or its connection went away
+                raise ClusterError(f"lost the Dask cluster during trial {index} ({type(error).__name__}); the "
+                                   f"journal {journal.partial} keeps the finished trials: --resume continues") from None
+            row = _judged(optimization, {**result, "point": index, "finished_at": time.time()})
             _tell(study, optimization, trial, row)
             journal.append(row)
             rows.append(row)
@@ -446,11 +474,41 @@ def _run_trials(optimization, journal, client, study, rows, budget, parallel, pr
     parquet = out / f"{optimization.name}.parquet"
     atomic_write(parquet, parquet_bytes(rows, names))
     result = OptimizationResult(optimization, rows, Path(), parquet, evaluate)
+    remove_previous_outputs(journal)
     best = result.best
     result.table = journal.finish({"trials": len(rows), "failed": len(result.failed), "solver": optimization.solver,
                                    "optimization_file": str(optimization.path),
                                    "best_point": None if best is None else int(best["point"])})
     return result
+
+
+def output_names(optimization: Optimization) -> List[str]:
+    """Every file a study writes in its folder (the journal's, the tables, the optimum, the plots)."""
+    return [f"{optimization.name}{suffix}" for suffix in OUTPUT_SUFFIXES] + [f".{optimization.name}.lock"]
+
+
+def check_outputs(optimization: Optimization, out: Path) -> None:
+    """Refuse, before any work, a study whose results would overwrite one of its input files."""
+    from ..core.files import check_output_file
+
+    scenario = load_scenario(optimization.scenario_path, require_fmus=False)
+    inputs = [optimization.path, optimization.scenario_path, scenario.data.path,
+              scenario.data.parameters.full_load_curve_file, scenario.data.parameters.converter_file]
+    if scenario.transmission is not None:
+        inputs.append(scenario.transmission.schedule_file)
+    for name in output_names(optimization):
+        check_output_file(out / name, inputs=inputs, what="--out")
+
+
+def remove_previous_outputs(journal: Journal) -> None:
+    """Delete the optimum and plots the previous study of this name wrote (listed in its summary),
+    before the new table becomes final: the folder never holds one study's table beside another's
+    optimum. Files the summary does not list (the user's) are left alone."""
+    from .journal import read_meta
+
+    for name in read_meta(journal.complete_meta).get("outputs", []):
+        if isinstance(name, str) and "/" not in name and name.startswith(journal.name):
+            (journal.folder / name).unlink(missing_ok=True)
 
 
 def typed_trial(row: dict) -> dict:
@@ -489,8 +547,17 @@ def best_scenario_text(optimization: Optimization, best: dict, folder: Path) -> 
         if spec is not None and spec.is_text and key.endswith("_file") and isinstance(value, str):
             parameters[key] = moved(value)
     for name in optimization.variables:
+        gear = _gear_slot(name)
         if shift_pair(name) is not None:
             document["transmission"]["schedule"] = best_schedule_name(optimization)
+        elif gear is not None and "gear_ratios" in document.get("transmission", {}):
+            key, index = gear  # the gears of a [transmission] table are given there, not in [parameters]
+            transmission = document["transmission"]
+            if key not in transmission:
+                base = load_scenario(optimization.scenario_path, require_fmus=False).model_parameters
+                transmission[key] = [getattr(base, _gear_parameter("efficiency", k + 1))
+                                     for k in range(len(transmission["gear_ratios"]))]
+            transmission[key][index] = float(best[name])
         elif name == "fuel_supply":
             document.setdefault("inputs", {})["fuel_supply"] = float(best[name])
         else:
@@ -504,6 +571,20 @@ def best_scenario_text(optimization: Optimization, best: dict, folder: Path) -> 
     lines = [f"# Written by `hdtc optimize {optimization.path.name}`: the base scenario "
              f"{optimization.scenario_path.name} with the optimum's design values."]
     return "\n".join(lines + toml_lines(document)) + "\n"
+
+
+def _gear_parameter(what: str, gear: int) -> str:
+    """The model parameter of gear `gear`'s ratio or efficiency (gear 1: the planetary's)."""
+    return f"planetary_{what}" if gear == 1 else f"gear_{what}_{gear}"
+
+
+def _gear_slot(name: str) -> Optional[Tuple[str, int]]:
+    """("gear_ratios" or "gear_efficiencies", index) of a gear parameter; None for others."""
+    for what, key in (("ratio", "gear_ratios"), ("efficiency", "gear_efficiencies")):
+        for gear in range(1, 7):
+            if name == _gear_parameter(what, gear):
+                return key, gear - 1
+    return None
 
 
 def best_schedule_name(optimization: Optimization) -> str:
@@ -594,6 +675,11 @@ def summarise(result: OptimizationResult, out: Path, plots: bool = True, stand_i
             drawn.append(optimize_plots.dynamic_factor_plot(optimization, base_run, best_run,
                                                             out / f"{optimization.name}_dynamic_factor.png"))
         files["plots"] = [str(p) for p in drawn]
+    from .journal import read_meta, write_meta
+
+    written = [Path(files[k]).name for k in ("scenario", "schedule") if k in files] + [
+        Path(p).name for p in files.get("plots", [])]
+    write_meta(result.table.with_suffix(".json"), {**read_meta(result.table.with_suffix(".json")), "outputs": written})
     return {"best": best, "base": base, "evaluations": len(result.rows), "failed": len(result.failed),
             "objective": optimization.objective_text, "constraints": [str(c) for c in optimization.constraints],
             "files": files}

@@ -43,8 +43,14 @@ def history_plot(optimization: Optimization, rows: List[dict], path: Path) -> Pa
     ax.set_ylabel(objective_label(optimization))
     ax.set_title(f"{optimization.name}: {len(rows)} trials ({failed} failed, not shown), {optimization.sampler}")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    _legend(ax)
     return save_figure(figure, path)
+
+
+def _legend(ax) -> None:
+    """A legend where the axes have labelled artists (a study of failed trials has none)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=8)
 
 
 def variables_plot(optimization: Optimization, rows: List[dict], best: dict, base: dict, path: Path) -> Path:
@@ -66,7 +72,7 @@ def variables_plot(optimization: Optimization, rows: List[dict], best: dict, bas
         ax.set_xlabel(parameter_label(name) if pair is None else f"upshift {pair}-{pair + 1} at full fuel [km/h]")
         ax.set_ylabel(objective_label(optimization))
         ax.grid(True, alpha=0.3)
-    axes[0][0].legend(loc="best", fontsize=8)
+    _legend(axes[0][0])
     return save_figure(figure, path)
 
 

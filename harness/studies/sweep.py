@@ -92,11 +92,12 @@ class Sweep:
 
 def study_digest(content: dict, scenario_path: Path) -> str:
     """The digest of a study (sweep or optimisation): its definition `content` and the base
-    scenario's files (the scenario, its data set and curve files)."""
+    scenario's files (the scenario, its data set and curve files, its shift schedule)."""
     scenario = load_scenario(scenario_path, require_fmus=False)
     digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode())
+    schedule = () if scenario.transmission is None else (scenario.transmission.schedule_file,)
     for path in (scenario_path, scenario.data.path, scenario.data.parameters.full_load_curve_file,
-                 scenario.data.parameters.converter_file):
+                 scenario.data.parameters.converter_file, *schedule):
         digest.update(Path(path).read_bytes())
     return digest.hexdigest()
 

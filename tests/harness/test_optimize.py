@@ -125,7 +125,9 @@ def test_resume_after_a_kill_continues_the_study(fmus, tmp_path):
 
 @pytest.mark.parametrize("body, message", [
     ('objective = "top_speed"\n', "[optimize] objective names 'top_speed', not a figure"),
+    ('objective = "--max_speed"\n', "[optimize] objective names '-max_speed', not a figure"),
     ('constraints = ["max_speed > 40"]\n', 'must read "<figure> >= <number>"'),
+    ('constraints = ["max_speed >= 1e999"]\n', "'1e999' is not a finite number"),
 ])
 def test_bad_heads_are_refused_naming_the_field(tmp_path, body, message):
     text = optimization_file(tmp_path).read_text()
@@ -142,6 +144,7 @@ def test_bad_heads_are_refused_naming_the_field(tmp_path, body, message):
     ("[variables.planetary_efficiency]\nlower = 0.9\nupper = 1.2\n", "[variables.planetary_efficiency] upper = 1.2"),
     ("[variables.gearbox]\nlower = 1.0\nupper = 2.0\n", "[variables.gearbox] is not a design variable"),
     ("[variables.mass]\nlower = 1400.0\nupper = 1000.0\n", "upper = 1000: must be greater than lower = 1400"),
+    ("[variables.gear_count]\nlower = 1\nupper = 6\n", "[variables.gear_count] changes the gearset's structure"),
 ])
 def test_bad_variables_are_refused_naming_the_field(tmp_path, variables, message):
     path = tmp_path / "bad.toml"
@@ -191,3 +194,41 @@ def test_objectives_by_hand(tmp_path, objective, figures, expected):
     path.write_text(f'[optimize]\nname = "o"\nscenario = "{BASE}"\nobjective = {objective}\n'
                     '[variables.mass]\nlower = 1000.0\nupper = 1400.0\n')
     assert load_optimization(path).objective_of(figures) == pytest.approx(expected, rel=1e-15)
+
+
+def test_results_never_overwrite_an_input_and_a_planted_lock_link_is_refused(tmp_path):
+    """An optimisation file named like the optimum's scenario in --out is refused before anything
+    runs; a symbolic link planted as the journal's lock is refused, its target untouched."""
+    from hdtc.core.errors import OutputError
+    from hdtc.studies.journal import Journal
+
+    out = tmp_path / "out"
+    out.mkdir()
+    path = optimization_file(out, name="probe_best")
+    path.write_text(path.read_text().replace('name = "probe_best"', 'name = "probe"'))
+    with pytest.raises(OutputError) as failure:
+        run_optimization(load_optimization(path), out, progress=False, evaluate=stand_in)
+    assert "is one of the command's input files" in str(failure.value)
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep")
+    (out / ".probe.lock").symlink_to(victim)
+    with pytest.raises(ScenarioError) as failure:
+        Journal(out, "probe", ["point"], "digest").lock()
+    assert "a link is refused" in str(failure.value) and victim.read_text() == "keep"
+
+
+def test_the_optimum_of_gear_ratios_is_written_into_the_transmission_table(tmp_path):
+    """two_speed.toml gives its gears in [transmission] gear_ratios: the optimum's ratios go there
+    (not into [parameters], which that scenario refuses), and the file loads with them."""
+    from hdtc.studies.optimize import best_scenario_text
+
+    path = tmp_path / "gears.toml"
+    path.write_text(f'[optimize]\nname = "gears"\nscenario = "{ROOT / "scenarios" / "automatic" / "two_speed.toml"}"\n'
+                    'objective = "time_0_100_kmh"\n[variables.planetary_ratio]\nlower = 1.2\nupper = 2.0\n'
+                    '[variables.gear_ratio_2]\nlower = 0.8\nupper = 1.1\n')
+    optimization = load_optimization(path)
+    best = {"point": 3, "objective": 40.0, "planetary_ratio": 1.7, "gear_ratio_2": 0.9}
+    scenario_file = tmp_path / "gears_best.toml"
+    scenario_file.write_text(best_scenario_text(optimization, best, tmp_path))
+    parameters = load_scenario(scenario_file, require_fmus=False).model_parameters
+    assert (parameters.planetary_ratio, parameters.gear_ratio_2) == (1.7, 0.9)
