@@ -105,6 +105,11 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
         if scheduler:
             address = check_address(scheduler)
             check_scheduler(address, timeout)
+            # a lost connection is reported by the study as one line; distributed's own log of it
+            # (a traceback from its reconnect task) would come before that line
+            quiet = logging.getLogger("distributed.client")
+            stack.callback(quiet.setLevel, quiet.level)
+            quiet.setLevel(logging.CRITICAL)
             try:
                 client = Client(address, timeout=f"{timeout}s")
             except (OSError, TimeoutError) as error:
