@@ -47,7 +47,7 @@ from ..core.files import atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
-from .sweep import (FIGURES, SOLVERS, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
+from .sweep import (FIGURES, SOLVERS, bounds, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
                     study_digest, sweepable, typed)
 
 SAMPLERS = ("tpe", "cmaes")
@@ -185,9 +185,7 @@ def load_optimization(path) -> Optimization:
                                 f"{', '.join(sweepable())}, or upshift_kmh_<pair> (the full-fuel upshift speed of "
                                 "a gear pair, 1 for 1-2)")
         reader = StrictTable(path, f"variables.{variable}", table, ScenarioError)
-        lower, upper = reader.number("lower"), reader.number("upper")
-        if not upper > lower:
-            reader.fail("upper", f"= {upper:g}: must be greater than lower = {lower:g}")
+        lower, upper = bounds(reader)
         for key, value in (("lower", lower), ("upper", upper)):  # every point must be a valid value
             if pair is not None:
                 if not 0.0 < value <= MAX_SHIFT_SPEED_KMH:
@@ -200,7 +198,6 @@ def load_optimization(path) -> Optimization:
                     PARAMETERS_BY_NAME[variable].check(value, f"{reader.where(key)}")
                 except ValueError as error:
                     raise ScenarioError(str(error)) from None
-        reader.finish()
         variables[variable] = (lower, upper)
     return Optimization(path, name, scenario_path, variables, objective, constraints, trials, seed, sampler, solver)
 

@@ -176,13 +176,18 @@ def load_sweep(path, max_points: int = DEFAULT_MAX_POINTS) -> Sweep:
     return sweep
 
 
+def bounds(table: StrictTable) -> Tuple[float, float]:
+    """(lower, upper) of a parameter table with only those two keys, upper above lower."""
+    lower, upper = table.number("lower"), table.number("upper")
+    if not upper > lower:
+        table.fail("upper", f"= {upper:g}: must be greater than lower = {lower:g}")
+    table.finish()
+    return (lower, upper)
+
+
 def _parameter_values(table: StrictTable, method: str) -> tuple:
     if method == "latin-hypercube":
-        lower, upper = table.number("lower"), table.number("upper")
-        if not upper > lower:
-            table.fail("upper", f"= {upper:g}: must be greater than lower = {lower:g}")
-        table.finish()
-        return (lower, upper)
+        return bounds(table)
     if table.has("values"):
         values = table.numbers("values", "the values to run")
     else:
