@@ -67,14 +67,17 @@ class _Piece:
         return fit, origin, scale
 
 
-def refine_peak(time: np.ndarray, values: np.ndarray, breaks: Sequence[int] = ()) -> Tuple[float, float, int]:
+def refine_peak(time: np.ndarray, values: np.ndarray, breaks: Sequence[int] = (),
+                break_times: Sequence[float] = ()) -> Tuple[float, float, int]:
     """(time, value) of the maximum of sampled `values`, refined between samples; and the index.
 
     Within a smooth stretch (no input change), the polynomial through the largest sample and
     its neighbours (five points: the error falls as the sampling interval to the fifth power)
     is maximised between the neighbouring samples. A maximum at the end of a stretch that an
     input change cuts off is the stretch's limit at the change (its polynomial extrapolated to
-    the event time). At the ends of the series the largest sample itself is returned.
+    the change's time: the first sample after it, or the one of `break_times`, instants where
+    the series changes between samples such as a shift's synchronisation, that lies between).
+    At the ends of the series the largest sample itself is returned.
     """
     index = int(np.argmax(values))
     piece = _Piece(time, index, breaks)
@@ -84,10 +87,10 @@ def refine_peak(time: np.ndarray, values: np.ndarray, breaks: Sequence[int] = ()
     if index == piece.end - 1:
         if piece.end == len(time):
             return float(time[index]), float(values[index]), index
-        at = (time[piece.end] - origin) / scale  # the event time: the left limit of the stretch
-        limit = float(polynomial(at))
+        change = min((b for b in break_times if time[index] < b <= time[piece.end]), default=time[piece.end])
+        limit = float(polynomial((change - origin) / scale))  # the left limit of the stretch at the change
         if limit > values[index]:
-            return float(time[piece.end]), limit, index
+            return float(change), limit, index
         return float(time[index]), float(values[index]), index
     low, high = (time[index - 1] - origin) / scale, (time[index + 1] - origin) / scale
     candidates = [0.0] + [r.real for r in polynomial.deriv().roots()
@@ -115,9 +118,11 @@ def compute_metrics(
     rolling_resistance_coefficient: float,
     rotating_mass_coefficient: float,
     gravity: float,
+    break_times: Sequence[float] = (),
 ) -> dict:
     """Metrics of a run from columns ``time``, ``vehicle_speed``, ``acceleration``, ``dynamic_factor``
-    (and the input columns, whose changes mark where the series is not smooth)."""
+    (and the input columns, whose changes mark where the series is not smooth); `break_times`: the
+    instants between samples where it is not smooth either (`synchronisation_times`)."""
     time = np.asarray(series["time"], dtype=float)
     speed = np.asarray(series["vehicle_speed"], dtype=float)
     acceleration = np.asarray(series["acceleration"], dtype=float)
@@ -126,9 +131,9 @@ def compute_metrics(
         raise ValueError(f"a run needs at least three samples for its metrics, got {len(time)}")
     f = rolling_resistance_coefficient
     breaks = input_breaks(series)
-    t_peak, d_max, index = refine_peak(time, dynamic_factor, breaks)
-    _, v_max, _ = refine_peak(time, speed, breaks)
-    _, j_max, _ = refine_peak(time, acceleration, breaks)
+    t_peak, d_max, index = refine_peak(time, dynamic_factor, breaks, break_times)
+    _, v_max, _ = refine_peak(time, speed, breaks, break_times)
+    _, j_max, _ = refine_peak(time, acceleration, breaks, break_times)
     figures = {}
     if "distance" in series:
         figures = standing_start(time, speed, acceleration, np.asarray(series["distance"], dtype=float))
@@ -148,6 +153,12 @@ def compute_metrics(
 
 
 LOCKED_SLIP = 0.1  # rad/s (about 1 rpm): the lock-up clutch counts as stuck below this slip with capacity
+
+
+def synchronisation_times(shifts: Sequence[Mapping]) -> Tuple[float, ...]:
+    """The instants the shifts of a run (`outputs.SHIFT_FIELDS` records) ended their inertia phase:
+    the series changes there, between samples."""
+    return tuple(shift["time"] + shift["duration"] for shift in shifts if shift.get("duration"))
 
 
 def locked_time_share(series: Mapping[str, np.ndarray]) -> float:

@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 
 from .assembly import initial_pump_speed
 from .lockup import LockupClutch, holding_torque, release_direction, slipping, static_locked_torque
-from .metrics import compute_metrics
+from .metrics import compute_metrics, synchronisation_times
 from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
 from .run import RunSettings
@@ -348,6 +348,7 @@ def solve_reference(
         rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
         rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
         gravity=first_gear.gravity,
+        break_times=synchronisation_times(shifts),
     )
     return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations,
                            shifts, lockups)

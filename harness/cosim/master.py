@@ -28,7 +28,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
-from hdtc_physics.metrics import compute_metrics
+from hdtc_physics.metrics import compute_metrics, synchronisation_times
 from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
 
 from ..core import interrupts
@@ -147,6 +147,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     columns = ("time",) + INPUT_COLUMNS + tuple(name for _, name in recorded)
     series = {name: np.array([row[k] for row in rows], dtype=float) for k, name in enumerate(columns)}
     metrics = {}
+    shifts = master.shifts.records if master is not None and master.shifts is not None else []
     if len(rows) >= 3:
         first_gear = make_powertrain(scenario.model_data).in_gear(1).vehicle_side
         metrics = compute_metrics(
@@ -154,13 +155,13 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
             rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
             rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
             gravity=first_gear.gravity,
+            break_times=synchronisation_times(shifts),
         )
     if master is not None and metrics.get("locked_time_share") and not master.uses_jacobian:
         warnings.append(f"the lock-up clutch was stuck for {100.0 * metrics['locked_time_share']:.0f} % of the run "
                         f"with the {master.scheme} scheme, which passes the engine's inertia torque a step late: "
                         "D_max and j_max can be far off (docs/coupling.md, locked mode); use interface-jacobian")
     end_time = float(series["time"][-1]) if rows else 0.0
-    shifts = master.shifts.records if master is not None and master.shifts is not None else []
     lockups = master.lockups.records if master is not None and master.lockups is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
                        wallclock.perf_counter() - started, iterations, warnings, shifts, lockups, rejected)
@@ -295,7 +296,7 @@ class Master:
                                       scenario.run, periods) if coupling.adaptive
                         else FixedSteps(coupling.communication_step))
         self.tolerance = coupling.tolerance
-        self.pump_model = coupling.adaptive  # the engine's linear pump model reaches the vehicle (adaptive steps)
+        self.pump_model = coupling.pump_model  # the engine's linear pump model reaches the vehicle
         self.vehicle_pump_part = vehicle.port(["turbine_torque_pump_change"])
         self.ramp = 0.0  # the turbine speed's mean rate over the last step: the vehicle's α_0
         self.torque_scale = 1.0  # N·m: the largest turbine torque so far, the error test's floor

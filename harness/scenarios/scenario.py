@@ -50,6 +50,7 @@ SMALLEST_STEP = 1e-5                    # s
 LARGEST_STEP = 10.0                     # s
 STEP_CONTROLS = ("adaptive", "fixed")
 ADAPTIVE_SCHEMES = ("interface-jacobian",)  # the schemes with an error estimate (docs/coupling.md)
+PUMP_MODEL_SCHEMES = ("interface-jacobian", "iterative")  # the schemes that pass the Engine's linear pump model
 DEFAULT_TOLERANCE = 1e-5                # relative: the adaptive master's error per step
 DEFAULT_MIN_STEP = 1e-3                 # s
 DEFAULT_MAX_STEP = 5.0                  # s
@@ -61,7 +62,9 @@ class Coupling:
     """How the master couples the FMUs (docs/coupling.md). With ``step_control = "adaptive"`` the
     communication step follows an error estimate, between `min_step` and `max_step` from a first
     step of `communication_step`, and the FMUs integrate under error control; "fixed" steps every
-    `communication_step` with RK4 sub-steps inside the FMUs (parity with fixed-step masters)."""
+    `communication_step` with RK4 sub-steps inside the FMUs (parity with fixed-step masters).
+    `pump_model`: the interface-Jacobian step also passes the Engine's linear pump model to the
+    Vehicle (ten times less coupling error on a fuel step; off for the expansion alone)."""
 
     scheme: str = DEFAULT_SCHEME
     communication_step: float = DEFAULT_COMMUNICATION_STEP
@@ -73,6 +76,7 @@ class Coupling:
     tolerance: float = DEFAULT_TOLERANCE
     min_step: float = DEFAULT_MIN_STEP
     max_step: float = DEFAULT_MAX_STEP
+    pump_model: bool = True
 
     @property
     def adaptive(self) -> bool:
@@ -171,6 +175,7 @@ OVERRIDE_KEYS = {
     "communication_step": ("coupling", "communication_step"),
     "step_control": ("coupling", "step_control"),
     "tolerance": ("coupling", "tolerance"),
+    "pump_model": ("coupling", "pump_model"),
     "max_time": ("stop", "max_time"),
     "initial_gear": ("transmission", "initial_gear"),
     "shift_schedule": ("transmission", "schedule"),
@@ -497,6 +502,9 @@ def _coupling(path: Path, table) -> Coupling:
     for key in ("tolerance", "min_step", "max_step"):
         if reader.has(key) and control != "adaptive":
             reader.fail(key, "applies to step_control = \"adaptive\" only")
+    if reader.has("pump_model") and scheme not in PUMP_MODEL_SCHEMES:
+        reader.fail("pump_model", f"applies to the schemes {' and '.join(PUMP_MODEL_SCHEMES)} only "
+                                  f"(scheme = {scheme!r} passes the torque alone)")
     min_step = reader.number("min_step", DEFAULT_MIN_STEP, lower=SMALLEST_STEP, upper=LARGEST_STEP, unit="s")
     max_step = reader.number("max_step", max(DEFAULT_MAX_STEP, min_step), lower=min_step, upper=MAX_TIME_LIMIT,
                              unit="s", what=f"at least min_step = {min_step:g} s")
@@ -508,6 +516,7 @@ def _coupling(path: Path, table) -> Coupling:
         iteration_tolerance=reader.number("iteration_tolerance", Coupling.iteration_tolerance, lower=0.0,
                                           lower_open=True, upper=1.0),
         step_control=control, min_step=min_step, max_step=max_step,
+        pump_model=reader.boolean("pump_model", Coupling.pump_model),
         tolerance=reader.number("tolerance", DEFAULT_TOLERANCE, lower=1e-10, upper=1e-1),
         engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=SMALLEST_STEP,
                                          upper=LARGEST_STEP, unit="s"),

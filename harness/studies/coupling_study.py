@@ -16,34 +16,55 @@ from ..results.runs import cosimulate, solve
 from ..scenarios.scenario import SCHEMES, load_scenario
 
 DEFAULT_STEPS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
-STUDY_METRICS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration")
+STUDY_METRICS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration",
+                 "time_80_120_kmh")
+WITHOUT_PUMP_MODEL = "interface-jacobian, expansion only"  # the bond's torque expansion without the pump model
+
+
+def study_variants(schemes: Sequence[str]):
+    """(label, overrides) of every coupling studied: each scheme, and the interface-Jacobian scheme
+    also without the Engine's pump model (the expansion alone), to show what the model buys."""
+    variants = []
+    for scheme in schemes:
+        variants.append((scheme, dict(scheme=scheme)))
+        if scheme == "interface-jacobian":
+            variants.append((WITHOUT_PUMP_MODEL, dict(scheme=scheme, pump_model=False)))
+    return variants
+
+
+def relative_errors(metrics: dict, reference: dict) -> dict:
+    """|metric − reference| / |reference| of every metric both runs have (the 80–120 km/h time is
+    None where the car cannot do it)."""
+    return {key: abs(metrics[key] - reference[key]) / abs(reference[key]) for key in METRIC_KEYS
+            if metrics.get(key) is not None and reference.get(key)}
 
 
 def coupling_study(scenario_path: Path, steps: Sequence[float] = DEFAULT_STEPS, schemes: Sequence[str] = SCHEMES,
                    repeats: int = 3, out=print) -> List[dict]:
-    """One row per (scheme, step): errors of the metrics, median wall time, steps, passes."""
+    """One row per (coupling, step): errors of the metrics, median wall time, steps, passes."""
     # Every setting is loaded (and so checked, as `hdtc run --step` checks it) before any runs.
-    variants = [load_scenario(scenario_path, scheme=scheme, communication_step=step)
-                for scheme in schemes for step in steps]
+    variants = [(label, load_scenario(scenario_path, communication_step=step, **overrides))
+                for label, overrides in study_variants(schemes) for step in steps]
     reference = solve(load_scenario(scenario_path)).metrics
     rows = []
-    for variant in variants:
-        scheme, step = variant.coupling.scheme, variant.coupling.communication_step
+    for label, variant in variants:
+        step = variant.coupling.communication_step
         records = [cosimulate(variant) for _ in range(repeats)]
         record = records[0]
-        errors = {key: abs(record.metrics[key] - reference[key]) / abs(reference[key]) for key in METRIC_KEYS}
-        row = {"scheme": scheme, "step": step, "wall_time": statistics.median(r.wall_time for r in records),
+        errors = relative_errors(record.metrics, reference)
+        row = {"scheme": label, "step": step, "wall_time": statistics.median(r.wall_time for r in records),
                "communication_steps": record.communication_steps, "complete": record.complete,
-               "max_error": max(errors[key] for key in STUDY_METRICS), **errors}
+               "max_error": max(errors.get(key, 0.0) for key in STUDY_METRICS), **errors}
         rows.append(row)
-        out(f"  {scheme:<20} h = {step:<6g} max error {row['max_error']:.2e}  wall {row['wall_time']:.2f} s")
+        out(f"  {label:<36} h = {step:<6g} max error {row['max_error']:.2e}  wall {row['wall_time']:.2f} s")
     return rows
 
 
 def study_markdown(rows: List[dict]) -> str:
-    header = ["scheme", "step [s]", "D_max", "V_Dmax", "v_max", "j_max", "wall time [s] (median)", "steps"]
-    body = [[r["scheme"], f"{r['step']:g}", *(f"{r[k]:.1e}" for k in STUDY_METRICS), f"{r['wall_time']:.2f}",
-             str(r["communication_steps"])] for r in rows]
+    header = ["coupling", "step [s]", "D_max", "V_Dmax", "v_max", "j_max", "t 80–120 km/h",
+              "wall time [s] (median)", "steps"]
+    body = [[r["scheme"], f"{r['step']:g}", *(f"{r[k]:.1e}" if k in r else "-" for k in STUDY_METRICS),
+             f"{r['wall_time']:.2f}", str(r["communication_steps"])] for r in rows]
     return markdown_table(header, body)
 
 
@@ -59,7 +80,7 @@ def study_plot(rows: List[dict], path: Path, title: str) -> Path:
     for axis in (left, right):
         axis.axhline(1e-3, color="gray", linestyle="--", linewidth=0.8)
         axis.grid(True, which="both", alpha=0.3)
-        axis.set_ylabel("largest relative error of D_max, V_Dmax, v_max, j_max")
+        axis.set_ylabel("largest relative error of D_max, V_Dmax, v_max, j_max, t 80–120")
     left.set_xlabel("communication step [s]")
     right.set_xlabel("wall time per run [s] (median)")
     left.legend(loc="best")

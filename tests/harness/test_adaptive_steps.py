@@ -78,9 +78,12 @@ def test_automatic_transmission_shifts_at_the_same_times(fmus):
     ({"scheme": "gauss-seidel", "step_control": "adaptive"}, "needs the scheme interface-jacobian"),
     ({"step_control": "adaptive", "min_step": 0.1, "communication_step": 0.05}, "must lie in [min_step, max_step]"),
     ({"step_control": "sometimes"}, "step_control"),
+    ({"scheme": "jacobi", "pump_model": True}, "pump_model applies to the schemes interface-jacobian and iterative"),
+    ({"pump_model": "yes"}, "pump_model"),
 ])
 def test_bad_step_control_is_refused_naming_the_field(tmp_path, table, message):
-    lines = "\n".join(f"{key} = {value!r}".replace("'", '"') for key, value in table.items())
+    lines = "\n".join(f"{key} = {str(value).lower() if isinstance(value, bool) else repr(value)}".replace("'", '"')
+                      for key, value in table.items())
     source = (PAPER_FOLDER / "fuel100_im1.toml").read_text().replace(
         'data = "../../data/paper/powertrain.toml"', f'data = "{(PAPER_FOLDER / "../../data/paper/powertrain.toml").resolve()}"')
     path = tmp_path / "bad.toml"

@@ -9,9 +9,11 @@ from hdtc_physics.outputs import METRIC_KEYS
 from support import relative_error
 
 TARGET = 1e-3  # every metric within 0.1 % of the reference at the default settings (the harness issue)
-# the standing-start figures to 1e-4 (VEHICLE_TESTS.md): the Hermite crossings are far better than that
+# the standing-start and kick-down figures to 1e-4 (VEHICLE_TESTS.md): the Hermite crossings are far
+# better than that, and the pump model keeps the kick-down's fuel step within it (3.2e-5 at worst)
 ROAD_TEST_TARGETS = {"time_0_100_kmh": 1e-4, "time_0_400_m": 1e-4, "speed_at_400_m": 1e-4, "time_0_1000_m": 1e-4,
-                     "speed_at_1000_m": 1e-4, "cruise_fuel_supply_80_kmh": 1e-12, "max_start_grade_percent": 1e-12}
+                     "speed_at_1000_m": 1e-4, "time_80_120_kmh": 1e-4, "cruise_fuel_supply_80_kmh": 1e-12,
+                     "max_start_grade_percent": 1e-12}
 
 
 @pytest.mark.parametrize("case", PAPER_CASES)
@@ -44,3 +46,16 @@ def test_plain_coupling_is_first_order_and_the_default_removes_it(fmus):
     assert 0.008 < plain < 0.016, f"Gauss-Seidel 10 ms: {plain:+.2e}"
     assert 0.008 < error("jacobi", 0.01) < 0.016, "classic Jacobi: first order as well"
     assert abs(error("interface-jacobian", 0.05)) < 1e-5
+
+
+def test_the_pump_model_carries_the_kick_down_fuel_step(fmus):
+    """The 80–120 km/h kick-down of fuel100_im1.5 steps the fuel at t = 0: the pump's acceleration
+    jumps and decays at up to 13 /s within a few steps, which the torque expansion alone (a rate
+    linear in time) overshoots. At 0.1 s the pump model cuts the time's error from 9.5e-4 to 1.0e-4
+    (measured; asserted: below 2e-4 and at least five times smaller)."""
+    scenario = PAPER_FOLDER / "fuel100_im1.5.toml"
+    reference = solve(load_scenario(scenario)).metrics["time_80_120_kmh"]
+    errors = {model: relative_error(cosimulate(load_scenario(scenario, communication_step=0.1, pump_model=model))
+                                    .metrics["time_80_120_kmh"], reference) for model in (True, False)}
+    assert errors[True] < 2e-4, f"with the pump model: {errors[True]:.2e}"
+    assert errors[False] > 5.0 * errors[True], f"expansion only {errors[False]:.2e}, with the model {errors[True]:.2e}"

@@ -8,7 +8,8 @@ inputs recorded at each doStep show where they came from:
 
     Gauss–Seidel:        V(n) sees M_T from E(n−1);  E(n) sees ω_T from V(n)
     Jacobi:              V(n) sees M_T from E(n−1);  E(n) sees ω_T from V(n−1)
-    interface Jacobian:  V(n) sees M_T, J, R from E(n−1);  E(n) ramps ω_T from V(n−1) to V(n)
+    interface Jacobian:  V(n) sees M_T, J, R (and the pump model D, G) from E(n−1);
+                         E(n) ramps ω_T from V(n−1) to V(n)
 """
 from dataclasses import replace
 from types import SimpleNamespace
@@ -70,15 +71,20 @@ class StandIn:
         pass
 
 
-def run(scheme, fail_at=None):
+PUMP_MODEL = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivative")
+
+
+def run(scheme, fail_at=None, pump_model=True):
     scenario = load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.toml")
-    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=H),
+    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=H,
+                                                  pump_model=pump_model),
                        run=replace(scenario.run, max_time=STEPS * H))
     engine = StandIn(ENGINE_VARIABLES, ("turbine_speed", "turbine_acceleration"),
                      {"turbine_torque": 2000.0, "turbine_torque_speed_derivative": 3000.0,
-                      "turbine_torque_rate": 4000.0}, fail_at=fail_at)
-    vehicle = StandIn(VEHICLE_VARIABLES, ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate"),
-                      {"turbine_speed": 1000.0})
+                      "turbine_torque_rate": 4000.0, "turbine_torque_rate_decay": 5000.0,
+                      "turbine_torque_rate_turbine_derivative": 6000.0}, fail_at=fail_at)
+    vehicle = StandIn(VEHICLE_VARIABLES, ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate")
+                      + PUMP_MODEL, {"turbine_speed": 1000.0})
     result = run_cosimulation(scenario, instances=(engine, vehicle))
     return result, engine.seen, vehicle.seen
 
@@ -104,8 +110,20 @@ def test_interface_jacobian_passes_jacobian_and_ramp():
     for n in range(STEPS):
         assert (vehicle[n]["turbine_torque"], vehicle[n]["turbine_torque_speed_derivative"],
                 vehicle[n]["turbine_torque_rate"]) == (2000 + n - 1, 3000 + n - 1, 4000 + n - 1), f"vehicle step {n}"
+        assert (vehicle[n]["turbine_torque_rate_decay"], vehicle[n]["turbine_torque_rate_turbine_derivative"]) == (
+            5000 + n - 1, 6000 + n - 1), f"vehicle step {n}: the pump model"
         assert engine[n]["turbine_speed"] == 1000 + n - 1, "the ramp starts at the old speed"
         assert engine[n]["turbine_acceleration"] == pytest.approx(((1000 + n) - (1000 + n - 1)) / H)
+
+
+@pytest.mark.parametrize("scheme, pump_model", [("interface-jacobian", False), ("gauss-seidel", True),
+                                                ("jacobi", True)])
+def test_without_the_pump_model_the_vehicle_gets_none(scheme, pump_model):
+    """`pump_model = false`, and the plain schemes whatever it says: D = G = 0 reach the vehicle
+    (the torque expansion alone, as from a master that leaves the two inputs unconnected)."""
+    _, _, vehicle = run(scheme, pump_model=pump_model)
+    for n in range(STEPS):
+        assert [vehicle[n][name] for name in PUMP_MODEL] == [0.0, 0.0], f"vehicle step {n}"
 
 
 def test_time_is_a_step_count_and_records_are_complete():

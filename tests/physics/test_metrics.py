@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from hdtc_physics.metrics import compute_metrics, input_breaks, refine_peak
+from hdtc_physics.metrics import compute_metrics, input_breaks, refine_peak, synchronisation_times
 from hdtc_physics.road import exact_grade_percent
 
 
@@ -32,6 +32,23 @@ def test_peak_cut_off_by_an_event_is_the_left_limit():
     assert breaks == (12,)
     t_peak, peak, _ = refine_peak(time, values, breaks)
     assert (t_peak, peak) == pytest.approx((6.0, 0.16), abs=1e-12)
+
+
+def test_peak_cut_off_between_samples_is_the_limit_at_the_synchronisation():
+    """An upshift's inertia phase ends (the clutch synchronises) at 64.954 s, between the samples
+    at 64.95 and 65.0: D rises at 0.01 /s until then and drops after. The maximum is the rising
+    stretch's limit at 64.954 s (0.41230), not its extrapolation to the next sample (0.41270, 1e-3
+    too high: the figure then moved with the sampling grid)."""
+    time = np.round(np.arange(60.0, 70.0, 0.05), 10)
+    sync = 64.954
+    gear = np.where(time < sync, 1.0, 2.0)
+    values = np.where(time < sync, 0.4123 + 0.01 * (time - sync), 0.22 - 0.001 * (time - sync))
+    breaks = input_breaks({"time": time, "gear": gear})
+    shifts = [{"time": 59.2, "from": 1, "to": 2, "vehicle_speed": 37.3, "duration": sync - 59.2, "clutch_heat": 1.0}]
+    assert synchronisation_times(shifts) == pytest.approx((sync,), abs=1e-12)
+    t_peak, peak, _ = refine_peak(time, values, breaks, synchronisation_times(shifts))
+    assert (t_peak, peak) == pytest.approx((sync, 0.4123), abs=1e-12)
+    assert refine_peak(time, values, breaks)[:2] == pytest.approx((65.0, 0.4123 + 0.01 * 0.046), abs=1e-12)
 
 
 def test_exact_grade_by_hand():
