@@ -46,11 +46,12 @@ def reference(scenario: Union[Scenario, PathLike], *, method: str = "LSODA", rto
     return solve(_scenario(scenario, overrides), progress=progress, method=method, rtol=rtol, atol=atol)
 
 
-def paper_cases(progress: bool = False, out=None):
-    """The paper's six cases, co-simulated and by the reference: [(scenario, cosim Run, reference Run)]."""
+def paper_cases(progress: bool = False, out=None, **overrides):
+    """The paper's six cases, co-simulated and by the reference: [(scenario, cosim Run, reference Run)];
+    `overrides` (communication_step, or tolerance for adaptive steps) set the co-simulation's coupling."""
     from .studies.paper import run_paper_cases
 
-    return run_paper_cases(progress=progress, out=out)
+    return run_paper_cases(progress=progress, out=out, **overrides)
 
 
 def paper(progress: bool = False, cases=None):

@@ -220,7 +220,8 @@ def command_paper(args) -> int:
     if args.markdown:
         check_output_file(args.markdown, what="--markdown")
     quiet = args.quiet or args.json
-    results = api.paper_cases(progress=not quiet, out=None if quiet else _log)
+    overrides = {k: v for k, v in (("communication_step", args.step), ("tolerance", args.tolerance)) if v is not None}
+    results = api.paper_cases(progress=not quiet, out=None if quiet else _log, **overrides)
     for run in records(results):
         run.save(inside(Path(args.out), run.name, run.solver), plots=not args.no_plots)
     figures = []
@@ -479,6 +480,15 @@ def parser() -> argparse.ArgumentParser:
         parser_.set_defaults(func=function)
         return parser_
 
+    def step_options(parser_):
+        """--step (fixed communication steps) or --tolerance (adaptive ones) for the co-simulation."""
+        steps = parser_.add_mutually_exclusive_group()
+        steps.add_argument("--step", type=positive,
+                           help="fixed communication steps of this length [s] (checked as the scenario's own step is)")
+        steps.add_argument("--tolerance", type=within(1e-10, 0.1, ""),
+                           help="adaptive communication steps under this relative error tolerance "
+                                "(interface-jacobian scheme; docs/coupling.md)")
+
     def outputs(parser_, plots=True):
         parser_.add_argument("--out", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
         if plots:
@@ -495,12 +505,7 @@ def parser() -> argparse.ArgumentParser:
     run = command("run", command_run, "co-simulate scenarios through the FMUs")
     run.add_argument("scenario", nargs="+", help="scenario files (TOML)")
     run.add_argument("--scheme", choices=SCHEMES, help="override the coupling scheme (choices: %(choices)s)")
-    steps = run.add_mutually_exclusive_group()
-    steps.add_argument("--step", type=positive,
-                       help="fixed communication steps of this length [s] (checked as the scenario's own step is)")
-    steps.add_argument("--tolerance", type=within(1e-10, 0.1, ""),
-                       help="adaptive communication steps under this relative error tolerance "
-                            "(interface-jacobian scheme; docs/coupling.md)")
+    step_options(run)
     outputs(run)
 
     reference = command("reference", command_reference, "solve scenarios with the monolithic reference only")
@@ -508,6 +513,7 @@ def parser() -> argparse.ArgumentParser:
     outputs(reference)
 
     paper = command("paper", command_paper, "the six paper cases: co-simulation, reference and the paper's Table 5")
+    step_options(paper)
     outputs(paper)
     paper.add_argument("--markdown", metavar="FILE", help="also write the comparison table as Markdown to FILE")
     paper.add_argument("--speed-unit", choices=["ms", "kmh"], default="ms",

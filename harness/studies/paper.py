@@ -22,18 +22,35 @@ TABLE5_COLUMNS = (
 )
 
 
-def paper_scenarios() -> List[Scenario]:
-    return [load_scenario(PAPER_FOLDER / f"{case}.toml") for case in PAPER_CASES]
+def paper_scenarios(**overrides) -> List[Scenario]:
+    return [load_scenario(PAPER_FOLDER / f"{case}.toml", **overrides) for case in PAPER_CASES]
 
 
-def run_paper_cases(progress: bool = False, out=None):
-    """[(scenario, cosimulation record, reference record)] for the six cases."""
+def run_paper_cases(progress: bool = False, out=None, **overrides):
+    """[(scenario, cosimulation record, reference record)] for the six cases; `overrides` set the
+    co-simulation's coupling (the reference solves the case as its file has it)."""
     results = []
-    for scenario in paper_scenarios():
+    for scenario in paper_scenarios(**overrides):
         if out:
             out(f"  {scenario.name}: co-simulating and solving the reference ...")
         results.append((scenario, cosimulate(scenario, progress=progress), solve(scenario, progress=progress)))
     return results
+
+
+def coupling_label(coupling) -> str:
+    if coupling.adaptive:
+        return f"{coupling.scheme}, adaptive steps, tolerance {coupling.tolerance:g}"
+    return f"{coupling.scheme}, communication step {coupling.communication_step:g} s"
+
+
+def wall_time_line(results) -> str:
+    """The six runs' wall times, co-simulation against reference, measured in this run (each
+    case's own run; the kick-down runs of the road tests not counted)."""
+    cosim = sum(c.wall_time for _, c, _ in results)
+    reference = sum(r.wall_time for _, _, r in results)
+    steps = sum(c.communication_steps or 0 for _, c, _ in results)
+    return (f"wall time of the six runs: co-simulation {cosim:.2f} s ({steps} communication steps), reference "
+            f"{reference:.2f} s: ratio {cosim / reference:.2f} (kick-down runs not counted)")
 
 
 def _deviation(value, reference) -> str:
@@ -96,7 +113,7 @@ def comparison_text(results) -> str:
     deviation, key, case = largest_cosim_deviation(results)
     lines = [
         "Paper Table 5 | monolithic reference (scipy LSODA, rtol 1e-10) | co-simulated Engine + Vehicle FMUs "
-        f"({coupling.scheme}, communication step {coupling.communication_step:g} s)",
+        f"({coupling_label(coupling)})",
         "",
         text_table(HEADER, comparison_rows(results)),
         "",
@@ -110,6 +127,7 @@ def comparison_text(results) -> str:
         "",
         "largest co-simulation deviation of the road-test figures: {:.2e} ({}, {})".format(
             *largest_cosim_deviation(results, ROAD_TEST_COLUMNS)),
+        wall_time_line(results),
     ]
     return "\n".join(lines)
 

@@ -58,6 +58,23 @@ def test_paper_json_has_cosim_reference_and_paper(fmus, tmp_path):
     assert entries[5]["paper"] == {}, "the paper gives no values for 75 % / i_m = 1"
 
 
+def test_paper_with_adaptive_steps_reports_both_wall_times(fmus, tmp_path):
+    """`hdtc paper --tolerance`: the co-simulation steps adaptively (the reference as always), the
+    header says so, and the wall-time line sums the six runs' own wall times (their metrics.json)."""
+    completed = hdtc("paper", "--out", tmp_path, "--no-plots", "--quiet", "--tolerance", "1e-3")
+    assert completed.returncode == 0, completed.stderr
+    assert "(interface-jacobian, adaptive steps, tolerance 0.001)" in completed.stdout
+    line = next(l for l in completed.stdout.splitlines() if l.startswith("wall time of the six runs"))
+    summaries = {solver: [json.loads(p.read_text()) for p in sorted(tmp_path.glob(f"*/{solver}/metrics.json"))]
+                 for solver in ("cosimulation", "reference")}
+    assert [len(s) for s in summaries.values()] == [6, 6], summaries
+    assert all(s["step_control"] == "adaptive" and s["tolerance"] == 1e-3 for s in summaries["cosimulation"])
+    cosim, reference = (sum(s["wall_time"] for s in summaries[k]) for k in ("cosimulation", "reference"))
+    steps = sum(s["communication_steps"] for s in summaries["cosimulation"])
+    assert f"co-simulation {cosim:.2f} s ({steps} communication steps), reference {reference:.2f} s" in line, line
+    assert hdtc("paper", "--step", "0.1", "--tolerance", "1e-3").returncode == 2
+
+
 def test_bad_scenario_gives_one_line_and_exit_code_2(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(f'[scenario]\nname = "bad"\ndata = "{DATA / "powertrain.toml"}"\n[inputs]\nfuel_supply = 2.0\n')
