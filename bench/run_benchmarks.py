@@ -52,15 +52,23 @@ def worst_metric(metrics, reference):
 
 
 # -- 1. the paper table ------------------------------------------------------------------------------
+PAPER_TOLERANCE = 1e-4  # the adaptive co-simulation's tolerance in the paper table
+
+
 def paper_table(repeats: int, out=print):
-    rows, totals = [], {"cosim": 0.0, "rk4": 0.0, "reference": 0.0, "simulated": 0.0}
-    worst = 0.0
+    rows, totals = [], {"cosim": 0.0, "rk4": 0.0, "reference": 0.0, "simulated": 0.0, "adaptive": 0.0}
+    worst = adaptive_worst = 0.0
     for scenario in paper_scenarios():
         model, parameters = reference_model(scenario)
         start = dict(initial_mode=parameters.initial_mode, idle_speed=parameters.idle_speed)
+        adaptive_scenario = load_scenario(scenario.path, tolerance=PAPER_TOLERANCE)
 
         def cosim():
             record = cosimulate(scenario)
+            return record.wall_time, record
+
+        def adaptive():
+            record = cosimulate(adaptive_scenario)
             return record.wall_time, record
 
         def rk4():
@@ -73,30 +81,40 @@ def paper_table(repeats: int, out=print):
 
         reference_time, reference = median_of(scipy_reference, repeats)
         cosim_time, record = median_of(cosim, repeats)
+        adaptive_time, adaptive_record = median_of(adaptive, repeats)
         rk4_time, rk4_result = median_of(rk4, repeats)
         error = worst_error(record.metrics, reference.metrics)
         worst = max(worst, error)
+        adaptive_error = worst_metric(adaptive_record.metrics, reference.metrics)
+        adaptive_worst = max(adaptive_worst, adaptive_error[0])
         simulated = record.simulated_time
         for key, value in (("cosim", cosim_time), ("rk4", rk4_time), ("reference", reference_time),
-                           ("simulated", simulated)):
+                           ("simulated", simulated), ("adaptive", adaptive_time)):
             totals[key] += value
-        rows.append([scenario.name, f"{simulated:.1f}", f"{cosim_time:.3f}", f"{rk4_time:.3f}", f"{reference_time:.3f}",
-                     f"{cosim_time / rk4_time:.2f}", f"{cosim_time / reference_time:.2f}",
-                     f"{simulated / cosim_time:.0f}", f"{error:.1e}",
+        rows.append([scenario.name, f"{simulated:.1f}", f"{cosim_time:.3f}", f"{adaptive_time:.3f}", f"{rk4_time:.3f}",
+                     f"{reference_time:.3f}", f"{cosim_time / rk4_time:.2f}", f"{cosim_time / reference_time:.2f}",
+                     f"{adaptive_time / reference_time:.2f}", f"{record.communication_steps}",
+                     f"{adaptive_record.communication_steps} ({adaptive_record.rejected_steps})", f"{error:.1e}",
+                     f"{adaptive_error[0]:.1e} ({adaptive_error[1]})",
                      f"{worst_error(rk4_result.metrics, reference.metrics):.1e}"])
-        out(f"  paper {scenario.name}: co-sim {cosim_time:.3f} s, RK4 {rk4_time:.3f} s, scipy {reference_time:.3f} s")
-    rows.append(["**all six**", f"{totals['simulated']:.1f}", f"{totals['cosim']:.3f}", f"{totals['rk4']:.3f}",
-                 f"{totals['reference']:.3f}", f"**{totals['cosim'] / totals['rk4']:.2f}**",
-                 f"{totals['cosim'] / totals['reference']:.2f}", f"{totals['simulated'] / totals['cosim']:.0f}",
-                 f"**{worst:.1e}**", ""])
-    header = ["case", "simulated [s]", "co-sim [s]", "(a) RK4 1 ms [s]", "(b) scipy [s]", "co-sim / (a)",
-              "co-sim / (b)", "sim s per wall s", "co-sim worst metric error", "(a) worst metric error"]
+        out(f"  paper {scenario.name}: co-sim {cosim_time:.3f} s, adaptive {adaptive_time:.3f} s, RK4 {rk4_time:.3f} s, "
+            f"scipy {reference_time:.3f} s")
+    rows.append(["**all six**", f"{totals['simulated']:.1f}", f"{totals['cosim']:.3f}", f"{totals['adaptive']:.3f}",
+                 f"{totals['rk4']:.3f}", f"{totals['reference']:.3f}", f"**{totals['cosim'] / totals['rk4']:.2f}**",
+                 f"{totals['cosim'] / totals['reference']:.2f}", f"**{totals['adaptive'] / totals['reference']:.2f}**",
+                 "", "", f"**{worst:.1e}**", f"**{adaptive_worst:.1e}**", ""])
+    header = ["case", "simulated [s]", "co-sim [s]", f"adaptive {PAPER_TOLERANCE:g} [s]", "(a) RK4 1 ms [s]",
+              "(b) scipy [s]", "co-sim / (a)", "co-sim / (b)", "adaptive / (b)", "co-sim steps",
+              "adaptive steps (retaken)", "co-sim worst metric error", "adaptive worst metric error (metric)",
+              "(a) worst metric error"]
+    totals["adaptive_worst"] = adaptive_worst
     return markdown_table(header, rows), totals, worst
 
 
 # -- 7. adaptive steps ---------------------------------------------------------------------------------
-ADAPTIVE_TOLERANCES = (1e-3, 1e-4, 1e-5)
+ADAPTIVE_TOLERANCES = (1e-3, 3e-4, 1e-4, 1e-5)
 FIXED_STEPS = (0.1, 0.05)
+BEFORE_COUPLING = dict(pump_model=False, speed_interpolation="linear")  # the interface-Jacobian of 2026-12-15
 
 
 def adaptive_steps(repeats: int, out=print) -> str:
@@ -106,6 +124,9 @@ def adaptive_steps(repeats: int, out=print) -> str:
     scenarios = paper_scenarios()
     references = [solve(s) for s in scenarios]
     variants = [(f"fixed {h:g} s", dict(communication_step=h)) for h in FIXED_STEPS] + [
+        ("fixed 0.05 s, linear speed, no pump model (before)", dict(communication_step=0.05, **BEFORE_COUPLING)),
+        ("adaptive 1e-05, linear speed (before; the FMUs' tolerance then a tenth of it, now a hundredth)",
+         dict(tolerance=1e-5, speed_interpolation="linear"))] + [
         (f"adaptive, tolerance {t:g}", dict(tolerance=t)) for t in ADAPTIVE_TOLERANCES]
     rows = []
     for rtol in (1e-10, 1e-5):
@@ -234,16 +255,33 @@ print(json.dumps({"wall": time.perf_counter() - started, "points": len(rows),
 """
 
 
+SWEEP_TOLERANCE = 1e-4  # the adaptive variant of the sweep
+
+
+def adaptive_sweep(folder: Path) -> Path:
+    """The example sweep over a copy of its base case with adaptive steps at SWEEP_TOLERANCE."""
+    base = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
+    text = base.read_text().replace('data = "../../data/paper/powertrain.toml"',
+                                    f'data = "{ROOT / "data" / "paper" / "powertrain.toml"}"')
+    scenario = folder / "adaptive_base.toml"
+    scenario.write_text(text.split("[paper]")[0] + f'\n[coupling]\nstep_control = "adaptive"\ntolerance = {SWEEP_TOLERANCE}\n')
+    sweep = folder / "adaptive_sweep.toml"
+    sweep.write_text(SWEEP.read_text().replace('scenario = "../paper/fuel100_im1.5.toml"', f'scenario = "{scenario}"'))
+    return sweep
+
+
 def sweep_scaling(repeats: int, out=print):
     import json
     import tempfile
 
     results = {}
-    for workers in (1, 2):
+    for workers in (1, 2, "2, adaptive"):
         walls = []
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as folder:
-                completed = subprocess.run([sys.executable, "-c", SWEEP_PROBE, str(SWEEP), folder, str(workers)],
+                sweep = adaptive_sweep(Path(folder)) if workers == "2, adaptive" else SWEEP
+                completed = subprocess.run([sys.executable, "-c", SWEEP_PROBE, str(sweep), str(Path(folder) / "out"),
+                                            str(2 if workers == "2, adaptive" else workers)],
                                            capture_output=True, text=True, cwd=ROOT, check=True)
                 walls.append(json.loads(completed.stdout.splitlines()[-1]))
         wall = statistics.median(w["wall"] for w in walls)
@@ -257,11 +295,11 @@ def sweep_scaling(repeats: int, out=print):
     for workers, result in results.items():
         rate = result["points"] / result["wall"]
         running = result["running_rate"]
-        per_point = workers / running  # wall seconds of one worker per point, once running
+        per_point = (2 if workers == "2, adaptive" else workers) / running  # a worker's wall s per point, running
         rows.append([str(workers), f"{result['wall']:.2f}", f"{rate:.2f}",
                      f"{rate / (results[1]['points'] / results[1]['wall']):.2f}", f"{running:.2f}",
                      f"{running / results[1]['running_rate']:.2f}", f"{result['run_time'] / result['points']:.3f}",
-                     f"{per_point - single:+.3f}"])
+                     "-" if workers == "2, adaptive" else f"{per_point - single:+.3f}"])
     table = markdown_table(["workers", "wall time [s], cluster start included", "points/s", "speed-up",
                             "points/s once running", "speed-up once running", "run time per point [s]",
                             "overhead per point against a single run [s]"], rows)
@@ -378,6 +416,7 @@ def main(argv=None) -> int:
     adaptive_table = adaptive_steps(repeats, say)
     speedup = (sweep_results[2]["points"] / sweep_results[2]["wall"]) / (sweep_results[1]["points"] / sweep_results[1]["wall"])
     running_speedup = sweep_results[2]["running_rate"] / sweep_results[1]["running_rate"]
+    adaptive_sweep_ratio = sweep_results["2, adaptive"]["running_rate"] / sweep_results[2]["running_rate"]
     command = " ".join(["python", "bench/run_benchmarks.py", *(argv if argv is not None else sys.argv[1:])])
     text = TEMPLATE.format(
         date=datetime.date.today().isoformat(), machine=machine(), command=command, repeats=repeats,
@@ -385,7 +424,9 @@ def main(argv=None) -> int:
         worst=worst, cost_table=cost, study_table=study_table, sweep_table=sweep_table, speedup=speedup,
         running_speedup=running_speedup,
         single=single, profile=profile_text, startup_table=startup_table, before=BEFORE, startup_case=STARTUP_CASE,
-        adaptive_table=adaptive_table,
+        adaptive_table=adaptive_table, adaptive_sweep_ratio=adaptive_sweep_ratio, sweep_tolerance=SWEEP_TOLERANCE,
+        paper_tolerance=PAPER_TOLERANCE, ratio_adaptive=totals["adaptive"] / totals["reference"],
+        adaptive_worst=totals["adaptive_worst"],
         duration=time.perf_counter() - started,
         accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
     )
@@ -412,7 +453,9 @@ largest relative deviation of any metric from (b).
 
 **Co-simulation takes {ratio_a:.2f} times the wall time of the 1 ms RK4 (target ≤ 2) and
 {ratio_b:.2f} times that of scipy's LSODA, with every metric within {worst:.1e} of the reference
-(target 10⁻³).** The fixed-step baseline pays for its 1 ms step on the slow approach to top speed;
+(target 10⁻³). With adaptive steps at tolerance {paper_tolerance:g} (`hdtc paper --tolerance
+{paper_tolerance:g}`): {ratio_adaptive:.2f} times LSODA's time, every metric within {adaptive_worst:.1e}** (issue 15
+asks for at most 0.5 within 10⁻⁴: not reached; docs/coupling.md, "Adaptive steps"). The fixed-step baseline pays for its 1 ms step on the slow approach to top speed;
 the co-simulation's 0.05 s steps are second-order accurate in the coupling (docs/coupling.md).
 
 ## 2. Cost per communication step
@@ -447,6 +490,11 @@ Dask cluster of 1 and 2 worker processes, each started fresh (cluster start-up i
 run of the base case alone takes {single:.3f} s (median).
 
 {sweep_table}
+
+The last row runs the same sweep with adaptive steps (a copy of its base case with
+`step_control = "adaptive"`, `tolerance = {sweep_tolerance:g}`) on 2 workers: **{adaptive_sweep_ratio:.2f} times the
+points per second of the fixed 0.05 s default once running** (its speed-up column is against 1
+worker at the default).
 
 **Speed-up with 2 workers: {running_speedup:.2f} once the cluster runs, {speedup:.2f} including its
 start-up** (target ≥ 1.8 on 2 cores). "Once running" counts the points from the first result to the
@@ -492,7 +540,8 @@ is written without pandas), in interleaved rounds:
 
 The six paper cases with fixed steps and with adaptive ones (`[coupling] step_control = "adaptive"`,
 docs/coupling.md), beside scipy's LSODA at the reference's rtol 10⁻¹⁰ and at 10⁻⁵. Errors against
-the reference, all metrics.
+the reference, all metrics (the road tests' included). The "before" rows are the coupling of
+2026-12-15 (the Engine on a linear turbine-speed ramp; fixed steps also without the pump model).
 
 {adaptive_table}
 """

@@ -59,6 +59,7 @@ class EngineSlave(HdtcSlave):
         self.state = advance_engine_lockup(
             self.model, self.model.lockup, self.state, self.turbine_speed, self.turbine_acceleration,
             self.fuel_supply, self.lockup_command, step, self.max_substep, self.time, self.tolerance,
+            self.turbine_jerk, self.turbine_jerk_rate,
         )
 
     def _clutch_outputs(self) -> dict:

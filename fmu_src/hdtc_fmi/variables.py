@@ -88,7 +88,12 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
                 start=0.0, display_unit=RPM),
     FmuVariable("turbine_acceleration", "input", "rad/s2",
-                "Rate of change of turbine speed over the step (0: turbine speed held constant)", start=0.0),
+                "Rate of change of turbine speed at the step's start (0: turbine speed held constant)", start=0.0),
+    FmuVariable("turbine_jerk", "input", "rad/s3",
+                "Second time derivative of the turbine speed at the step's start (0: a ramp); with "
+                "turbine_jerk_rate, omega_T(t) = omega_T0 + alpha t + j t^2/2 + r t^3/6 over the step", start=0.0),
+    FmuVariable("turbine_jerk_rate", "input", "rad/s4",
+                "Third time derivative of the turbine speed over the step (0: none)", start=0.0),
     FmuVariable("lockup_command", "input", "1",
                 "Lock-up clutch command, 0 open to 1 closed; the capacity follows it at the engage rate",
                 start=0.0, min=0.0, max=1.0),
@@ -187,6 +192,9 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
     FmuVariable("turbine_torque_pump_change", "output", "N.m",
                 "The pump part of M_T the vehicle integrated with, at the end of the last step: "
                 "turbine_torque_rate times the step without the pump model"),
+    FmuVariable("turbine_acceleration", "output", "rad/s2",
+                "Turbine acceleration d(omega_T)/dt at the end of the last step, with the turbine torque the step "
+                "integrated with (a shift, or the engine's inertia carried: the step's mean rate)"),
 )
 
 # The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
@@ -228,6 +236,8 @@ UNITS = {
     "m/s2": {"m": 1, "s": -2},
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
+    "rad/s3": {"rad": 1, "s": -3},
+    "rad/s4": {"rad": 1, "s": -4},
     "N": {"kg": 1, "m": 1, "s": -2},
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "J": {"kg": 1, "m": 2, "s": -2},

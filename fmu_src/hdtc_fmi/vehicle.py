@@ -57,7 +57,8 @@ class VehicleSlave(HdtcSlave):
         state = self.state
         return {"gear": state.gear, "shift_in_progress": state.shifting, "clutch_heat": state.clutch_heat,
                 "last_shift_duration": state.last_shift_duration, "distance": state.distance,
-                "turbine_torque_pump_change": state.pump_torque_change}
+                "turbine_torque_pump_change": state.pump_torque_change,
+                "turbine_acceleration": state.turbine_acceleration}
 
     def compute_state_outputs(self) -> dict:
         state = self.state

@@ -3,7 +3,9 @@
 The FMUs call these; the fixed-step monolithic baseline calls `advance_powertrain`. The inputs a
 side receives are held or ramped over the step as the co-simulation interface defines them:
 
-* engine side: turbine speed ω_T(t) = ω_T0 + α (t − t0) (α = 0: zero-order hold);
+* engine side: turbine speed ω_T(t) = ω_T0 + α (t − t0) + j (t − t0)²/2 + r (t − t0)³/6, the
+  Taylor polynomial of FMI's input derivatives (α = j = r = 0: zero-order hold; j = r = 0: a ramp;
+  the master's cubic Hermite between the step's end values and rates, docs/coupling.md);
 * vehicle side: turbine torque M_T(t) = M_T0 + J (ω_T(t) − ω_T0) + R (t − t0) + A (α_T(t) − α_0),
   where J = ∂M_T/∂ω_T, R = ∂M_T/∂ω_p · dω_p/dt and A = ∂M_T/∂α_T come from the engine
   (J = R = A = 0: zero-order hold). A = −J1 with the lock-up clutch stuck: the engine's inertia
@@ -31,6 +33,27 @@ PUMP_SPEED_SCALE = 10.0           # rad/s (about 100 rpm)
 VEHICLE_SCALES = (1.0, 10.0, 1.0)  # speed [m/s], distance [m], pump part of the torque [N·m]
 
 
+class TurbineSpeed(NamedTuple):
+    """The turbine speed over a step as the engine side receives it: ω_T0 and its first three
+    time derivatives at the step's start (FMI's input derivatives of order 1 to 3)."""
+
+    start: float             # ω_T0 [rad/s]
+    acceleration: float      # dω_T/dt [rad/s²]
+    jerk: float = 0.0        # d²ω_T/dt² [rad/s³]
+    jerk_rate: float = 0.0   # d³ω_T/dt³ [rad/s⁴]
+
+    def at(self, elapsed: float) -> float:
+        return self.start + elapsed * (self.acceleration + elapsed * (0.5 * self.jerk + elapsed * self.jerk_rate / 6.0))
+
+    def mean_rate(self, step: float) -> float:
+        """(ω_T(step) − ω_T0)/step: the ramp with the same end speed."""
+        return (self.at(step) - self.start) / step
+
+    @property
+    def is_ramp(self) -> bool:
+        return self.jerk == 0.0 and self.jerk_rate == 0.0
+
+
 def advance_engine(
     side: EngineSide,
     pump_speed: float,
@@ -40,13 +63,19 @@ def advance_engine(
     step: float,
     max_substep: float,
     tolerance: float = 0.0,
+    turbine_jerk: float = 0.0,
+    turbine_jerk_rate: float = 0.0,
 ) -> float:
-    """Pump speed ω_p [rad/s] at the end of a step of length `step` [s]: by RK4 sub-steps no longer
-    than `max_substep`, or with `tolerance` > 0 by error-controlled Dormand–Prince 5(4) sub-steps (any step length)."""
+    """Pump speed ω_p [rad/s] at the end of a step of length `step` [s] along the turbine speed
+    `TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)`: by RK4
+    sub-steps no longer than `max_substep`, or with `tolerance` > 0 by error-controlled
+    Dormand–Prince 5(4) sub-steps (any step length)."""
     rate_of = side.pump_acceleration
+    turbine = TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)
+    turbine_at = turbine.at
 
     def rate(elapsed: float, omega_p: float) -> float:
-        return rate_of(omega_p, turbine_speed + turbine_acceleration * elapsed, fuel_supply)
+        return rate_of(omega_p, turbine_at(elapsed), fuel_supply)
 
     if tolerance > 0.0:
         return integrate_controlled(lambda elapsed, y: (rate(elapsed, y[0]),), (pump_speed,), step, tolerance,
@@ -175,6 +204,7 @@ class GearboxState(NamedTuple):
     last_shift_duration: float  # duration of the last completed shift [s]
     turbine_ramp: float = 0.0   # mean dω_T/dt over the last step [rad/s²]: α_0 of the next one
     pump_torque_change: float = 0.0  # the pump part τ of M_T the last step ended with [N·m]
+    turbine_acceleration: float = 0.0  # dω_T/dt at the last step's end by its own torque [rad/s²]
 
     @property
     def shifting(self) -> bool:
@@ -212,7 +242,16 @@ def advance_transmission(
     end = _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed,
                                  torque_rate, grade_angle, brake_force, step, max_substep,
                                  torque_by_turbine_acceleration, tolerance, pump_model)
-    return end._replace(turbine_ramp=(end.turbine_speed - turbine_start) / step)
+    ramp = (end.turbine_speed - turbine_start) / step
+    tied_throughout = not state.shifting and not end.shifting and end.gear == state.gear
+    if tied_throughout and torque_by_turbine_acceleration == 0.0:
+        side = transmission.side(end.gear)
+        torque = (turbine_torque + torque_by_turbine_speed * (end.turbine_speed - turbine_start)
+                  + end.pump_torque_change)
+        end_rate = side.driveline.turbine_speed(side.acceleration(end.speed, torque, grade_angle, brake_force))
+    else:  # a shift, or the engine's inertia on the turbine: the step's mean rate
+        end_rate = ramp
+    return end._replace(turbine_ramp=ramp, turbine_acceleration=end_rate)
 
 
 def _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed, torque_rate,

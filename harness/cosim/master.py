@@ -37,8 +37,10 @@ from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
 from .fmus import FmuInstance
 from .step_control import AdaptiveSteps, FixedSteps, on_time
-from .system import BOND_RAMP, BOND_TORQUE, System, scenario_system
+from .system import BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, System, scenario_system
 
+STOP_RETAKES = 8     # at most this many retakes of the step in which a stop criterion is met
+STOP_SLACK = 1e-4    # ... until the criterion's measure is within this of its crossing
 VEHICLE_RECORD = ("vehicle_speed", "acceleration", "dynamic_factor", "tractive_force", "aero_drag",
                   "distance", "turbine_speed")
 ENGINE_RECORD = ("turbine_torque", "pump_speed", "engine_speed", "engine_torque", "pump_torque",
@@ -88,12 +90,12 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
             problems.append(f"{link.source}.{link.output} [{a.type}, {a.unit or '-'}] -> {link.target}.{link.input} "
                             f"[{b.type}, {b.unit or '-'}]: types or units differ")
     driven = [(role, name, unit) for _, role, name, unit in system.driven] + [
-        (system.bond.engine, name, "rad/s2") for name in BOND_RAMP]
+        (system.bond.engine, name, unit) for name, unit in zip(BOND_RAMP, BOND_RAMP_UNITS)]
     for role, name, unit in driven:
         found = variable(role, name, "input")
         if found is not None and found.unit != unit:
             problems.append(f"{role}.{name} has unit {found.unit!r}, the master drives it in {unit!r}")
-    for role, name in recorded:
+    for role, name in tuple(recorded) + tuple((system.bond.vehicle, n) for n in BOND_VEHICLE_READS):
         variable(role, name, "output")
     return problems
 
@@ -205,8 +207,8 @@ class ShiftLog:
             speed, heat, _ = self.state.read()
             self.pending = {"time": time, "from": gear, "to": command, "vehicle_speed": speed, "heat": heat}
 
-    def stepped(self):
-        """After a step: a pending shift that has synchronised is complete."""
+    def stepped(self) -> bool:
+        """After a step: a pending shift that has synchronised is complete (True)."""
         if self.pending is not None and self.gear.read()[0] == self.pending["to"]:
             _, heat, duration = self.state.read()
             shift = self.pending
@@ -214,6 +216,8 @@ class ShiftLog:
                                  "vehicle_speed": shift["vehicle_speed"], "duration": duration,
                                  "clutch_heat": heat - shift["heat"]})
             self.pending = None
+            return True
+        return False
 
 
 class LockupLog:
@@ -285,6 +289,7 @@ class Master:
         self.engine_out = engine.port(list(BOND_TORQUE) + ["pump_acceleration"])
         self.vehicle_torque_in = vehicle.port(list(BOND_TORQUE))
         self.vehicle_speed_out = vehicle.port(["turbine_speed"])
+        self.vehicle_rate_out = vehicle.port(["turbine_speed", "turbine_acceleration"])
         self.vehicle_state_out = vehicle.port(["vehicle_speed"])
         # the run's inputs: one port per (input, FMU) they drive
         self.driven = {}
@@ -297,6 +302,8 @@ class Master:
                         else FixedSteps(coupling.communication_step))
         self.tolerance = coupling.tolerance
         self.pump_model = coupling.pump_model  # the engine's linear pump model reaches the vehicle
+        self.cubic = coupling.speed_interpolation == "cubic"  # the engine steps along the Hermite cubic
+        self.start_rate = None  # dω_T/dt at the step's start (the vehicle's last end rate); None: a ramp
         self.vehicle_pump_part = vehicle.port(["turbine_torque_pump_change"])
         self.ramp = 0.0  # the turbine speed's mean rate over the last step: the vehicle's α_0
         self.torque_scale = 1.0  # N·m: the largest turbine torque so far, the error test's floor
@@ -326,7 +333,7 @@ class Master:
         # (a steady start: the cruise fuel)
         self.write_input("fuel_supply", scenario.run.fuel_supply_at_start)
         self.engine_speed_in.write((turbine_speed,))  # a stall start settles the pump at this speed
-        self.engine_ramp_in.write((0.0,))  # plain schemes hold the turbine speed over each step
+        self.engine_ramp_in.write((0.0, 0.0, 0.0))  # plain schemes hold the turbine speed over each step
         engine.exit_initialization()
         for sampled in self.sampled:
             for source, target in sampled.inputs:
@@ -357,7 +364,7 @@ class Master:
 
         An adaptive step is taken from saved FMU states: one whose error estimate exceeds the
         tolerance is retaken shorter, and the step in which a stop criterion is met is retaken to
-        the criterion's crossing (interpolated within the step), so the run ends on it."""
+        the criterion's crossing (regula falsi, to STOP_SLACK), so the run ends on it."""
         scenario, settings, control = self.scenario, self.scenario.run, self.control
         inputs = settings.inputs_at(0.0)
         self.initialize(inputs)
@@ -393,9 +400,12 @@ class Master:
                 value = self._stop_value(t_next, acceleration) if saved is not None else None
                 crossed = value is not None and stop_value is not None and value <= 0.0 < stop_value
                 if crossed and not event:
-                    # retake the step to the stop criterion's crossing, interpolated linearly within it
-                    shorter = max(control.min_step, h * stop_value / (stop_value - value))
-                    if shorter < h * (1.0 - 1e-6):
+                    # retake the step to the stop criterion's crossing (regula falsi within it)
+                    high, value_high = h, value
+                    for _ in range(STOP_RETAKES):
+                        shorter = max(control.min_step, high * stop_value / (stop_value - value_high))
+                        if value_high >= -STOP_SLACK or shorter >= high * (1.0 - 1e-6):
+                            break
                         self.recorder.rows.pop()
                         self._restore(saved)
                         h = shorter
@@ -403,6 +413,9 @@ class Master:
                         t_next = t + h
                         acceleration = record(t_next, inputs)
                         value = self._stop_value(t_next, acceleration)
+                        if value > 0.0:  # not met yet: this step stands, the next one meets it
+                            break
+                        high, value_high = h, value
             finally:
                 if saved is not None:
                     self._free(saved)
@@ -410,7 +423,8 @@ class Master:
             t = t_next
             self.engine.time = self.vehicle.time = t
             if self.shifts is not None:
-                self.shifts.stepped()
+                if self.shifts.stepped():
+                    self.start_rate = None  # the rate after a shift is not the one the vehicle reported
                 self.lockups.stepped()
             stop_value = value
             steady = settings.is_steady(t, acceleration, self.pump_acceleration)
@@ -439,14 +453,14 @@ class Master:
     def _save(self) -> tuple:
         """The FMU states and the master's coupling values at the start of a step."""
         return (self.vehicle.get_state(), self.engine.get_state(), self.turbine_speed, self.torque,
-                self.by_acceleration, self.pump_acceleration, self.sent, self.ramp)
+                self.by_acceleration, self.pump_acceleration, self.sent, self.ramp, self.start_rate)
 
     def _restore(self, saved: tuple):
         vehicle_state, engine_state, *values = saved
         self.vehicle.set_state(vehicle_state)
         self.engine.set_state(engine_state)
         (self.turbine_speed, self.torque, self.by_acceleration, self.pump_acceleration, self.sent,
-         self.ramp) = values
+         self.ramp, self.start_rate) = values
 
     def _free(self, saved: tuple):
         self.vehicle.free_state(saved[0])
@@ -457,7 +471,7 @@ class Master:
         reports is from the torque the vehicle integrated with at the step's end, M_T0 +
         ∂M_T/∂ω_T·Δω_T + rate·h + ∂M_T/∂α_T·Δα_T, relative to the torque (at least a tenth of the
         largest so far). The miss is O(h²): the interface-Jacobian expansion is exact to first order."""
-        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _), ramp = saved[2:]
+        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _), ramp, _ = saved[2:]
         ramp_now = (self.turbine_speed - turbine_speed) / h
         pump_part = self.vehicle_pump_part.read()[0]
         predicted = torque + by_speed * (self.turbine_speed - turbine_speed) + pump_part + by_acceleration * (
@@ -466,6 +480,8 @@ class Master:
         return abs(self.torque - predicted) / (self.tolerance * max(abs(self.torque), 0.1 * self.torque_scale))
 
     def apply_inputs(self, new, old):
+        if new != old:
+            self.start_rate = None  # the turbine's rate jumps with the road or the brake
         if new[0] != old[0]:
             self.write_input("fuel_supply", new[0])
             self.exchange_torque()  # engine outputs depend on the fuel supply
@@ -497,9 +513,17 @@ class Master:
     def _interface_jacobian(self, t: float, h: float) -> int:
         start_speed = self.turbine_speed
         self.vehicle.do_step(t, h)
-        self.turbine_speed = end_speed = self.vehicle_speed_out.read()[0]
-        self.ramp = (end_speed - start_speed) / h  # the vehicle's α_0 of the next step
-        self.engine_ramp_in.write((self.ramp,))
+        end_speed, end_rate = self.vehicle_rate_out.read()
+        self.turbine_speed = end_speed
+        self.ramp = ramp = (end_speed - start_speed) / h  # the vehicle's α_0 of the next step
+        start_rate = self.start_rate
+        if start_rate is not None and (self.shifts is None or self.shifts.pending is None):
+            # the cubic Hermite through (ω_T, dω_T/dt) at both ends, as its derivatives at the start
+            self.engine_ramp_in.write((start_rate, 2.0 * (3.0 * ramp - 2.0 * start_rate - end_rate) / h,
+                                       6.0 * (start_rate + end_rate - 2.0 * ramp) / (h * h)))
+        else:
+            self.engine_ramp_in.write((ramp, 0.0, 0.0))
+        self.start_rate = end_rate if self.cubic else None
         self.engine.do_step(t, h)
         self.engine_speed_in.write((end_speed,))
         self.exchange_torque()
@@ -526,7 +550,7 @@ class Master:
                 end_speed = self.vehicle_speed_out.read()[0]
                 engine.set_state(engine_state)
                 self.engine_speed_in.write((start_speed,))
-                self.engine_ramp_in.write(((end_speed - start_speed) / h,))
+                self.engine_ramp_in.write(((end_speed - start_speed) / h, 0.0, 0.0))
                 engine.do_step(t, h)
                 self.engine_speed_in.write((end_speed,))
                 self.turbine_speed = end_speed

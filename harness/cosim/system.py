@@ -62,7 +62,11 @@ class PowerBond:
 BOND_TORQUE = ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate",
                "turbine_torque_acceleration_derivative", "turbine_torque_rate_decay",
                "turbine_torque_rate_turbine_derivative")
-BOND_RAMP = ("turbine_acceleration",)  # the engine's input the master sets from the speed ramp
+# the engine's inputs the master sets from the vehicle's step: the turbine speed's derivatives at the
+# step's start (the ramp; with the cubic, the Hermite polynomial's acceleration, jerk and jerk rate)
+BOND_RAMP = ("turbine_acceleration", "turbine_jerk", "turbine_jerk_rate")
+BOND_RAMP_UNITS = ("rad/s2", "rad/s3", "rad/s4")
+BOND_VEHICLE_READS = ("turbine_acceleration", "turbine_torque_pump_change")  # what the master reads beside the bond
 SHIFT_CONTROL = "shift_control"
 SHIFT_CONNECTIONS = (
     Connection("vehicle", "vehicle_speed", SHIFT_CONTROL, "vehicle_speed"),

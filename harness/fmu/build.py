@@ -312,10 +312,11 @@ CONTAINER_LINKS = (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
                     "turbine_torque_acceleration_derivative"))
 # The pump model (docs/coupling.md, adaptive steps) is left out with the speed Jacobian it extends.
 PUMP_MODEL_INPUTS = ("Vehicle.fmu/turbine_torque_rate_decay", "Vehicle.fmu/turbine_torque_rate_turbine_derivative")
+SPEED_CUBIC_INPUTS = ("Engine.fmu/turbine_jerk", "Engine.fmu/turbine_jerk_rate")  # 0: the speed as a ramp
 UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration",
                    "Vehicle.fmu/gear_command",  # 0: the Vehicle holds its gear
                    "Engine.fmu/lockup_command",  # 0: the lock-up stays open
-                   ) + PUMP_MODEL_INPUTS
+                   ) + PUMP_MODEL_INPUTS + SPEED_CUBIC_INPUTS
 # The automatic container adds the shift control, stepped last: its gear command, which changes at
 # its sample instants, reaches the Vehicle at the next internal step, which begins there.
 AUTOMATIC_INPUTS = CONTAINER_INPUTS + (("fuel_supply", "ShiftControl"),)
@@ -325,7 +326,7 @@ AUTOMATIC_LINKS = CONTAINER_LINKS + (("Vehicle", "vehicle_speed", "ShiftControl"
                                      ("Engine", "lockup_engagement", "ShiftControl", "lockup_engagement"),
                                      ("ShiftControl", "gear_command", "Vehicle", "gear_command"),
                                      ("ShiftControl", "lockup_command", "Engine", "lockup_command"))
-AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + PUMP_MODEL_INPUTS
+AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + PUMP_MODEL_INPUTS + SPEED_CUBIC_INPUTS
 CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, inputs left unlinked on purpose)
     "Powertrain": (("Vehicle", "Engine"), CONTAINER_INPUTS, CONTAINER_LINKS, UNLINKED_INPUTS),
     "AutomaticPowertrain": (("Vehicle", "Engine", "ShiftControl"), AUTOMATIC_INPUTS, AUTOMATIC_LINKS,

@@ -51,10 +51,12 @@ LARGEST_STEP = 10.0                     # s
 STEP_CONTROLS = ("adaptive", "fixed")
 ADAPTIVE_SCHEMES = ("interface-jacobian",)  # the schemes with an error estimate (docs/coupling.md)
 PUMP_MODEL_SCHEMES = ("interface-jacobian", "iterative")  # the schemes that pass the Engine's linear pump model
+# and the cubic turbine speed
+SPEED_INTERPOLATIONS = ("cubic", "linear")
 DEFAULT_TOLERANCE = 1e-5                # relative: the adaptive master's error per step
 DEFAULT_MIN_STEP = 1e-3                 # s
 DEFAULT_MAX_STEP = 5.0                  # s
-INTEGRATION_SHARE = 0.1                 # the FMUs' integration tolerance as a share of the master's
+INTEGRATION_SHARE = 0.01                # the FMUs' integration tolerance as a share of the master's
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,9 @@ class Coupling:
     step of `communication_step`, and the FMUs integrate under error control; "fixed" steps every
     `communication_step` with RK4 sub-steps inside the FMUs (parity with fixed-step masters).
     `pump_model`: the interface-Jacobian step also passes the Engine's linear pump model to the
-    Vehicle (ten times less coupling error on a fuel step; off for the expansion alone)."""
+    Vehicle (ten times less coupling error on a fuel step; off for the expansion alone).
+    `speed_interpolation`: the turbine speed the Engine steps along, "cubic" (Hermite between the
+    step's end speeds and rates) or "linear" (the ramp)."""
 
     scheme: str = DEFAULT_SCHEME
     communication_step: float = DEFAULT_COMMUNICATION_STEP
@@ -77,6 +81,7 @@ class Coupling:
     min_step: float = DEFAULT_MIN_STEP
     max_step: float = DEFAULT_MAX_STEP
     pump_model: bool = True
+    speed_interpolation: str = "cubic"
 
     @property
     def adaptive(self) -> bool:
@@ -176,6 +181,7 @@ OVERRIDE_KEYS = {
     "step_control": ("coupling", "step_control"),
     "tolerance": ("coupling", "tolerance"),
     "pump_model": ("coupling", "pump_model"),
+    "speed_interpolation": ("coupling", "speed_interpolation"),
     "max_time": ("stop", "max_time"),
     "initial_gear": ("transmission", "initial_gear"),
     "shift_schedule": ("transmission", "schedule"),
@@ -271,7 +277,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     except ParameterError as error:
         raise ScenarioError(str(error)) from None
 
-    coupling = _coupling(path, document.get("coupling", {}))
+    coupling = _coupling(path, document.get("coupling", {}), shifting=gearset.get("setup") is not None)
     inputs = _table(path, "inputs", document.get("inputs", {}))
     fuel = inputs.number("fuel_supply", lower=0.0, upper=1.0)
     grade = _grade(inputs, 0.0)
@@ -487,7 +493,10 @@ def _transmission(path: Path, table, file_parameters, data: PowertrainData, requ
     return {"parameters": values, "setup": setup}
 
 
-def _coupling(path: Path, table) -> Coupling:
+def _coupling(path: Path, table, shifting: bool = False) -> Coupling:
+    """The [coupling] table. With a shift control (`shifting`) the turbine speed stays linear unless
+    the file says otherwise: the cubic's gain is below the error of the shifts' coupling there, and
+    the shift decisions at the samples are discontinuous in the speed (docs/coupling.md)."""
     reader = _table(path, "coupling", table)
     scheme = reader.text("scheme", DEFAULT_SCHEME, choices=SCHEMES)
     step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=SMALLEST_STEP,
@@ -502,9 +511,10 @@ def _coupling(path: Path, table) -> Coupling:
     for key in ("tolerance", "min_step", "max_step"):
         if reader.has(key) and control != "adaptive":
             reader.fail(key, "applies to step_control = \"adaptive\" only")
-    if reader.has("pump_model") and scheme not in PUMP_MODEL_SCHEMES:
-        reader.fail("pump_model", f"applies to the schemes {' and '.join(PUMP_MODEL_SCHEMES)} only "
-                                  f"(scheme = {scheme!r} passes the torque alone)")
+    for key in ("pump_model", "speed_interpolation"):
+        if reader.has(key) and scheme not in PUMP_MODEL_SCHEMES:
+            reader.fail(key, f"applies to the schemes {' and '.join(PUMP_MODEL_SCHEMES)} only "
+                             f"(scheme = {scheme!r} holds the exchanged values)")
     min_step = reader.number("min_step", DEFAULT_MIN_STEP, lower=SMALLEST_STEP, upper=LARGEST_STEP, unit="s")
     max_step = reader.number("max_step", max(DEFAULT_MAX_STEP, min_step), lower=min_step, upper=MAX_TIME_LIMIT,
                              unit="s", what=f"at least min_step = {min_step:g} s")
@@ -517,6 +527,8 @@ def _coupling(path: Path, table) -> Coupling:
                                           lower_open=True, upper=1.0),
         step_control=control, min_step=min_step, max_step=max_step,
         pump_model=reader.boolean("pump_model", Coupling.pump_model),
+        speed_interpolation=reader.text("speed_interpolation", "linear" if shifting else Coupling.speed_interpolation,
+                                        choices=SPEED_INTERPOLATIONS),
         tolerance=reader.number("tolerance", DEFAULT_TOLERANCE, lower=1e-10, upper=1e-1),
         engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=SMALLEST_STEP,
                                          upper=LARGEST_STEP, unit="s"),

@@ -12,17 +12,18 @@ from hdtc.studies.paper import PAPER_FOLDER
 
 from support import relative_error
 
-CONVERGING = ("time_0_100_kmh", "time_0_400_m", "speed_at_400_m", "speed_at_dynamic_factor_max")
-SETTLED = ("dynamic_factor_max", "max_acceleration", "max_speed")
+CONVERGING = ("time_0_100_kmh", "time_0_400_m", "speed_at_400_m", "speed_at_dynamic_factor_max",
+              "dynamic_factor_max", "max_acceleration")
+SETTLED = ("max_speed",)  # the steady state's speed: set by the stop criterion, not by the steps
 
 
 def test_the_error_falls_with_the_tolerance(fmus):
-    """fuel100_im1.5 against the reference at tolerances 1e-3 and 1e-5. The step's error estimate
-    (the torque miss) falls as h^q with q ≈ 2.5 (the pump model leaves second-order terms of the
-    converter), so a per-step control gives h ∝ tol^(1/q) and a global error ∝ tol^((q−1)/q) =
-    tol^0.6: a hundredfold tolerance should cut the error 100^0.6 ≈ 16 times (asserted: at least
-    100^0.45 ≈ 8; measured 19, 22, 17 and 60 for the four figures). D_max, j_max and v_max are within
-    1e-5 at both tolerances."""
+    """fuel100_im1.5 against the reference at tolerances 1e-3 and 1e-5. The control keeps the
+    torque miss per step near tolerance × torque, an error per unit step, so the global error
+    should fall about as the tolerance (tolerance proportionality, as scipy's rtol): a hundredfold
+    tolerance should cut it about a hundred times (asserted: at least 50; measured 129 to 709 with
+    the cubic turbine speed). Every figure is within 1e-5 at 1e-5 (measured at most 1.1e-6), and
+    v_max within 1e-6 at both."""
     scenario = PAPER_FOLDER / "fuel100_im1.5.toml"
     reference = solve(load_scenario(scenario)).metrics
     errors = {}
@@ -32,10 +33,10 @@ def test_the_error_falls_with_the_tolerance(fmus):
         errors[tolerance] = {key: relative_error(run.metrics[key], reference[key]) for key in CONVERGING + SETTLED}
     for key in CONVERGING:
         loose, tight = errors[1e-3][key], errors[1e-5][key]
-        assert tight < 1e-4, f"{key}: error {tight:.2e} at tolerance 1e-5"
-        assert loose / tight > 100.0 ** 0.45, f"{key}: error {loose:.2e} at 1e-3, {tight:.2e} at 1e-5"
+        assert tight < 1e-5, f"{key}: error {tight:.2e} at tolerance 1e-5"
+        assert loose / tight > 50.0, f"{key}: error {loose:.2e} at 1e-3, {tight:.2e} at 1e-5"
     for key in SETTLED:
-        assert max(errors[1e-3][key], errors[1e-5][key]) < 1e-5, (key, errors)
+        assert max(errors[1e-3][key], errors[1e-5][key]) < 1e-6, (key, errors)
 
 
 def test_steps_land_on_events_and_the_run_ends_on_its_stop_criterion(fmus):

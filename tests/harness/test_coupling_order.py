@@ -74,17 +74,17 @@ class StandIn:
 PUMP_MODEL = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivative")
 
 
-def run(scheme, fail_at=None, pump_model=True):
+def run(scheme, fail_at=None, pump_model=True, speed_interpolation="linear"):
     scenario = load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.toml")
     scenario = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=H,
-                                                  pump_model=pump_model),
+                                                  pump_model=pump_model, speed_interpolation=speed_interpolation),
                        run=replace(scenario.run, max_time=STEPS * H))
-    engine = StandIn(ENGINE_VARIABLES, ("turbine_speed", "turbine_acceleration"),
+    engine = StandIn(ENGINE_VARIABLES, ("turbine_speed", "turbine_acceleration", "turbine_jerk", "turbine_jerk_rate"),
                      {"turbine_torque": 2000.0, "turbine_torque_speed_derivative": 3000.0,
                       "turbine_torque_rate": 4000.0, "turbine_torque_rate_decay": 5000.0,
                       "turbine_torque_rate_turbine_derivative": 6000.0}, fail_at=fail_at)
     vehicle = StandIn(VEHICLE_VARIABLES, ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate")
-                      + PUMP_MODEL, {"turbine_speed": 1000.0})
+                      + PUMP_MODEL, {"turbine_speed": 1000.0, "turbine_acceleration": 7000.0})
     result = run_cosimulation(scenario, instances=(engine, vehicle))
     return result, engine.seen, vehicle.seen
 
@@ -114,6 +114,25 @@ def test_interface_jacobian_passes_jacobian_and_ramp():
             5000 + n - 1, 6000 + n - 1), f"vehicle step {n}: the pump model"
         assert engine[n]["turbine_speed"] == 1000 + n - 1, "the ramp starts at the old speed"
         assert engine[n]["turbine_acceleration"] == pytest.approx(((1000 + n) - (1000 + n - 1)) / H)
+
+
+def test_interface_jacobian_passes_the_cubic_turbine_speed():
+    """With the cubic the engine gets the Hermite through (ω_T, dω_T/dt) at both ends as its
+    derivatives at the start: α = the rate the vehicle reported after its previous step, j and r
+    from the new end speed and end rate; the first step has no start rate and gets the ramp."""
+    _, engine, _ = run("interface-jacobian", speed_interpolation="cubic")
+    assert (engine[0]["turbine_acceleration"], engine[0]["turbine_jerk"], engine[0]["turbine_jerk_rate"]) == (
+        pytest.approx(1.0 / H), 0.0, 0.0), "the first step: the ramp"
+    for n in range(1, STEPS):
+        start_rate, end_rate, ramp = 7000 + n - 1, 7000 + n, 1.0 / H  # the stand-in's speed rises by 1 a step
+        assert engine[n]["turbine_acceleration"] == start_rate, f"engine step {n}"
+        assert engine[n]["turbine_jerk"] == pytest.approx(2.0 * (3.0 * ramp - 2.0 * start_rate - end_rate) / H)
+        assert engine[n]["turbine_jerk_rate"] == pytest.approx(6.0 * (start_rate + end_rate - 2.0 * ramp) / H ** 2)
+        h = H  # the cubic meets the end speed and both rates
+        speed = start_rate * h + engine[n]["turbine_jerk"] * h * h / 2 + engine[n]["turbine_jerk_rate"] * h ** 3 / 6
+        assert speed == pytest.approx(1.0), "ω_T(h) − ω_T0 is the vehicle's step"
+        assert start_rate + engine[n]["turbine_jerk"] * h + engine[n]["turbine_jerk_rate"] * h * h / 2 == \
+            pytest.approx(end_rate)
 
 
 @pytest.mark.parametrize("scheme, pump_model", [("interface-jacobian", False), ("gauss-seidel", True),
