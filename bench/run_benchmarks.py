@@ -246,7 +246,7 @@ from pathlib import Path
 from hdtc.studies.sweep import load_sweep, run_sweep
 sweep = load_sweep(sys.argv[1])
 started = time.perf_counter()
-rows = run_sweep(sweep, Path(sys.argv[2]), workers=int(sys.argv[3]), progress=False)
+rows = run_sweep(sweep, Path(sys.argv[2]), workers=int(sys.argv[3]), progress=False).rows
 finished = sorted(float(r["finished_at"]) for r in rows)
 print(json.dumps({"wall": time.perf_counter() - started, "points": len(rows),
                   "run_time": sum(float(r["wall_time"]) for r in rows),
@@ -280,6 +280,7 @@ def sweep_scaling(repeats: int, out=print):
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as folder:
                 sweep = adaptive_sweep(Path(folder)) if workers == "2, adaptive" else SWEEP
+                (Path(folder) / "out").mkdir()
                 completed = subprocess.run([sys.executable, "-c", SWEEP_PROBE, str(sweep), str(Path(folder) / "out"),
                                             str(2 if workers == "2, adaptive" else workers)],
                                            capture_output=True, text=True, cwd=ROOT, check=True)
@@ -406,6 +407,11 @@ def main(argv=None) -> int:
         rows = coupling_study(ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml", repeats=repeats, out=say)
         study_plot(rows, ROOT / "docs" / "benchmarks_accuracy.png", "fuel100_im1.5: error against step")
         study_table = study_markdown(rows)
+        # the same study is docs/coupling.md's table and figure (`hdtc coupling-study ... --out docs`)
+        from hdtc.docs import regenerate
+
+        study_plot(rows, ROOT / "docs" / "coupling_study.png", "fuel100_im1.5: error against step")
+        regenerate(ROOT / "docs" / "coupling.md", names=["coupling-study"], contents={"coupling-study": study_table})
     say("4. sweep scaling")
     sweep_table, sweep_results, single = sweep_scaling(repeats, say)
     say("5. profile")
