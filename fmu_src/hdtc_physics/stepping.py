@@ -158,11 +158,21 @@ def advance_vehicle(
     state = (speed, distance, 0.0)
     if tolerance > 0.0:
         return integrate_controlled(rates, state, step, tolerance, VEHICLE_SCALES, after)
+    # classical RK4 on (v, x, τ), written out: the same operations as `rk4_vector_step` (bit for bit),
+    # without its tuple building on the default path's every sub-step (the rates ignore the time and x)
     n = substep_count(step, max_substep)
     h = step / n
+    half = 0.5 * h
+    v, x, tau = state
     for k in range(n):
-        state = after(k * h, h, state, rk4_vector_step(rates, k * h, state, h))
-    return state
+        a1, v1, r1 = rates(0.0, (v, x, tau))
+        a2, v2, r2 = rates(0.0, (v + half * a1, x, tau + half * r1))
+        a3, v3, r3 = rates(0.0, (v + half * a2, x, tau + half * r2))
+        a4, v4, r4 = rates(0.0, (v + h * a3, x, tau + h * r3))
+        end = (v + h * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0, x + h * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0,
+               tau + h * (r1 + 2.0 * r2 + 2.0 * r3 + r4) / 6.0)
+        v, x, tau = after(k * h, h, (v, x, tau), end)
+    return v, x, tau
 
 
 def advance_powertrain(
