@@ -49,10 +49,6 @@ class TurbineSpeed(NamedTuple):
         """(ω_T(step) − ω_T0)/step: the ramp with the same end speed."""
         return (self.at(step) - self.start) / step
 
-    @property
-    def is_ramp(self) -> bool:
-        return self.jerk == 0.0 and self.jerk_rate == 0.0
-
 
 def advance_engine(
     side: EngineSide,
