@@ -43,14 +43,20 @@ WARNING_STATUS = 1
 # One extraction per FMU file and process. The binaries stay loaded for the life of the process:
 # unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
 _EXTRACTED: Dict[tuple, str] = {}
+_DESCRIPTIONS: Dict[tuple, object] = {}  # the parsed model description per FMU file and process (read-only)
 _INSTANCES: Dict[int, "FmuInstance"] = {}  # componentEnvironment id → the instance, for the logger
 _IDS = itertools.count(1)
 
 
+def _file_key(path: Path) -> tuple:
+    """What identifies one version of an FMU file: a rebuilt file is read and unpacked afresh."""
+    stat = path.stat()
+    return str(path.resolve()), stat.st_mtime_ns, stat.st_size
+
+
 def extracted_folder(path: Path) -> str:
     """The folder where `path` is unpacked, shared by all its instances in this process."""
-    stat = path.stat()
-    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    key = _file_key(path)
     if key not in _EXTRACTED:
         _EXTRACTED[key] = extract(str(path))
         if len(_EXTRACTED) == 1:
@@ -138,8 +144,12 @@ def read_fmu_description(path: Path):
 
 
 def _load(path: Path, instance_name: str):
-    """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one."""
-    description = read_fmu_description(path)
+    """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one.
+    The description is parsed once per file and process (the XML of ours takes ~15 ms to read)."""
+    key = _file_key(path) if path.is_file() else None  # not a file: read_fmu_description says so
+    description = _DESCRIPTIONS.get(key)
+    if description is None:
+        description = _DESCRIPTIONS[key] = read_fmu_description(path)
     try:
         folder = extracted_folder(path)
         slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,

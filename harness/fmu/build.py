@@ -18,7 +18,9 @@ Steps for each FMU:
    fails if there is any.
 """
 import hashlib
+import importlib.util
 import logging
+import marshal
 import re
 import shutil
 import subprocess
@@ -175,10 +177,27 @@ def complete_model_description(xml_bytes: bytes, model: str, guid: str) -> bytes
     return minidom.parseString(ElementTree.tostring(root, encoding="utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
 
 
+def bytecode_entries(entries: Dict[str, bytes]) -> Dict[str, bytes]:
+    """Hash-checked bytecode (PEP 552) of the FMU's Python sources under resources/, for the
+    interpreter that builds: unpacked afresh by every tool, the sources would otherwise be compiled
+    at each first instantiation (about 0.1 s per FMU). Valid whatever the files' times, checked
+    against the source's hash at import, ignored by other Python versions."""
+    tag = sys.implementation.cache_tag
+    compiled = {}
+    for name, source in entries.items():
+        if name.startswith("resources/") and name.endswith(".py"):
+            folder, _, file_name = name.rpartition("/")
+            code = compile(source, name, "exec", dont_inherit=True)
+            header = importlib.util.MAGIC_NUMBER + (0b11).to_bytes(4, "little") + importlib.util.source_hash(source)
+            compiled[f"{folder}/__pycache__/{file_name[:-3]}.{tag}.pyc"] = header + marshal.dumps(code)
+    return compiled
+
+
 def _normalised_archive(source: Path, destination: Path, model: str, guid: str) -> None:
     with zipfile.ZipFile(source) as archive:
         entries = {info.filename: archive.read(info) for info in archive.infolist() if not info.is_dir()}
     entries["modelDescription.xml"] = complete_model_description(entries["modelDescription.xml"], model, guid)
+    entries.update(bytecode_entries(entries))
     temporary = destination.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name in sorted(entries):

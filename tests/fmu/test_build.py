@@ -110,3 +110,25 @@ def test_hdtc_check_catches_fmus_that_differ_from_what_the_build_writes(fmus, tm
     copy = altered_copy(fmus[0], tmp_path / "Engine.fmu", edit)
     problems = conformance_problems(copy, "Engine")
     assert any(problem in p for p in problems), problems
+
+
+def test_each_python_source_ships_its_hash_checked_bytecode(fmus):
+    """Every resources/*.py has a __pycache__ entry for this interpreter whose PEP 552 header is
+    "hash-based, checked" with the hash of that very source, so an import after a fresh unpack
+    reads it instead of compiling (and a stale one would be recompiled, never used)."""
+    import importlib.util
+    import sys
+
+    for path in fmus:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            sources = [n for n in names if n.startswith("resources/") and n.endswith(".py")]
+            assert sources, path.name
+            for name in sources:
+                folder, _, file_name = name.rpartition("/")
+                cached = f"{folder}/__pycache__/{file_name[:-3]}.{sys.implementation.cache_tag}.pyc"
+                assert cached in names, f"{path.name}: no {cached}"
+                header = archive.read(cached)[:16]
+                assert header[:4] == importlib.util.MAGIC_NUMBER, f"{path.name}: {cached} is for another Python"
+                assert int.from_bytes(header[4:8], "little") == 0b11, f"{path.name}: {cached} is not hash-checked"
+                assert header[8:16] == importlib.util.source_hash(archive.read(name)), f"{path.name}: {cached} is stale"
