@@ -70,8 +70,9 @@ DEFAULT_INTEGRATION_TOLERANCE = 0.0  # fixed RK4 sub-steps, as a fixed-step mast
 
 def _tolerance(side: str) -> FmuVariable:
     return _fmu_only("tolerance", side, "1",
-                     "Relative local error tolerance of the error-controlled Dormand-Prince 5(4) integration "
-                     "within each communication step, of any length; 0: fixed RK4 sub-steps of max_substep",
+                     "Relative local error tolerance of the error-controlled integration (RODAS4, L-stable "
+                     "Rosenbrock) within each communication step, of any length; 0: fixed RK4 sub-steps of "
+                     "max_substep",
                      DEFAULT_INTEGRATION_TOLERANCE, lower=0.0, upper=0.1)
 
 

@@ -4,7 +4,8 @@ The FMUs must run with nothing but the standard library, so the root finder and 
 Runge–Kutta step are written here on plain floats (cf. scipy's `rk_step`: a small pure kernel).
 """
 import math
-from typing import Callable, Optional, Tuple
+from operator import mul
+from typing import Callable, Optional, Sequence, Tuple
 
 
 class NoRootError(ValueError):
@@ -158,49 +159,146 @@ def illinois_crossing(advanced: Callable[[float], Tuple[object, float]], length:
 
 
 
-# Dormand–Prince 5(4) (the tableau of scipy's RK45): nodes, stage weights, fifth-order weights,
-# and the error weights of the embedded fourth-order solution (the last on the FSAL stage).
-DOPRI_NODES = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0)
-DOPRI_STAGES = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
-                (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-                (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656))
-DOPRI_WEIGHTS = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)
-DOPRI_ERROR = (-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40)
+# RODAS4 (Hairer and Wanner, Solving ODEs II, section IV.7, their code RODAS): an L-stable,
+# stiffly accurate Rosenbrock method of order 4 with an embedded order-3 solution, in the form of
+# Sandu et al. (1997): with W = I/(γ h) − ∂f/∂y at the step's start, stage i solves
+#   W k_i = f(t + α_i h, y + Σ_j a_ij k_j) + Σ_j c_ij k_j / h + γ_i h ∂f/∂t,
+# and y(h) = y + Σ_j a_6j k_j + k_6 (stiffly accurate: the last stage's point plus k_6), with k_6
+# the local error estimate (order 3 against 4).
+RODAS_GAMMA = 0.25
+RODAS_NODES = (0.0, 0.386, 0.21, 0.63, 1.0, 1.0)
+RODAS_RATE_GAMMAS = (0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0)
+RODAS_POINT = (  # a_ij: each stage's point from the earlier stages
+    (), (1.544,), (0.9466785280815826, 0.2557011698983284),
+    (3.314825187068521, 2.896124015972201, 0.9986419139977817),
+    (1.221224509226641, 6.019134481288629, 12.53708332932087, -0.687886036105895),
+    (1.221224509226641, 6.019134481288629, 12.53708332932087, -0.687886036105895, 1.0))
+RODAS_COUPLING = (  # c_ij
+    (), (-5.6688,), (-2.430093356833875, -0.2063599157091915),
+    (-0.1073529058151375, -9.594562251023355, -20.47028614809616),
+    (7.496443313967647, -10.24680431464352, -33.99990352819905, 11.7089089320616),
+    (8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054))
 GROWTH_LIMITS = (0.2, 5.0)  # smallest and largest factor from one sub-step's length to the next's
 MAX_CONTROLLED_SUBSTEPS = 100_000
+DIFFERENCE_STEP = 1.4901161193847656e-08  # √ε: the relative step of the difference quotients
 
 
-def dopri5_step(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], time: float,
-                state: Tuple[float, ...], step: float, first_rate: Tuple[float, ...]):
-    """One Dormand–Prince 5(4) step from (time, state) with rate(time, state) = `first_rate`:
-    (y at the end, the embedded error estimate, rate at the end: the next step's first rate)."""
-    rates = [first_rate]
-    for node, weights in zip(DOPRI_NODES[1:], DOPRI_STAGES[1:]):
-        stage = tuple(y + step * sum(w * k[i] for w, k in zip(weights, rates)) for i, y in enumerate(state))
-        rates.append(rate(time + node * step, stage))
-    end = tuple(y + step * sum(w * k[i] for w, k in zip(DOPRI_WEIGHTS, rates)) for i, y in enumerate(state))
-    rates.append(rate(time + step, end))
-    error = tuple(step * sum(w * k[i] for w, k in zip(DOPRI_ERROR, rates)) for i in range(len(state)))
-    return end, error, rates[-1]
+def inverse(matrix) -> list:
+    """The inverse of a 1×1, 2×2 or 3×3 matrix (a list of rows) in closed form (the adjugate over
+    the determinant: a tenth of the cost of an elimination in pure Python, and these are the sizes
+    the FMUs integrate); ArithmeticError where it is singular."""
+    n = len(matrix)
+    if n == 1:
+        determinant = matrix[0][0]
+    elif n == 2:
+        (a, b), (c, d) = matrix
+        determinant = a * d - b * c
+        adjugate = [[d, -b], [-c, a]]
+    elif n == 3:
+        (a, b, c), (d, e, f), (g, h, i) = matrix
+        cofactors = (e * i - f * h, f * g - d * i, d * h - e * g)
+        determinant = a * cofactors[0] + b * cofactors[1] + c * cofactors[2]
+        adjugate = [[cofactors[0], c * h - b * i, b * f - c * e],
+                    [cofactors[1], a * i - c * g, c * d - a * f],
+                    [cofactors[2], b * g - a * h, a * e - b * d]]
+    else:
+        raise ValueError(f"inverse is for 1×1 to 3×3 matrices, not {n}×{n}")
+    if determinant == 0.0 or not math.isfinite(determinant):
+        raise ArithmeticError(f"the Rosenbrock matrix is singular (determinant {determinant!r})")
+    if n == 1:
+        return [[1.0 / determinant]]
+    return [[value / determinant for value in row] for row in adjugate]
+
+
+def rodas4_step(rate, time: float, state: Tuple[float, ...], step: float, first_rate: Tuple[float, ...],
+                jacobian, time_rate: Optional[Tuple[float, ...]]):
+    """One RODAS4 step from (time, state) with rate(time, state) = `first_rate`, the Jacobian
+    ∂f/∂y there (rows) and ∂f/∂t (None: the rates do not depend on time): (y at the end, the
+    embedded error estimate). The stages k_j are kept per component, so each combination is one
+    C-level `sum(map(mul, ...))`."""
+    n = len(state)
+    diagonal = 1.0 / (RODAS_GAMMA * step)
+    solver = inverse([[(diagonal if i == j else 0.0) - jacobian[i][j] for j in range(n)] for i in range(n)])
+    stages = [[] for _ in range(n)]  # stages[i][j]: component i of k_j
+    rates, point = first_rate, state
+    slopes = None if time_rate is None else [step * d for d in time_rate]
+    for s in range(6):
+        if s:
+            weights = RODAS_POINT[s]
+            point = tuple([y + sum(map(mul, weights, k)) for y, k in zip(state, stages)])
+            rates = rate(time + RODAS_NODES[s] * step, point)
+        coupling = RODAS_COUPLING[s]
+        right = [f + sum(map(mul, coupling, k)) / step for f, k in zip(rates, stages)]
+        if slopes is not None and RODAS_RATE_GAMMAS[s]:
+            right = [r + RODAS_RATE_GAMMAS[s] * d for r, d in zip(right, slopes)]
+        for k, row in zip(stages, solver):
+            k.append(sum(map(mul, row, right)))
+    last = tuple([k[-1] for k in stages])
+    return tuple([y + k for y, k in zip(point, last)]), last
+
+
+def rodas4_scalar_step(rate, time: float, state: Tuple[float], step: float, first_rate: Tuple[float],
+                       jacobian, time_rate: Optional[Tuple[float]]):
+    """`rodas4_step` for a single state (the engine's pump speed), the same arithmetic on plain
+    floats: six times cheaper than the per-component lists (11 against 65 µs a step, 2026-12-17)."""
+    y = state[0]
+    solver = 1.0 / (1.0 / (RODAS_GAMMA * step) - jacobian[0][0])
+    slope = 0.0 if time_rate is None else step * time_rate[0]
+    stages: list = []
+    rates, point = first_rate[0], y
+    for s in range(6):
+        if s:
+            point = y + sum(map(mul, RODAS_POINT[s], stages))
+            rates = rate(time + RODAS_NODES[s] * step, (point,))[0]
+        right = rates + sum(map(mul, RODAS_COUPLING[s], stages)) / step + RODAS_RATE_GAMMAS[s] * slope
+        stages.append(solver * right)
+    last = stages[-1]
+    return (point + last,), (last,)
+
+
+def difference_jacobian(rate, time: float, state: Tuple[float, ...], rates: Tuple[float, ...],
+                        scales: Tuple[float, ...], columns: Sequence[int], autonomous: bool):
+    """(∂f/∂y as rows, ∂f/∂t or None) at (time, state) by forward differences; only the `columns`
+    the rates depend on are evaluated (the others are zero)."""
+    n = len(state)
+    jacobian = [[0.0] * n for _ in range(n)]
+    for j in columns:
+        delta = DIFFERENCE_STEP * max(abs(state[j]), scales[j])
+        moved = rate(time, tuple(y + delta if i == j else y for i, y in enumerate(state)))
+        for i in range(n):
+            jacobian[i][j] = (moved[i] - rates[i]) / delta
+    if autonomous:
+        return jacobian, None
+    delta = DIFFERENCE_STEP * max(abs(time), 1.0)
+    later = rate(time + delta, state)
+    return jacobian, tuple((b - a) / delta for a, b in zip(rates, later))
 
 
 def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float, ...]], state: Tuple[float, ...],
                          step: float, tolerance: float, scales: Tuple[float, ...],
                          after: Optional[Callable] = None,
-                         relative: Optional[Tuple[float, ...]] = None) -> Tuple[float, ...]:
-    """y(step) of dy/dt = rate(t, y), y(0) = state, by Dormand–Prince 5(4) sub-steps under local
-    error control (cf. scipy's RK45): each accepted sub-step has max_i |error_i| / (tolerance
-    (relative_i |y_i| + scale_i)) <= 1 (`relative` 1 for every component by default). The whole step is tried first, so a smooth stretch costs seven rate
-    evaluations; a longer step takes as many sub-steps as its accuracy, and the stability of the
-    stiffest state (the pump, |∂f/∂ω_p| up to about 13 /s for the paper's car: 0.25 s), ask.
-    `after(elapsed, length, start, end)` may amend each accepted sub-step's end (a car stopping)."""
-    first = rate(0.0, state)
+                         relative: Optional[Tuple[float, ...]] = None,
+                         columns: Optional[Sequence[int]] = None, autonomous: bool = False) -> Tuple[float, ...]:
+    """y(step) of dy/dt = rate(t, y), y(0) = state, by RODAS4 sub-steps under local error control:
+    each accepted sub-step has max_i |error_i| / (tolerance (relative_i |y_i| + scale_i)) <= 1
+    (`relative` 1 for every component by default). L-stable, so the stiff pump (|∂f/∂ω_p| up to
+    about 13 /s for the paper's car) does not bound the sub-step: its length follows the accuracy
+    alone, and the whole step is tried first. Per sub-step: six rate evaluations, one per
+    Jacobian column the rates depend on (`columns`, default all) and one for ∂f/∂t unless
+    `autonomous`. `after(elapsed, length, start, end)` may amend each accepted sub-step's end (a
+    car stopping)."""
+    columns = range(len(state)) if columns is None else columns
+    kernel = rodas4_scalar_step if len(state) == 1 else rodas4_step
     relative = relative or (1.0,) * len(state)
+    first = rate(0.0, state)
     elapsed, length, smallest = 0.0, step, 1e-10 * step
     shrink, grow = GROWTH_LIMITS
+    jacobian = None
     for _ in range(MAX_CONTROLLED_SUBSTEPS):
         length = min(length, step - elapsed)
-        end, error, last = dopri5_step(rate, elapsed, state, length, first)
+        if jacobian is None:
+            jacobian = difference_jacobian(rate, elapsed, state, first, scales, columns, autonomous)
+        end, error = kernel(rate, elapsed, state, length, first, *jacobian)
         ratio = max(abs(e) / (tolerance * (r * abs(y) + s)) for e, y, s, r in zip(error, end, scales, relative))
         if not math.isfinite(ratio):
             ratio = 1e10  # an unstable trial: retry far shorter
@@ -208,13 +306,12 @@ def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float,
                 raise ArithmeticError(f"the controlled integration met a non-finite state over {length:g} s")
         if ratio <= 1.0 or length <= smallest:
             if after is not None:
-                amended = after(elapsed, length, state, end)
-                if amended != end:
-                    end, last = amended, rate(elapsed + length, amended)
+                end = after(elapsed, length, state, end)
             elapsed = step if step - elapsed - length <= smallest else elapsed + length
-            state, first = end, last
             if elapsed >= step:
-                return state
-        length *= min(grow, max(shrink, 0.9 * ratio ** -0.2)) if ratio > 0.0 else grow
+                return end
+            state, first, jacobian = end, rate(elapsed, end), None
+        exponent = -0.25 if ratio <= 1.0 else -0.5
+        length *= min(grow, max(shrink, 0.9 * ratio ** exponent)) if ratio > 0.0 else grow
     raise ArithmeticError(f"the controlled integration took more than {MAX_CONTROLLED_SUBSTEPS} sub-steps "
                           f"over {step:g} s")

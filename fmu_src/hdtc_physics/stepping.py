@@ -65,7 +65,7 @@ def advance_engine(
     """Pump speed ω_p [rad/s] at the end of a step of length `step` [s] along the turbine speed
     `TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)`: by RK4
     sub-steps no longer than `max_substep`, or with `tolerance` > 0 by error-controlled
-    Dormand–Prince 5(4) sub-steps (any step length)."""
+    RODAS4 sub-steps (any step length: `numerics.integrate_controlled`)."""
     rate_of = side.pump_acceleration
     turbine = TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)
     turbine_at = turbine.at
@@ -74,8 +74,12 @@ def advance_engine(
         return rate_of(omega_p, turbine_at(elapsed), fuel_supply)
 
     if tolerance > 0.0:
-        return integrate_controlled(lambda elapsed, y: (rate(elapsed, y[0]),), (pump_speed,), step, tolerance,
-                                    (PUMP_SPEED_SCALE,), relative=(0.0,))[0]
+        accelerate = side.pump_acceleration_and_turbine_torque
+
+        def rates(elapsed: float, y: Tuple[float]) -> Tuple[float]:
+            return (accelerate(y[0], turbine_at(elapsed), fuel_supply)[0],)
+
+        return integrate_controlled(rates, (pump_speed,), step, tolerance, (PUMP_SPEED_SCALE,), relative=(0.0,))[0]
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
@@ -102,7 +106,7 @@ def advance_vehicle(
 ) -> Tuple[float, float, float]:
     """(v [m/s], travelled distance [m], the pump part τ of the torque [N·m]) at the end of a step:
     by RK4 sub-steps no longer than `max_substep`, or with `tolerance` > 0 by error-controlled
-    Dormand–Prince 5(4) sub-steps (any step length).
+    RODAS4 sub-steps (any step length; the rates depend on v and τ, not on x or the time).
 
     The turbine torque over the step is M_T0 + J (ω_T − ω_T0) + τ, where the pump part τ(0) = 0
     follows the engine's linear pump model dτ/dt = R + D τ + G (ω_T − ω_T0) (`EngineSide.pump_model`;
@@ -153,7 +157,8 @@ def advance_vehicle(
 
     state = (speed, distance, 0.0)
     if tolerance > 0.0:
-        return integrate_controlled(rates, state, step, tolerance, VEHICLE_SCALES, after)
+        return integrate_controlled(rates, state, step, tolerance, VEHICLE_SCALES, after, columns=(0, 2),
+                                    autonomous=True)
     # classical RK4 on (v, x, τ), written out: the same operations as `rk4_vector_step` (bit for bit),
     # without its tuple building on the default path's every sub-step (the rates ignore the time and x)
     n = substep_count(step, max_substep)

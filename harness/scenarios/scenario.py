@@ -56,7 +56,7 @@ SPEED_INTERPOLATIONS = ("cubic", "linear")
 DEFAULT_TOLERANCE = 1e-5                # relative: the adaptive master's error per step
 DEFAULT_MIN_STEP = 1e-3                 # s
 DEFAULT_MAX_STEP = 5.0                  # s
-INTEGRATION_SHARE = 0.01                # the FMUs' integration tolerance as a share of the master's
+INTEGRATION_SHARE = 0.1                 # the FMUs' integration tolerance as a share of the master's
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ class Coupling:
 
     @property
     def integration_tolerance(self) -> float:
-        """The FMUs' `tolerance` parameter: error-controlled Dormand–Prince 5(4) when adaptive, else 0 (RK4 sub-steps)."""
+        """The FMUs' `tolerance` parameter: error-controlled RODAS4 when adaptive, else 0 (RK4 sub-steps)."""
         return INTEGRATION_SHARE * self.tolerance if self.adaptive else 0.0
 
 

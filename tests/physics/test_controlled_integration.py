@@ -1,9 +1,10 @@
-"""The FMUs' error-controlled integration (Dormand–Prince 5(4)) against closed forms and fine RK4."""
+"""The FMUs' error-controlled integration (RODAS4) against closed forms and fine RK4."""
 import math
 
 import pytest
 
-from hdtc_physics.numerics import integrate_controlled
+from hdtc_physics.numerics import (difference_jacobian, integrate_controlled, inverse, rodas4_scalar_step,
+                                   rodas4_step)
 from hdtc_physics.stepping import advance_engine, advance_vehicle
 
 from support import build_paper_model, relative_error
@@ -37,16 +38,102 @@ def test_controlled_integration_meets_its_tolerance_on_a_stiff_forced_state(tole
 
 
 def test_a_smooth_long_step_costs_one_sub_step():
-    """y' = −0.1 y over 1 s is smooth at 1e-8: seven evaluations, the whole step at once."""
+    """y' = −0.1 y over 1 s is smooth at 1e-6: one sub-step of seven evaluations (six stages and
+    the one Jacobian column; autonomous: no ∂f/∂t), the whole step at once."""
     calls = []
 
     def rate(t, y):
         calls.append(t)
         return (-0.1 * y[0],)
 
-    end = integrate_controlled(rate, (2.0,), 1.0, 1e-8, (1.0,))[0]
-    assert abs(end - 2.0 * math.exp(-0.1)) < 1e-8
-    assert len(calls) == 7
+    end = integrate_controlled(rate, (2.0,), 1.0, 1e-6, (1.0,), autonomous=True)[0]
+    assert abs(end - 2.0 * math.exp(-0.1)) < 1e-6
+    assert len(calls) == 7, f"{len(calls)} evaluations at t = {calls}"
+
+
+def _fixed_rodas4(rate, state, length, steps, scales, kernel=rodas4_step):
+    """`steps` equal RODAS4 steps (no error control) over `length`."""
+    h = length / steps
+    for k in range(steps):
+        rates = rate(k * h, state)
+        state = kernel(rate, k * h, state, h, rates,
+                       *difference_jacobian(rate, k * h, state, rates, scales, range(len(state)), False))[0]
+    return state
+
+
+KERNELS = pytest.mark.parametrize("kernel", [rodas4_step, rodas4_scalar_step], ids=["vector", "scalar"])
+
+
+def _forced(lam, frequency=1.0):
+    """y' = λ (y − g) + g' with g = sin(frequency t + 0.3): y = g + (y(0) − g(0)) e^(λt)."""
+    return lambda t, y: (lam * (y[0] - math.sin(frequency * t + 0.3)) + frequency * math.cos(frequency * t + 0.3),)
+
+
+@KERNELS
+def test_rodas4_is_of_order_four(kernel):
+    """Prothero–Robinson y' = λ (y − sin(t + 0.3)) + cos(t + 0.3), y(0) = 1, exact
+    y = sin(t + 0.3) + (1 − sin 0.3) e^(λt): with λ = −1 /s the error over 2 s falls 16 times per
+    halving of the step (order 4; asserted ≥ 12 from 8 to 64 steps)."""
+    exact = math.sin(2.3) + (1.0 - math.sin(0.3)) * math.exp(-2.0)
+    errors = [abs(_fixed_rodas4(_forced(-1.0), (1.0,), 2.0, n, (1.0,), kernel)[0] - exact) for n in (8, 16, 32, 64)]
+    for coarse, fine in zip(errors, errors[1:]):
+        assert coarse / fine >= 12.0, f"errors at 8, 16, 32, 64 steps: {errors}"
+
+
+@KERNELS
+def test_rodas4_is_accurate_on_the_stiff_mode_with_long_steps(kernel):
+    """The same problem with λ = −13 /s (the pump) and with λ = −10⁵ /s: four steps of 0.5 s (h λ
+    = −6.5 and −5·10⁴, far outside any explicit method's stability) stay within 1e-4 of the exact
+    end (L-stable and stiffly accurate: no order collapse to the forcing's error)."""
+    for lam in (-13.0, -1e5):
+        exact = math.sin(2.3) + (1.0 - math.sin(0.3)) * math.exp(lam * 2.0)
+        got = _fixed_rodas4(_forced(lam), (1.0,), 2.0, 4, (1.0,), kernel)[0]
+        assert abs(got - exact) < 1e-4, f"λ = {lam:g}: RODAS4 {got!r}, exact {exact!r}"
+
+
+def test_the_scalar_kernel_is_the_vector_kernel_on_floats():
+    """One step of each on the forced stiff state: the same end and error estimate to rounding."""
+    rate = _forced(STIFFNESS)
+    rates = rate(0.2, (0.7,))
+    jacobian = difference_jacobian(rate, 0.2, (0.7,), rates, (1.0,), range(1), False)
+    vector = rodas4_step(rate, 0.2, (0.7,), 0.4, rates, *jacobian)
+    scalar = rodas4_scalar_step(rate, 0.2, (0.7,), 0.4, rates, *jacobian)
+    for got, want in zip(scalar, vector):
+        assert abs(got[0] - want[0]) <= 1e-14 * max(abs(want[0]), 1e-3), (scalar, vector)
+
+
+@pytest.mark.parametrize("matrix, vector, solution", [
+    ([[4.0]], [2.0], [0.5]),
+    ([[0.0, 2.0], [1.0, 1.0]], [4.0, 3.0], [1.0, 2.0]),           # a zero first pivot
+    ([[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [2.0, 0.0, 3.0]], [7.0, 3.0, 11.0], [1.0, 2.0, 3.0]),
+])
+def test_the_inverse_solves_hand_made_systems(matrix, vector, solution):
+    """matrix · solution = vector by hand; the inverse applied to the vector gives the solution back."""
+    got = [sum(a * b for a, b in zip(row, vector)) for row in inverse(matrix)]
+    assert all(abs(g - w) < 1e-14 for g, w in zip(got, solution)), got
+
+
+def test_a_singular_or_large_matrix_is_refused():
+    with pytest.raises(ArithmeticError, match="singular"):
+        inverse([[1.0, 2.0], [2.0, 4.0]])
+    with pytest.raises(ValueError, match="1×1 to 3×3"):
+        inverse([[1.0, 0.0, 0.0, 0.0]] * 4)
+
+
+def test_a_long_stiff_step_costs_a_few_sub_steps():
+    """A state far stiffer than the pump (λ = −1000 /s) that follows a slow forcing (g = sin(0.1 t
+    + 0.3)) from g(0), over a 5 s step at tolerance 1e-6: at most 5 sub-steps (40 evaluations; an
+    explicit pair's stability alone would ask 1500), within 1e-6 of the closed form."""
+    calls = []
+    rate = _forced(-1000.0, 0.1)
+
+    def counted(t, y):
+        calls.append(t)
+        return rate(t, y)
+
+    got = integrate_controlled(counted, (math.sin(0.3),), 5.0, 1e-6, (1.0,))[0]
+    assert abs(got - math.sin(0.8)) < 1e-6, f"controlled {got!r}, exact {math.sin(0.8)!r}"
+    assert len(calls) <= 5 * 8, f"{len(calls)} evaluations ({len(calls) / 8:.0f} sub-steps)"
 
 
 def test_controlled_pump_step_matches_fine_rk4():
