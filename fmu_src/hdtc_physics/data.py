@@ -30,7 +30,7 @@ from .engine import FullLoadCurve
 from .lockup import default_lockup_capacity
 from .parameters import DERIVED, MAX_GEARS, PARAMETERS, ParameterError, PowertrainParameters
 from .shift_control import LockupSchedule, ShiftSchedule
-from .tomlfile import StrictTable, read_toml
+from .tomlfile import StrictTable, file_cached, read_toml
 from .units import RAD_S_PER_REV_S, RAD_S_PER_RPM
 
 SCHEMA_VERSION = 1
@@ -84,6 +84,7 @@ def _top_sections(path: Path, document: dict, names: Sequence[str], optional: Se
 
 
 # -- engine full-load curve ---------------------------------------------------------------------
+@file_cached
 def load_full_load_curve(path: Union[str, Path]) -> FullLoadCurve:
     """Read an ``hdtc-full-load`` file; the curve is converted exactly to ω_e in rad/s."""
     path, document = _read_toml(path, "hdtc-full-load")
@@ -135,6 +136,7 @@ def _converter_curve(section: StrictTable, value_name: str):
     return curve, valid
 
 
+@file_cached
 def load_converter_characteristic(path: Union[str, Path]):
     """Read an ``hdtc-converter`` file; returns (ConverterCharacteristic, TestConditions or None).
 
@@ -213,6 +215,7 @@ class PowertrainData:
     test_conditions: Optional[TestConditions]
 
 
+@file_cached
 def load_powertrain(path: Union[str, Path]) -> PowertrainData:
     """Read an ``hdtc-powertrain`` file and the curve files it names."""
     path, document = _read_toml(path, "hdtc-powertrain")
@@ -291,6 +294,7 @@ def format_j643_file(
 MAX_SHIFT_SPEED_KMH = 500.0
 
 
+@file_cached
 def load_shift_schedule(path: Union[str, Path]) -> ShiftSchedule:
     """Read an ``hdtc-shift-schedule`` file: per gear pair, upshift and downshift speeds [km/h]
     at the listed fuel supplies, the minimum time in gear and the kick-down fuel rise."""

@@ -4,13 +4,38 @@ Used by the data files (`data.py`, `DataError`) and the harness's scenario files
 (`ScenarioError`): each problem is one exception of the caller's class whose message names the
 file, the table, the key, the value and what is allowed.
 """
+import functools
 import math
 import tomllib
 from pathlib import Path
-from typing import Optional, Sequence, Tuple, Type
+from typing import Callable, Optional, Sequence, Tuple, Type, TypeVar
 
 MISSING = object()  # "no default": the key is required
 MAX_FILE_SIZE = 16 * 1024 * 1024  # bytes: a data or scenario file is a few kB
+
+
+Loaded = TypeVar("Loaded")
+
+
+def file_cached(load: Callable[[Path], Loaded]) -> Callable[[Path], Loaded]:
+    """`load(path)` once per version of the file in this process (its path as given and resolved,
+    its modification time and size): every FMU instance and scenario reads the same data files,
+    whose parsing and checks cost a few ms each. What loaders return is immutable (frozen
+    dataclasses, tuples); a failure is not kept, so the next call reports it again."""
+    results: dict = {}
+
+    @functools.wraps(load)
+    def cached(path):
+        try:
+            stat = Path(path).stat()
+            key = (str(path), str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size)
+        except (OSError, ValueError):  # the loader says what is wrong with the path
+            return load(path)
+        if key not in results:
+            results[key] = load(path)
+        return results[key]
+
+    return cached
 
 
 def read_toml(path, error: Type[Exception], what: str) -> dict:

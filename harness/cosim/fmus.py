@@ -44,6 +44,9 @@ WARNING_STATUS = 1
 # unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
 _EXTRACTED: Dict[tuple, str] = {}
 _DESCRIPTIONS: Dict[tuple, object] = {}  # the parsed model description per FMU file and process (read-only)
+# fmpy's FMU2Slave of each file whose instance was freed, for the next instance: binding the library's
+# functions costs ~8 ms (fmpy inspects each wrapper's signature), the library stays loaded anyway
+_FREE_SLAVES: Dict[tuple, List[FMU2Slave]] = {}
 _INSTANCES: Dict[int, "FmuInstance"] = {}  # componentEnvironment id → the instance, for the logger
 _IDS = itertools.count(1)
 
@@ -152,12 +155,17 @@ def _load(path: Path, instance_name: str):
         description = _DESCRIPTIONS[key] = read_fmu_description(path)
     try:
         folder = extracted_folder(path)
-        slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
-                          modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
-        finalize_at_exit(slave.dll)
+        free = _FREE_SLAVES.get(key)
+        if free:
+            slave = free.pop()
+            slave.instanceName = instance_name
+        else:
+            slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
+                              modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
+            finalize_at_exit(slave.dll)
     except Exception as error:  # fmpy raises bare Exceptions, zipfile and lxml their own
         raise _not_usable(path, error) from None
-    return description, folder, slave
+    return key, description, folder, slave
 
 
 class FmuInstance:
@@ -166,7 +174,7 @@ class FmuInstance:
     def __init__(self, path: Path, instance_name: str, keep_messages: int = 200):
         self.path = Path(path)
         self.name = instance_name
-        self.description, self.folder, self.slave = _load(self.path, instance_name)
+        self._file, self.description, self.folder, self.slave = _load(self.path, instance_name)
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: deque = deque(maxlen=keep_messages)
         self.warnings: List[str] = []
@@ -290,4 +298,5 @@ class FmuInstance:
                 pass
             self.slave.fmi2FreeInstance(self.component)
             self.component = None
+            _FREE_SLAVES.setdefault(self._file, []).append(self.slave)
         _INSTANCES.pop(self.id, None)
