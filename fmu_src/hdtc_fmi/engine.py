@@ -81,6 +81,7 @@ class EngineSlave(HdtcSlave):
             by_speed, rate, by_acceleration = locked_torque_by_speed(side, speed, fuel), 0.0, -side.inertia
             clutch_torque, pump_acceleration = turbine_torque - out.turbine_torque, state.turbine_acceleration
             decay = by_turbine = 0.0
+            curvatures = (0.0, 0.0, 0.0)
         else:
             out = side.outputs(state.pump_speed, self.turbine_speed, fuel)
             capacity = clutch.capacity(state.engagement)
@@ -97,6 +98,7 @@ class EngineSlave(HdtcSlave):
             rate = out.turbine_torque_by_pump_speed * pump_acceleration + capacity_rate * direction
             decay, by_turbine = side.pump_model(state.pump_speed, self.turbine_speed, fuel,
                                                 out.turbine_torque_by_pump_speed)
+            curvatures = side.turbine_torque_curvatures(state.pump_speed, self.turbine_speed)
         return {
             "turbine_torque": turbine_torque,
             "turbine_torque_speed_derivative": by_speed,
@@ -104,6 +106,9 @@ class EngineSlave(HdtcSlave):
             "turbine_torque_acceleration_derivative": by_acceleration,
             "turbine_torque_rate_decay": decay,
             "turbine_torque_rate_turbine_derivative": by_turbine,
+            "turbine_torque_pump_curvature": curvatures[0],
+            "turbine_torque_cross_curvature": curvatures[1],
+            "turbine_torque_speed_curvature": curvatures[2],
             "engine_torque": out.engine_torque,
             "reducer_torque": out.reducer_torque,
             "pump_torque": out.pump_torque,

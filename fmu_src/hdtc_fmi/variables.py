@@ -112,6 +112,15 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     FmuVariable("turbine_torque_rate_turbine_derivative", "output", "N.m/rad",
                 "Pump model for the vehicle: dM_T/d(omega_p) * d(alpha_p)/d(omega_T), how the turbine speed "
                 "drives the pump part of M_T (0 with the lock-up stuck)", depends_on=("fuel_supply", "turbine_speed")),
+    FmuVariable("turbine_torque_pump_curvature", "output", "1/(N.m)",
+                "Second-order expansion for the vehicle: A = (d2M_T/d(omega_p)2)/2 / (dM_T/d(omega_p))^2, the "
+                "term A tau^2 of the pump part tau (0 with the lock-up stuck)", depends_on=("turbine_speed",)),
+    FmuVariable("turbine_torque_cross_curvature", "output", "s/rad",
+                "Second-order expansion for the vehicle: B = d2M_T/d(omega_p)d(omega_T) / (dM_T/d(omega_p)), the "
+                "term B tau (omega_T - omega_T0) (0 with the lock-up stuck)", depends_on=("turbine_speed",)),
+    FmuVariable("turbine_torque_speed_curvature", "output", "N.m.s2/rad2",
+                "Second-order expansion for the vehicle: C = (d2M_T/d(omega_T)2)/2, the term C (omega_T - "
+                "omega_T0)^2 (0 with the lock-up stuck)", depends_on=("turbine_speed",)),
     FmuVariable("pump_speed", "output", "rad/s", "Pump speed omega_p (state)", display_unit=RPM),
     FmuVariable("engine_speed", "output", "rad/s", "Engine speed omega_e = i_r omega_p", display_unit=RPM),
     FmuVariable("engine_torque", "output", "N.m", "Engine torque M_e at the current fuel supply",
@@ -164,6 +173,15 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
     FmuVariable("turbine_torque_rate_turbine_derivative", "input", "N.m/rad",
                 "Pump model from the engine: how the turbine speed drives the pump part of M_T (see "
                 "turbine_torque_rate_decay)", start=0.0),
+    FmuVariable("turbine_torque_pump_curvature", "input", "1/(N.m)",
+                "Second-order expansion from the engine: the torque over the step is M_T0 + J d + tau + "
+                "tau (A tau + B d) + C d^2 with d = omega_T - omega_T0; this is A (0: first order)", start=0.0),
+    FmuVariable("turbine_torque_cross_curvature", "input", "s/rad",
+                "Second-order expansion from the engine: B (see turbine_torque_pump_curvature; 0: first order)",
+                start=0.0),
+    FmuVariable("turbine_torque_speed_curvature", "input", "N.m.s2/rad2",
+                "Second-order expansion from the engine: C (see turbine_torque_pump_curvature; 0: first order)",
+                start=0.0),
     FmuVariable("turbine_torque_acceleration_derivative", "input", "N.m.s2/rad",
                 "Interface Jacobian dM_T/d(alpha_T) from the engine, -J1 with its lock-up stuck: the vehicle "
                 "carries that inertia within its step, about its previous step's turbine acceleration (0: none)",
@@ -245,6 +263,9 @@ UNITS = {
     "N.m/s": {"kg": 1, "m": 2, "s": -3},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.m.s2/rad": {"kg": 1, "m": 2, "rad": -1},
+    "N.m.s2/rad2": {"kg": 1, "m": 2, "rad": -2},
+    "1/(N.m)": {"kg": -1, "m": -2, "s": 2},
+    "s/rad": {"s": 1, "rad": -1},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "1/s": {"s": -1},
     "N.s2/m2": {"kg": 1, "m": -1},

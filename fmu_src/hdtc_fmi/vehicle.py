@@ -51,6 +51,8 @@ class VehicleSlave(HdtcSlave):
             self.turbine_torque_rate, self.road_grade, self.brake_force, step, self.max_substep,
             self.turbine_torque_acceleration_derivative, self.tolerance,
             (self.turbine_torque_rate_decay, self.turbine_torque_rate_turbine_derivative),
+            (self.turbine_torque_pump_curvature, self.turbine_torque_cross_curvature,
+             self.turbine_torque_speed_curvature),
         )
 
     def _gear_outputs(self) -> dict:

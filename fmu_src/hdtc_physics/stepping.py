@@ -8,7 +8,8 @@ side receives are held or ramped over the step as the co-simulation interface de
   the master's cubic Hermite between the step's end values and rates, docs/coupling.md);
 * vehicle side: turbine torque M_T(t) = M_T0 + J (ω_T(t) − ω_T0) + R (t − t0) + A (α_T(t) − α_0),
   where J = ∂M_T/∂ω_T, R = ∂M_T/∂ω_p · dω_p/dt and A = ∂M_T/∂α_T come from the engine
-  (J = R = A = 0: zero-order hold). A = −J1 with the lock-up clutch stuck: the engine's inertia
+  (J = R = A = 0: zero-order hold); with the engine's pump model the part R t becomes the state τ
+  and the engine's curvatures add the second-order terms (`expanded_torque`). A = −J1 with the lock-up clutch stuck: the engine's inertia
   rides on the turbine, and the vehicle carries it within its step (the added-mass term of
   docs/coupling.md). α_0 is the turbine acceleration M_T0 was computed with: the mean over the
   vehicle's previous step, the ramp the master passed the engine (`GearboxState.turbine_ramp`).
@@ -31,6 +32,19 @@ SYNC_ITERATIONS = 30
 # 9 N·m per rad/s, so an error relative to ω_p (≈ 1800 rad/s) would be 150 times one relative to M_T.
 PUMP_SPEED_SCALE = 10.0           # rad/s (about 100 rpm)
 VEHICLE_SCALES = (1.0, 10.0, 1.0)  # speed [m/s], distance [m], pump part of the torque [N·m]
+
+
+Curvatures = Tuple[float, float, float]  # (A, B, C) of `expanded_torque`
+NO_CURVATURE: Curvatures = (0.0, 0.0, 0.0)
+
+
+def expanded_torque(start: float, by_speed: float, curvatures: Curvatures, change: float, pump_part: float) -> float:
+    """The turbine torque the vehicle integrates with: M_T0 + J Δω_T + τ to first order, plus
+    τ (A τ + B Δω_T) + C Δω_T² (`EngineSide.turbine_torque_curvatures`), where τ is the pump part
+    (the pump speed's change times ∂M_T/∂ω_p). With no curvature, bit for bit the first-order sum."""
+    pump_curvature, cross_curvature, speed_curvature = curvatures
+    return (start + (by_speed + speed_curvature * change) * change
+            + pump_part * (1.0 + pump_curvature * pump_part + cross_curvature * change))
 
 
 class TurbineSpeed(NamedTuple):
@@ -103,14 +117,16 @@ def advance_vehicle(
     tolerance: float = 0.0,
     torque_rate_decay: float = 0.0,
     torque_rate_by_turbine_speed: float = 0.0,
+    curvatures: Curvatures = NO_CURVATURE,
 ) -> Tuple[float, float, float]:
     """(v [m/s], travelled distance [m], the pump part τ of the torque [N·m]) at the end of a step:
     by RK4 sub-steps no longer than `max_substep`, or with `tolerance` > 0 by error-controlled
     RODAS4 sub-steps (any step length; the rates depend on v and τ, not on x or the time).
 
-    The turbine torque over the step is M_T0 + J (ω_T − ω_T0) + τ, where the pump part τ(0) = 0
-    follows the engine's linear pump model dτ/dt = R + D τ + G (ω_T − ω_T0) (`EngineSide.pump_model`;
-    with D = G = 0, τ = R t: the interface-Jacobian expansion of docs/coupling.md).
+    The turbine torque over the step is `expanded_torque` (M_T0 + J (ω_T − ω_T0) + τ and the
+    engine's `curvatures`), where the pump part τ(0) = 0 follows the engine's linear pump model
+    dτ/dt = R + D τ + G (ω_T − ω_T0) (`EngineSide.pump_model`; with D = G = 0 and no curvature,
+    τ = R t: the interface-Jacobian expansion of docs/coupling.md).
 
     A sub-step in which v changes sign ends at rest when rolling resistance can hold the car
     there (MODEL.md 2.4): the vehicle stops instead of creeping backwards. With
@@ -124,7 +140,8 @@ def advance_vehicle(
     added_inertia = -torque_by_turbine_acceleration
 
     def torque_of(v: float, pump_part: float) -> float:
-        return static_torque + torque_by_turbine_speed * (turbine_speed_of(v) - turbine_speed_start) + pump_part
+        return expanded_torque(static_torque, torque_by_turbine_speed, curvatures,
+                               turbine_speed_of(v) - turbine_speed_start, pump_part)
 
     def stopped(speed_start: float, speed_end: float, pump_part: float) -> float:
         """The speed at a sub-step's end: 0 where it passed through rest and the car can stay there."""
@@ -133,7 +150,7 @@ def advance_vehicle(
             return 0.0
         return speed_end
 
-    if tolerance == 0.0 and torque_rate_decay == 0.0 and torque_rate_by_turbine_speed == 0.0:
+    if tolerance == 0.0 and torque_rate_decay == 0.0 and torque_rate_by_turbine_speed == 0.0 and not any(curvatures):
         def rate(elapsed: float, v: float) -> float:
             return acceleration_of(v, torque_of(v, torque_rate * elapsed), grade_angle, brake_force, added_inertia)
 
@@ -148,7 +165,7 @@ def advance_vehicle(
     def rates(_elapsed, y):
         v, _, pump_part = y
         turbine_change = turbine_speed_of(v) - turbine_speed_start
-        torque = static_torque + torque_by_turbine_speed * turbine_change + pump_part
+        torque = expanded_torque(static_torque, torque_by_turbine_speed, curvatures, turbine_change, pump_part)
         return (acceleration_of(v, torque, grade_angle, brake_force, added_inertia), v,
                 torque_rate + torque_rate_decay * pump_part + torque_rate_by_turbine_speed * turbine_change)
 
@@ -240,6 +257,7 @@ def advance_transmission(
     torque_by_turbine_acceleration: float = 0.0,
     tolerance: float = 0.0,
     pump_model: Tuple[float, float] = (0.0, 0.0),
+    curvatures: Curvatures = NO_CURVATURE,
 ) -> GearboxState:
     """The state at the end of a step. A `gear_command` other than the engaged gear starts a shift
     at the beginning of the step when none is in progress (a command during a shift waits for its
@@ -248,17 +266,17 @@ def advance_transmission(
     `tolerance` > 0 the car in gear is integrated under error control (`advance_vehicle`); the
     inertia phase keeps RK4 sub-steps of `max_substep`, where its synchronisation is found. The
     engine's `pump_model` (D, G) of `advance_vehicle` is used in gear; a shift's inertia phase
-    takes the torque's pump part as R t."""
+    takes the torque's pump part as R t; the `curvatures` of `expanded_torque` apply in both."""
     turbine_start = state.turbine_speed
     end = _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed,
                                  torque_rate, grade_angle, brake_force, step, max_substep,
-                                 torque_by_turbine_acceleration, tolerance, pump_model)
+                                 torque_by_turbine_acceleration, tolerance, pump_model, curvatures)
     ramp = (end.turbine_speed - turbine_start) / step
     tied_throughout = not state.shifting and not end.shifting and end.gear == state.gear
     if tied_throughout and torque_by_turbine_acceleration == 0.0:
         side = transmission.side(end.gear)
-        torque = (turbine_torque + torque_by_turbine_speed * (end.turbine_speed - turbine_start)
-                  + end.pump_torque_change)
+        torque = expanded_torque(turbine_torque, torque_by_turbine_speed, curvatures,
+                                 end.turbine_speed - turbine_start, end.pump_torque_change)
         end_rate = side.driveline.turbine_speed(side.acceleration(end.speed, torque, grade_angle, brake_force))
     else:  # a shift, or the engine's inertia on the turbine: the step's mean rate
         end_rate = ramp
@@ -267,7 +285,7 @@ def advance_transmission(
 
 def _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed, torque_rate,
                            grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance,
-                           pump_model):
+                           pump_model, curvatures):
     if not state.shifting and gear_command != state.gear:
         if state.speed == 0.0:
             state = state._replace(gear=gear_command, turbine_speed=0.0, last_shift_duration=0.0)
@@ -275,11 +293,13 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
             state = state._replace(target_gear=gear_command, shift_elapsed=0.0)
     if not state.shifting:
         return _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle,
-                     brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance, pump_model)
+                     brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance, pump_model,
+                     curvatures)
     turbine_start = state.turbine_speed
 
     def torque_at(elapsed: float, turbine_speed: float) -> float:
-        return turbine_torque + torque_by_turbine_speed * (turbine_speed - turbine_start) + torque_rate * elapsed
+        return expanded_torque(turbine_torque, torque_by_turbine_speed, curvatures, turbine_speed - turbine_start,
+                               torque_rate * elapsed)
 
     n = substep_count(step, max_substep)
     h = step / n
@@ -298,11 +318,12 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
 
 
 def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle, brake_force,
-          step, max_substep, torque_by_turbine_acceleration=0.0, tolerance=0.0, pump_model=(0.0, 0.0)) -> GearboxState:
+          step, max_substep, torque_by_turbine_acceleration=0.0, tolerance=0.0, pump_model=(0.0, 0.0),
+          curvatures=NO_CURVATURE) -> GearboxState:
     speed, distance, pump_part = advance_vehicle(
         transmission.side(state.gear), state.speed, state.distance, turbine_torque, torque_by_turbine_speed,
         torque_rate, grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, state.turbine_ramp,
-        tolerance, *pump_model)
+        tolerance, *pump_model, curvatures)
     return state._replace(speed=speed, distance=distance, turbine_speed=transmission.turbine_speed(state.gear, speed),
                           pump_torque_change=pump_part)
 

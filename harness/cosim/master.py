@@ -30,6 +30,7 @@ import numpy as np
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics, synchronisation_times
 from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
+from hdtc_physics.stepping import expanded_torque
 
 from ..core import interrupts
 from ..core.progress import RunProgress
@@ -347,14 +348,16 @@ class Master:
     def exchange_torque(self):
         """Engine outputs at the current turbine speed → vehicle inputs; keeps the torque and the
         pump acceleration for the step and the stop test."""
-        torque, jacobian, rate, by_acceleration, decay, by_turbine, pump_acceleration = self.engine_out.read()
+        torque, jacobian, rate, by_acceleration, decay, by_turbine, *curvatures, pump_acceleration = \
+            self.engine_out.read()
         self.torque, self.by_acceleration = torque, by_acceleration
         if not self.uses_jacobian:
-            self.sent = (torque, 0.0, 0.0, 0.0, 0.0, 0.0)
-        elif self.pump_model:
-            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, decay, by_turbine)
+            self.sent = (torque,) + (0.0,) * 8
+        elif self.pump_model:  # the pump model and the second-order expansion (docs/coupling.md)
+            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, decay, by_turbine,
+                         *curvatures)
         else:
-            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, 0.0, 0.0)
+            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0) + (0.0,) * 5
         self.vehicle_torque_in.write(self.sent)
         self.pump_acceleration = pump_acceleration
 
@@ -468,14 +471,15 @@ class Master:
 
     def _error_ratio(self, saved: tuple, h: float) -> float:
         """The step's error estimate over the tolerance: how far the turbine torque the engine now
-        reports is from the torque the vehicle integrated with at the step's end, M_T0 +
-        ∂M_T/∂ω_T·Δω_T + rate·h + ∂M_T/∂α_T·Δα_T, relative to the torque (at least a tenth of the
-        largest so far). The miss is O(h²): the interface-Jacobian expansion is exact to first order."""
-        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _), ramp, _ = saved[2:]
-        ramp_now = (self.turbine_speed - turbine_speed) / h
+        reports is from the torque the vehicle integrated with at the step's end (`expanded_torque`
+        of Δω_T and the vehicle's pump part τ, + ∂M_T/∂α_T·Δα_T), relative to the torque (at least a
+        tenth of the largest so far). The miss is O(h²) at least: the expansion is exact to first
+        order (to second in the speeds with the curvatures; the pump model is linear)."""
+        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _, *curvatures), ramp, _ = saved[2:]
+        change = self.turbine_speed - turbine_speed
         pump_part = self.vehicle_pump_part.read()[0]
-        predicted = torque + by_speed * (self.turbine_speed - turbine_speed) + pump_part + by_acceleration * (
-            ramp_now - ramp)
+        predicted = expanded_torque(torque, by_speed, curvatures, change, pump_part) + by_acceleration * (
+            change / h - ramp)
         self.torque_scale = max(self.torque_scale, abs(self.torque))
         return abs(self.torque - predicted) / (self.tolerance * max(abs(self.torque), 0.1 * self.torque_scale))
 
@@ -545,7 +549,7 @@ class Master:
             for _ in range(coupling.max_iterations - 1):
                 previous = self.torque
                 vehicle.set_state(vehicle_state)
-                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h, 0.0, 0.0, 0.0))
+                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h) + (0.0,) * 6)
                 vehicle.do_step(t, h)
                 end_speed = self.vehicle_speed_out.read()[0]
                 engine.set_state(engine_state)

@@ -61,7 +61,8 @@ class PowerBond:
 
 BOND_TORQUE = ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate",
                "turbine_torque_acceleration_derivative", "turbine_torque_rate_decay",
-               "turbine_torque_rate_turbine_derivative")
+               "turbine_torque_rate_turbine_derivative", "turbine_torque_pump_curvature",
+               "turbine_torque_cross_curvature", "turbine_torque_speed_curvature")
 # the engine's inputs the master sets from the vehicle's step: the turbine speed's derivatives at the
 # step's start (the ramp; with the cubic, the Hermite polynomial's acceleration, jerk and jerk rate)
 BOND_RAMP = ("turbine_acceleration", "turbine_jerk", "turbine_jerk_rate")

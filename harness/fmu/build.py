@@ -330,7 +330,9 @@ CONTAINER_LINKS = (("Vehicle", "turbine_speed", "Engine", "turbine_speed"),
                    ("Engine", "turbine_torque_acceleration_derivative", "Vehicle",
                     "turbine_torque_acceleration_derivative"))
 # The pump model (docs/coupling.md, adaptive steps) is left out with the speed Jacobian it extends.
-PUMP_MODEL_INPUTS = ("Vehicle.fmu/turbine_torque_rate_decay", "Vehicle.fmu/turbine_torque_rate_turbine_derivative")
+PUMP_MODEL_INPUTS = ("Vehicle.fmu/turbine_torque_rate_decay", "Vehicle.fmu/turbine_torque_rate_turbine_derivative",
+                     "Vehicle.fmu/turbine_torque_pump_curvature", "Vehicle.fmu/turbine_torque_cross_curvature",
+                     "Vehicle.fmu/turbine_torque_speed_curvature")
 SPEED_CUBIC_INPUTS = ("Engine.fmu/turbine_jerk", "Engine.fmu/turbine_jerk_rate")  # 0: the speed as a ramp
 UNLINKED_INPUTS = ("Vehicle.fmu/turbine_torque_speed_derivative", "Engine.fmu/turbine_acceleration",
                    "Vehicle.fmu/gear_command",  # 0: the Vehicle holds its gear

@@ -71,7 +71,8 @@ class StandIn:
         pass
 
 
-PUMP_MODEL = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivative")
+PUMP_MODEL = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivative", "turbine_torque_pump_curvature",
+              "turbine_torque_cross_curvature", "turbine_torque_speed_curvature")
 
 
 def run(scheme, fail_at=None, pump_model=True, speed_interpolation="linear"):
@@ -82,7 +83,9 @@ def run(scheme, fail_at=None, pump_model=True, speed_interpolation="linear"):
     engine = StandIn(ENGINE_VARIABLES, ("turbine_speed", "turbine_acceleration", "turbine_jerk", "turbine_jerk_rate"),
                      {"turbine_torque": 2000.0, "turbine_torque_speed_derivative": 3000.0,
                       "turbine_torque_rate": 4000.0, "turbine_torque_rate_decay": 5000.0,
-                      "turbine_torque_rate_turbine_derivative": 6000.0}, fail_at=fail_at)
+                      "turbine_torque_rate_turbine_derivative": 6000.0, "turbine_torque_pump_curvature": 8000.0,
+                      "turbine_torque_cross_curvature": 9000.0, "turbine_torque_speed_curvature": 10000.0},
+                     fail_at=fail_at)
     vehicle = StandIn(VEHICLE_VARIABLES, ("turbine_torque", "turbine_torque_speed_derivative", "turbine_torque_rate")
                       + PUMP_MODEL, {"turbine_speed": 1000.0, "turbine_acceleration": 7000.0})
     result = run_cosimulation(scenario, instances=(engine, vehicle))
@@ -110,8 +113,8 @@ def test_interface_jacobian_passes_jacobian_and_ramp():
     for n in range(STEPS):
         assert (vehicle[n]["turbine_torque"], vehicle[n]["turbine_torque_speed_derivative"],
                 vehicle[n]["turbine_torque_rate"]) == (2000 + n - 1, 3000 + n - 1, 4000 + n - 1), f"vehicle step {n}"
-        assert (vehicle[n]["turbine_torque_rate_decay"], vehicle[n]["turbine_torque_rate_turbine_derivative"]) == (
-            5000 + n - 1, 6000 + n - 1), f"vehicle step {n}: the pump model"
+        assert [vehicle[n][name] for name in PUMP_MODEL] == [base + n - 1 for base in (5000, 6000, 8000, 9000, 10000)], (
+            f"vehicle step {n}: the pump model and the second-order expansion")
         assert engine[n]["turbine_speed"] == 1000 + n - 1, "the ramp starts at the old speed"
         assert engine[n]["turbine_acceleration"] == pytest.approx(((1000 + n) - (1000 + n - 1)) / H)
 
@@ -138,11 +141,11 @@ def test_interface_jacobian_passes_the_cubic_turbine_speed():
 @pytest.mark.parametrize("scheme, pump_model", [("interface-jacobian", False), ("gauss-seidel", True),
                                                 ("jacobi", True)])
 def test_without_the_pump_model_the_vehicle_gets_none(scheme, pump_model):
-    """`pump_model = false`, and the plain schemes whatever it says: D = G = 0 reach the vehicle
-    (the torque expansion alone, as from a master that leaves the two inputs unconnected)."""
+    """`pump_model = false`, and the plain schemes whatever it says: D = G = 0 and no curvature reach
+    the vehicle (the first-order expansion alone, as from a master that leaves these inputs unconnected)."""
     _, _, vehicle = run(scheme, pump_model=pump_model)
     for n in range(STEPS):
-        assert [vehicle[n][name] for name in PUMP_MODEL] == [0.0, 0.0], f"vehicle step {n}"
+        assert [vehicle[n][name] for name in PUMP_MODEL] == [0.0] * 5, f"vehicle step {n}"
 
 
 def test_time_is_a_step_count_and_records_are_complete():

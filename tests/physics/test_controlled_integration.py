@@ -190,3 +190,40 @@ def test_the_pump_model_carries_the_torque_the_engine_then_reports(step):
     assert plain == rate * step
     assert abs(model_part - truth) < abs(plain - truth) / 5.0, (
         f"h = {step}: true pump part {truth:.6e}, with the model {model_part:.6e}, R h {plain:.6e}")
+
+
+@pytest.mark.parametrize("pump_speed, turbine_speed", [
+    (410.8, 372.0),    # just past the coupling point i = 0.9, where λ'' jumps
+    (1500.0, 1490.0),  # deep in the coupling region, i ≈ 0.99
+    (900.0, 450.0),    # converting, i = 0.5
+])
+def test_the_second_order_expansion_leaves_a_third_order_residual(pump_speed, turbine_speed):
+    """M_T at (ω_p + Δp, ω_T + Δt) against `expanded_torque` with τ = ∂M_T/∂ω_p Δp: with the
+    curvatures the miss falls 8 times when the displacement halves (third order; asserted >= 6, or
+    it is at rounding level: at i = 0.5 the polynomial converter leaves almost no third-order
+    term), and it is at least 10 times smaller than the first-order miss at the larger displacement."""
+    from hdtc_physics.stepping import NO_CURVATURE, expanded_torque
+
+    side = build_paper_model(1.5)[0].engine_side
+    point = side.converter.operating_point(pump_speed, turbine_speed)
+    curvatures = side.turbine_torque_curvatures(pump_speed, turbine_speed)
+
+    def misses(scale):
+        pump_change, turbine_change = 0.3 * scale, 0.5 * scale  # rad/s
+        exact = side.converter.torques(pump_speed + pump_change, turbine_speed + turbine_change)[1]
+        tau = point.turbine_torque_by_pump_speed * pump_change
+        return [abs(exact - expanded_torque(point.turbine_torque, point.turbine_torque_by_turbine_speed, c,
+                                            turbine_change, tau)) for c in (curvatures, NO_CURVATURE)]
+
+    (second_big, first_big), (second_small, _) = misses(2.0), misses(1.0)
+    rounding = 1e-10 * abs(point.turbine_torque)
+    assert second_big <= rounding or second_big / second_small >= 6.0, (
+        f"second-order misses {second_big:.3e}, {second_small:.3e}")
+    assert second_big * 10.0 <= first_big, f"second order {second_big:.3e}, first order {first_big:.3e}"
+
+
+def test_without_curvature_the_expansion_is_the_first_order_sum_bit_for_bit():
+    from hdtc_physics.stepping import NO_CURVATURE, expanded_torque
+
+    for start, by_speed, change, tau in ((70.1, -4.8, 0.43, 2.1), (-3.0, -0.2, -1e-3, 5e-4)):
+        assert expanded_torque(start, by_speed, NO_CURVATURE, change, tau) == start + by_speed * change + tau
