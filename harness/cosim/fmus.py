@@ -19,7 +19,7 @@ from collections import deque
 from pathlib import Path
 from typing import Dict, Iterable, List, Sequence
 
-from fmpy import extract, read_model_description
+from fmpy import extract, platform, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -57,11 +57,17 @@ def _file_key(path: Path) -> tuple:
     return str(path.resolve()), stat.st_mtime_ns, stat.st_size
 
 
+def _needed_here(name: str) -> bool:
+    """What an instance on this machine reads from an FMU: all but the other platforms' binaries."""
+    return not name.startswith("binaries/") or name.startswith(f"binaries/{platform}/")
+
+
 def extracted_folder(path: Path) -> str:
-    """The folder where `path` is unpacked, shared by all its instances in this process."""
+    """The folder where `path` is unpacked (without the other platforms' binaries), shared by all
+    its instances in this process."""
     key = _file_key(path)
     if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path))
+        _EXTRACTED[key] = extract(str(path), include=_needed_here)
         if len(_EXTRACTED) == 1:
             atexit.register(remove_extracted)
     return _EXTRACTED[key]
