@@ -125,7 +125,7 @@ def adaptive_steps(repeats: int, out=print) -> str:
     references = [solve(s) for s in scenarios]
     variants = [(f"fixed {h:g} s", dict(communication_step=h)) for h in FIXED_STEPS] + [
         ("fixed 0.05 s, linear speed, no pump model (before)", dict(communication_step=0.05, **BEFORE_COUPLING)),
-        ("adaptive 1e-05, linear speed (before; the FMUs' tolerance then a tenth of it, now a hundredth)",
+        ("adaptive 1e-05, linear speed (the speed coupling before the cubic)",
          dict(tolerance=1e-5, speed_interpolation="linear"))] + [
         (f"adaptive, tolerance {t:g}", dict(tolerance=t)) for t in ADAPTIVE_TOLERANCES]
     rows = []
@@ -547,7 +547,8 @@ is written without pandas), in interleaved rounds:
 The six paper cases with fixed steps and with adaptive ones (`[coupling] step_control = "adaptive"`,
 docs/coupling.md), beside scipy's LSODA at the reference's rtol 10⁻¹⁰ and at 10⁻⁵. Errors against
 the reference, all metrics (the road tests' included). The "before" rows are the coupling of
-2026-12-15 (the Engine on a linear turbine-speed ramp; fixed steps also without the pump model).
+2026-12-15 (the Engine on a linear turbine-speed ramp; the fixed-step row also without the pump model
+and the second-order expansion, which go together).
 
 {adaptive_table}
 """
