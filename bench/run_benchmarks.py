@@ -433,6 +433,8 @@ def main(argv=None) -> int:
         adaptive_table=adaptive_table, adaptive_sweep_ratio=adaptive_sweep_ratio, sweep_tolerance=SWEEP_TOLERANCE,
         paper_tolerance=PAPER_TOLERANCE, ratio_adaptive=totals["adaptive"] / totals["reference"],
         adaptive_worst=totals["adaptive_worst"],
+        goal="met here" if totals["adaptive"] <= 0.5 * totals["reference"] and totals["adaptive_worst"] <= 1e-4
+        else "not met here",
         duration=time.perf_counter() - started,
         accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
     )
@@ -461,7 +463,7 @@ largest relative deviation of any metric from (b).
 {ratio_b:.2f} times that of scipy's LSODA, with every metric within {worst:.1e} of the reference
 (target 10⁻³). With adaptive steps at tolerance {paper_tolerance:g} (`hdtc paper --tolerance
 {paper_tolerance:g}`): {ratio_adaptive:.2f} times LSODA's time, every metric within {adaptive_worst:.1e}** (issue 15
-asks for at most 0.5 within 10⁻⁴: not reached; docs/coupling.md, "Adaptive steps"). The fixed-step baseline pays for its 1 ms step on the slow approach to top speed;
+asks for at most 0.5 within 10⁻⁴: {goal}; docs/coupling.md, "Adaptive steps"). The fixed-step baseline pays for its 1 ms step on the slow approach to top speed;
 the co-simulation's 0.05 s steps are second-order accurate in the coupling (docs/coupling.md).
 
 ## 2. Cost per communication step

@@ -98,7 +98,8 @@ class EngineSlave(HdtcSlave):
             rate = out.turbine_torque_by_pump_speed * pump_acceleration + capacity_rate * direction
             decay, by_turbine = side.pump_model(state.pump_speed, self.turbine_speed, fuel,
                                                 out.turbine_torque_by_pump_speed)
-            curvatures = side.turbine_torque_curvatures(state.pump_speed, self.turbine_speed)
+            curvatures = side.turbine_torque_curvatures(state.pump_speed, self.turbine_speed,
+                                                        out.turbine_torque_by_pump_speed)
         return {
             "turbine_torque": turbine_torque,
             "turbine_torque_speed_derivative": by_speed,

@@ -73,19 +73,21 @@ class EngineSide:
         by_turbine = (rate(pump_speed, turbine_speed + turbine_delta, fuel_supply) - base) / turbine_delta
         return decay, turbine_torque_by_pump_speed * by_turbine
 
-    def turbine_torque_curvatures(self, pump_speed: float, turbine_speed: float) -> Tuple[float, float, float]:
+    def turbine_torque_curvatures(self, pump_speed: float, turbine_speed: float,
+                                  turbine_torque_by_pump_speed: float) -> Tuple[float, float, float]:
         """The second-order terms of the turbine torque the vehicle integrates with (docs/coupling.md,
         "The second-order expansion"): (A [1/(N·m)], B [s/rad], C [N·m·s²/rad²]) in
         M_T ≈ M_T0 + J Δω_T + τ + τ (A τ + B Δω_T) + C Δω_T², where τ = ∂M_T/∂ω_p Δω_p is the pump
         part; A = ½ M_pp/M_p², B = M_pt/M_p, C = ½ M_tt from the second partial derivatives of
         M_T (by central differences of the analytic first ones) and M_p = ∂M_T/∂ω_p. A pump at
-        rest (M_p = 0) gives A = B = 0."""
+        rest (M_p = 0) gives A = B = 0. `turbine_torque_by_pump_speed` is M_p at the point (the
+        caller has it from `outputs`)."""
         point = self.converter.operating_point
         delta = 1e-4 * (abs(pump_speed) + abs(turbine_speed) + 1.0)
         faster_turbine, slower_turbine = point(pump_speed, turbine_speed + delta), point(pump_speed, turbine_speed - delta)
         speed_curvature = 0.5 * (faster_turbine.turbine_torque_by_turbine_speed
                                  - slower_turbine.turbine_torque_by_turbine_speed) / (2.0 * delta)
-        by_pump = point(pump_speed, turbine_speed).turbine_torque_by_pump_speed
+        by_pump = turbine_torque_by_pump_speed
         if by_pump == 0.0:
             return 0.0, 0.0, speed_curvature
         cross = (faster_turbine.turbine_torque_by_pump_speed - slower_turbine.turbine_torque_by_pump_speed) / (2.0 * delta)

@@ -206,7 +206,7 @@ def test_the_second_order_expansion_leaves_a_third_order_residual(pump_speed, tu
 
     side = build_paper_model(1.5)[0].engine_side
     point = side.converter.operating_point(pump_speed, turbine_speed)
-    curvatures = side.turbine_torque_curvatures(pump_speed, turbine_speed)
+    curvatures = side.turbine_torque_curvatures(pump_speed, turbine_speed, point.turbine_torque_by_pump_speed)
 
     def misses(scale):
         pump_change, turbine_change = 0.3 * scale, 0.5 * scale  # rad/s
