@@ -5,7 +5,7 @@ Runge–Kutta step are written here on plain floats (cf. scipy's `rk_step`: a sm
 """
 import math
 from operator import mul
-from typing import Callable, Optional, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple, Union
 
 
 class NoRootError(ValueError):
@@ -278,16 +278,25 @@ def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float,
                          step: float, tolerance: float, scales: Tuple[float, ...],
                          after: Optional[Callable] = None,
                          relative: Optional[Tuple[float, ...]] = None,
-                         columns: Optional[Sequence[int]] = None, autonomous: bool = False) -> Tuple[float, ...]:
+                         columns: Union[None, Sequence[int], Callable] = None,
+                         autonomous: bool = False) -> Tuple[float, ...]:
     """y(step) of dy/dt = rate(t, y), y(0) = state, by RODAS4 sub-steps under local error control:
     each accepted sub-step has max_i |error_i| / (tolerance (relative_i |y_i| + scale_i)) <= 1
     (`relative` 1 for every component by default). L-stable, so the stiff pump (|∂f/∂ω_p| up to
     about 13 /s for the paper's car) does not bound the sub-step: its length follows the accuracy
     alone, and the whole step is tried first. Per sub-step: six rate evaluations, one per
     Jacobian column the rates depend on (`columns`, default all) and one for ∂f/∂t unless
-    `autonomous`. `after(elapsed, length, start, end)` may amend each accepted sub-step's end (a
-    car stopping)."""
-    columns = range(len(state)) if columns is None else columns
+    `autonomous`; `columns` may also be a function of the sub-step's start state (a car at rest,
+    where the rates' kink in v would give a friction stiffness of −10⁵ /s that holds a breakaway
+    back, leaves its v column out). `after(elapsed, length, start, end)` may amend each accepted
+    sub-step's end (a car stopping)."""
+    if callable(columns):
+        columns_at = columns
+    else:
+        fixed = range(len(state)) if columns is None else columns
+
+        def columns_at(_state):
+            return fixed
     kernel = rodas4_scalar_step if len(state) == 1 else rodas4_step
     relative = relative or (1.0,) * len(state)
     first = rate(0.0, state)
@@ -297,7 +306,7 @@ def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float,
     for _ in range(MAX_CONTROLLED_SUBSTEPS):
         length = min(length, step - elapsed)
         if jacobian is None:
-            jacobian = difference_jacobian(rate, elapsed, state, first, scales, columns, autonomous)
+            jacobian = difference_jacobian(rate, elapsed, state, first, scales, columns_at(state), autonomous)
         end, error = kernel(rate, elapsed, state, length, first, *jacobian)
         ratio = max(abs(e) / (tolerance * (r * abs(y) + s)) for e, y, s, r in zip(error, end, scales, relative))
         if not math.isfinite(ratio):

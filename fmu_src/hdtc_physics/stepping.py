@@ -173,9 +173,9 @@ def advance_vehicle(
         return stopped(start[0], end[0], end[2]), end[1], end[2]
 
     state = (speed, distance, 0.0)
-    if tolerance > 0.0:
-        return integrate_controlled(rates, state, step, tolerance, VEHICLE_SCALES, after, columns=(0, 2),
-                                    autonomous=True)
+    if tolerance > 0.0:  # at rest the v column is left out: the friction's reaction is no stiffness
+        return integrate_controlled(rates, state, step, tolerance, VEHICLE_SCALES, after, autonomous=True,
+                                    columns=lambda y: (0, 2) if y[0] != 0.0 else (2,))
     # classical RK4 on (v, x, τ), written out: the same operations as `rk4_vector_step` (bit for bit),
     # without its tuple building on the default path's every sub-step (the rates ignore the time and x)
     n = substep_count(step, max_substep)

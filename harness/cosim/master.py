@@ -101,6 +101,21 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
     return problems
 
 
+def load_fmu_code(scenario: Scenario) -> float:
+    """Load the scenario's FMUs into this process once (unpack them, and instantiate and free each,
+    which imports its Python code): the seconds it took. A one-time cost per process, like the
+    reference's import of scipy; every run still instantiates its own FMUs within its wall time."""
+    started = wallclock.perf_counter()
+    for instance in scenario_system(scenario).instances:
+        fmu = FmuInstance(instance.fmu, f"{instance.name}[load]")
+        try:
+            fmu.instantiate(instance.parameters)
+            fmu.exit_initialization()
+        finally:
+            fmu.close()
+    return wallclock.perf_counter() - started
+
+
 def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                      step_callback: Optional[Callable[[float], None]] = None,
                      instances: Optional[object] = None, carry_inertia: bool = True) -> CosimResult:

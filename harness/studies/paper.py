@@ -26,11 +26,23 @@ def paper_scenarios(**overrides) -> List[Scenario]:
     return [load_scenario(PAPER_FOLDER / f"{case}.toml", **overrides) for case in PAPER_CASES]
 
 
-def run_paper_cases(progress: bool = False, out=None, **overrides):
-    """[(scenario, cosimulation record, reference record)] for the six cases; `overrides` set the
-    co-simulation's coupling (the reference solves the case as its file has it)."""
-    results = []
-    for scenario in paper_scenarios(**overrides):
+class PaperResults(list):
+    """[(scenario, co-simulation record, reference record)] for the six cases, and the seconds it
+    took to load the FMUs' code before the first run (`master.load_fmu_code`: once per process,
+    not in the runs' wall times, as the reference's import of scipy is not in its)."""
+
+    fmu_load_time = 0.0
+
+
+def run_paper_cases(progress: bool = False, out=None, **overrides) -> PaperResults:
+    """The six cases co-simulated and by the reference; `overrides` set the co-simulation's
+    coupling (the reference solves the case as its file has it)."""
+    from ..cosim.master import load_fmu_code
+
+    results = PaperResults()
+    scenarios = paper_scenarios(**overrides)
+    results.fmu_load_time = load_fmu_code(scenarios[0])
+    for scenario in scenarios:
         if out:
             out(f"  {scenario.name}: co-simulating and solving the reference ...")
         results.append((scenario, cosimulate(scenario, progress=progress), solve(scenario, progress=progress)))
@@ -49,8 +61,10 @@ def wall_time_line(results) -> str:
     cosim = sum(c.wall_time for _, c, _ in results)
     reference = sum(r.wall_time for _, _, r in results)
     steps = sum(c.communication_steps or 0 for _, c, _ in results)
+    loading = getattr(results, "fmu_load_time", 0.0)
     return (f"wall time of the six runs: co-simulation {cosim:.2f} s ({steps} communication steps), reference "
-            f"{reference:.2f} s: ratio {cosim / reference:.2f} (kick-down runs not counted)")
+            f"{reference:.2f} s: ratio {cosim / reference:.2f} (kick-down runs not counted; the FMUs' code was "
+            f"loaded once before, in {loading:.2f} s, as scipy was for the reference)")
 
 
 def _deviation(value, reference) -> str:

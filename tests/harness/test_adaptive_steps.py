@@ -102,3 +102,21 @@ def test_step_and_tolerance_options_exclude_each_other(capsys):
     code = main(["run", str(PAPER_FOLDER / "fuel100_im1.toml"), "--step", "0.1", "--tolerance", "1e-5"])
     assert code == 2
     assert "argument --tolerance: not allowed with argument --step" in capsys.readouterr().err
+
+
+def test_a_breakaway_from_rest_is_not_held_back(fmus):
+    """hill_start_15pct at tolerance 1e-4: the car is held by its brake and by rolling resistance
+    until the converter's torque breaks it away, some 4 s after the brake's release. At rest the
+    Vehicle's Jacobian leaves out ∂a/∂v (the friction's reaction would make it −10⁵ /s, which kept
+    the car at rest too long within a long step: the 0–400 m time 2.9e-4 off); every figure within
+    1e-4 of the reference (measured 4.3e-5, the 80–120 km/h time)."""
+    from hdtc.core.project import SCENARIOS
+
+    scenario = SCENARIOS / "hill_start_15pct.toml"
+    reference = solve(load_scenario(scenario)).metrics
+    run = run_cosimulation(load_scenario(scenario, tolerance=1e-4))
+    assert run.complete, run.error
+    errors = {key: relative_error(run.metrics[key], value) for key, value in reference.items()
+              if isinstance(value, float) and value and isinstance(run.metrics.get(key), float)}
+    worst = max(errors, key=errors.get)
+    assert errors[worst] < 1e-4, f"{worst}: {errors[worst]:.2e} off the reference"

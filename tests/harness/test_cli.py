@@ -72,6 +72,7 @@ def test_paper_with_adaptive_steps_reports_both_wall_times(fmus, tmp_path):
     cosim, reference = (sum(s["wall_time"] for s in summaries[k]) for k in ("cosimulation", "reference"))
     steps = sum(s["communication_steps"] for s in summaries["cosimulation"])
     assert f"co-simulation {cosim:.2f} s ({steps} communication steps), reference {reference:.2f} s" in line, line
+    assert "the FMUs' code was loaded once before, in " in line, line  # a one-time cost, as scipy's import
     assert hdtc("paper", "--step", "0.1", "--tolerance", "1e-3").returncode == 2
 
 
