@@ -17,6 +17,12 @@ MAX_FILE_SIZE = 16 * 1024 * 1024  # bytes: a data or scenario file is a few kB
 Loaded = TypeVar("Loaded")
 
 
+def file_version(path: Path) -> tuple:
+    """What identifies one version of a file: its resolved path, modification time and size."""
+    stat = Path(path).stat()
+    return str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size
+
+
 def file_cached(load: Callable[[Path], Loaded]) -> Callable[[Path], Loaded]:
     """`load(path)` once per version of the file in this process (its path as given and resolved,
     its modification time and size): every FMU instance and scenario reads the same data files,
@@ -27,8 +33,7 @@ def file_cached(load: Callable[[Path], Loaded]) -> Callable[[Path], Loaded]:
     @functools.wraps(load)
     def cached(path):
         try:
-            stat = Path(path).stat()
-            key = (str(path), str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size)
+            key = (str(path), *file_version(path))  # the path as given too: messages name it
         except (OSError, ValueError):  # the loader says what is wrong with the path
             return load(path)
         if key not in results:

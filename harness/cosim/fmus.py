@@ -35,12 +35,15 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi1 import FMICallException, calloc, free
 
+from hdtc_physics.tomlfile import file_version
+
 from ..core.errors import FmuFileError, SimulationError
 
 DISCARD_STATUS = 2
 FATAL_STATUS = 4
 WARNING_STATUS = 1
-# One extraction per FMU file and process. The binaries stay loaded for the life of the process:
+# One extraction per version of an FMU file (`file_version`: a rebuilt file is unpacked afresh) and
+# process. The binaries stay loaded for the life of the process:
 # unloading pythonfmu's library finalises its Python bridge, after which it cannot be loaded again.
 _EXTRACTED: Dict[tuple, str] = {}
 _DESCRIPTIONS: Dict[tuple, object] = {}  # the parsed model description per FMU file and process (read-only)
@@ -51,12 +54,6 @@ _INSTANCES: Dict[int, "FmuInstance"] = {}  # componentEnvironment id → the ins
 _IDS = itertools.count(1)
 
 
-def _file_key(path: Path) -> tuple:
-    """What identifies one version of an FMU file: a rebuilt file is read and unpacked afresh."""
-    stat = path.stat()
-    return str(path.resolve()), stat.st_mtime_ns, stat.st_size
-
-
 def _needed_here(name: str) -> bool:
     """What an instance on this machine reads from an FMU: all but the other platforms' binaries."""
     return not name.startswith("binaries/") or name.startswith(f"binaries/{platform}/")
@@ -65,7 +62,7 @@ def _needed_here(name: str) -> bool:
 def extracted_folder(path: Path) -> str:
     """The folder where `path` is unpacked (without the other platforms' binaries), shared by all
     its instances in this process."""
-    key = _file_key(path)
+    key = file_version(path)
     if key not in _EXTRACTED:
         _EXTRACTED[key] = extract(str(path), include=_needed_here)
         if len(_EXTRACTED) == 1:
@@ -155,7 +152,7 @@ def read_fmu_description(path: Path):
 def _load(path: Path, instance_name: str):
     """(model description, unzip folder, FMU2Slave) of an FMU file; FmuFileError if it is not one.
     The description is parsed once per file and process (the XML of ours takes ~15 ms to read)."""
-    key = _file_key(path) if path.is_file() else None  # not a file: read_fmu_description says so
+    key = file_version(path) if path.is_file() else None  # not a file: read_fmu_description says so
     description = _DESCRIPTIONS.get(key)
     if description is None:
         description = _DESCRIPTIONS[key] = read_fmu_description(path)

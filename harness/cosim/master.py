@@ -101,6 +101,11 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
     return problems
 
 
+def bond_values(*values: float) -> tuple:
+    """The values of BOND_TORQUE in its order, from the first; those not given are 0 (not sent)."""
+    return values + (0.0,) * (len(BOND_TORQUE) - len(values))
+
+
 def load_fmu_code(scenario: Scenario) -> float:
     """Load the scenario's FMUs into this process once (unpack them, and instantiate and free each,
     which imports its Python code): the seconds it took. A one-time cost per process, like the
@@ -367,12 +372,12 @@ class Master:
             self.engine_out.read()
         self.torque, self.by_acceleration = torque, by_acceleration
         if not self.uses_jacobian:
-            self.sent = (torque,) + (0.0,) * 8
+            self.sent = bond_values(torque)
         elif self.pump_model:  # the pump model and the second-order expansion (docs/coupling.md)
-            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, decay, by_turbine,
-                         *curvatures)
+            self.sent = bond_values(torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0, decay,
+                                    by_turbine, *curvatures)
         else:
-            self.sent = (torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0) + (0.0,) * 5
+            self.sent = bond_values(torque, jacobian, rate, by_acceleration if self.carry_inertia else 0.0)
         self.vehicle_torque_in.write(self.sent)
         self.pump_acceleration = pump_acceleration
 
@@ -564,7 +569,7 @@ class Master:
             for _ in range(coupling.max_iterations - 1):
                 previous = self.torque
                 vehicle.set_state(vehicle_state)
-                self.vehicle_torque_in.write((start_torque, 0.0, (previous - start_torque) / h) + (0.0,) * 6)
+                self.vehicle_torque_in.write(bond_values(start_torque, 0.0, (previous - start_torque) / h))
                 vehicle.do_step(t, h)
                 end_speed = self.vehicle_speed_out.read()[0]
                 engine.set_state(engine_state)
