@@ -10,6 +10,8 @@ from hdtc_physics.assembly import initial_pump_speed, make_engine_side, side_par
 from hdtc_physics.data import load_converter_characteristic, load_full_load_curve
 from hdtc_physics.lockup import locked_torque_by_speed, slip_direction, static_locked_torque
 from hdtc_physics.lockup_stepping import LockupState, advance_engine_lockup, initial_lockup_state
+from hdtc_physics.powertrain import speed_ratio_rate
+from hdtc_physics.stepping import TurbineSpeed
 
 from .slave import HdtcSlave
 from .variables import ENGINE_VARIABLES
@@ -80,6 +82,7 @@ class EngineSlave(HdtcSlave):
             turbine_torque = static_locked_torque(side, speed, fuel) - side.inertia * state.turbine_acceleration
             by_speed, rate, by_acceleration = locked_torque_by_speed(side, speed, fuel), 0.0, -side.inertia
             clutch_torque, pump_acceleration = turbine_torque - out.turbine_torque, state.turbine_acceleration
+            ratio_rate = 0.0  # i = 1 while stuck
             decay = by_turbine = 0.0
             curvatures = (0.0, 0.0, 0.0)
         else:
@@ -100,6 +103,10 @@ class EngineSlave(HdtcSlave):
                                                 out.turbine_torque_by_pump_speed)
             curvatures = side.turbine_torque_curvatures(state.pump_speed, self.turbine_speed,
                                                         out.turbine_torque_by_pump_speed)
+            # along the turbine speed's inputs, its rate at the end of the last step (the Hermite's: the vehicle's)
+            turbine_rate = TurbineSpeed(self.turbine_speed, self.turbine_acceleration, self.turbine_jerk,
+                                        self.turbine_jerk_rate).rate(self.last_step)
+            ratio_rate = speed_ratio_rate(state.pump_speed, self.turbine_speed, pump_acceleration, turbine_rate)
         return {
             "turbine_torque": turbine_torque,
             "turbine_torque_speed_derivative": by_speed,
@@ -114,6 +121,7 @@ class EngineSlave(HdtcSlave):
             "reducer_torque": out.reducer_torque,
             "pump_torque": out.pump_torque,
             "speed_ratio": out.speed_ratio,
+            "speed_ratio_rate": ratio_rate,
             "torque_ratio": out.torque_ratio,
             "converter_efficiency": out.converter_efficiency,
             "pump_acceleration": pump_acceleration,

@@ -130,6 +130,12 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     FmuVariable("pump_torque", "output", "N.m", "Pump load torque M_p (eq. 4)", depends_on=("turbine_speed",)),
     FmuVariable("speed_ratio", "output", "1", "Converter speed ratio i = omega_T/omega_p (0 with the pump at rest)",
                 depends_on=("turbine_speed",)),
+    FmuVariable("speed_ratio_rate", "output", "1/s",
+                "di/dt = (alpha_T - i alpha_p)/omega_p at the end of the last step, alpha_T along the turbine "
+                "speed inputs (for a master that interpolates speed_ratio between communication points; 0 "
+                "with the pump at rest)",
+                depends_on=("fuel_supply", "turbine_speed", "turbine_acceleration", "turbine_jerk",
+                            "turbine_jerk_rate")),
     FmuVariable("torque_ratio", "output", "1", "Converter torque ratio k (1 in overrun)",
                 depends_on=("turbine_speed",)),
     FmuVariable("converter_efficiency", "output", "1",

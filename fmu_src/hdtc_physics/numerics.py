@@ -92,6 +92,12 @@ def first_root_above(
     return None
 
 
+def hermite(s: float, y0: float, y1: float, d0: float, d1: float) -> float:
+    """The cubic Hermite on s ∈ [0, 1] with ends y0, y1 and end slopes d0, d1 (per unit s)."""
+    s2, s3 = s * s, s * s * s
+    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * d1
+
+
 def rk4_step(
     rate: Callable[[float, float], float], time: float, state: float, step: float
 ) -> Tuple[float, float]:

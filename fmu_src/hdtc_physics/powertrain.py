@@ -16,6 +16,14 @@ from .engine import Engine, Reducer
 from .road import aero_drag, grade_resistance, rolling_resistance_limit
 
 
+def speed_ratio_rate(pump_speed: float, turbine_speed: float, pump_acceleration: float,
+                     turbine_acceleration: float) -> float:
+    """di/dt [1/s] of i = ω_T/ω_p: (α_T − i α_p)/ω_p; 0 while the pump is at rest (i is 0 there)."""
+    if pump_speed == 0.0:
+        return 0.0
+    return (turbine_acceleration - turbine_speed / pump_speed * pump_acceleration) / pump_speed
+
+
 class EngineOutputs(NamedTuple):
     """Everything the engine side can report at one instant (SI)."""
 

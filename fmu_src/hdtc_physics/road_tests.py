@@ -17,7 +17,7 @@ from typing import List, NamedTuple, Optional, Sequence
 
 from .equilibrium import NoEquilibriumError, pump_equilibrium_speed, steady_state, zero_torque_speed
 from .lockup import static_locked_torque
-from .numerics import NoRootError, brent_root, first_root_above
+from .numerics import NoRootError, brent_root, first_root_above, hermite
 from .powertrain import Powertrain
 from .road import exact_grade_percent
 
@@ -26,12 +26,6 @@ SPEED_100_KMH = 100.0 * KMH
 SPEED_80_KMH = 80.0 * KMH
 SPEED_120_KMH = 120.0 * KMH
 DISTANCES = (400.0, 1000.0)  # m
-
-
-def _hermite(s: float, y0: float, y1: float, d0: float, d1: float) -> float:
-    """The cubic Hermite on s ∈ [0, 1] with ends y0, y1 and end slopes d0, d1 (per unit s)."""
-    s2, s3 = s * s, s * s * s
-    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * d1
 
 
 def first_crossing(time: Sequence[float], values: Sequence[float], rates: Sequence[float],
@@ -47,7 +41,7 @@ def first_crossing(time: Sequence[float], values: Sequence[float], rates: Sequen
             if y1 == level:
                 return float(time[k])
             try:
-                s = brent_root(lambda s: _hermite(s, y0, y1, d0, d1) - level, 0.0, 1.0, absolute_tolerance=1e-14)
+                s = brent_root(lambda s: hermite(s, y0, y1, d0, d1) - level, 0.0, 1.0, absolute_tolerance=1e-14)
             except NoRootError:  # pragma: no cover - y0 < level <= y1 brackets a root
                 s = (level - y0) / (y1 - y0)
             return float(time[k - 1] + s * h)
@@ -59,7 +53,7 @@ def value_at(time: Sequence[float], values: Sequence[float], rates: Sequence[flo
     for k in range(1, len(time)):
         if time[k] >= at:
             h = time[k] - time[k - 1]
-            return float(_hermite((at - time[k - 1]) / h, values[k - 1], values[k], rates[k - 1] * h, rates[k] * h))
+            return float(hermite((at - time[k - 1]) / h, values[k - 1], values[k], rates[k - 1] * h, rates[k] * h))
     return float(values[-1])
 
 

@@ -59,6 +59,10 @@ class TurbineSpeed(NamedTuple):
     def at(self, elapsed: float) -> float:
         return self.start + elapsed * (self.acceleration + elapsed * (0.5 * self.jerk + elapsed * self.jerk_rate / 6.0))
 
+    def rate(self, elapsed: float) -> float:
+        """dω_T/dt at `elapsed` [s] into the step."""
+        return self.acceleration + elapsed * (self.jerk + 0.5 * elapsed * self.jerk_rate)
+
     def mean_rate(self, step: float) -> float:
         """(ω_T(step) − ω_T0)/step: the ramp with the same end speed."""
         return (self.at(step) - self.start) / step
@@ -265,20 +269,25 @@ def advance_transmission(
     in a shift's inertia phase it is left out (the shift control opens the lock-up first). With
     `tolerance` > 0 the car in gear is integrated under error control (`advance_vehicle`); the
     inertia phase keeps RK4 sub-steps of `max_substep`, where its synchronisation is found. The
-    engine's `pump_model` (D, G) of `advance_vehicle` is used in gear; a shift's inertia phase
-    takes the torque's pump part as R t; the `curvatures` of `expanded_torque` apply in both."""
+    engine's `pump_model` (D, G) of `advance_vehicle` is used in gear and in a shift's inertia
+    phase (there the pump part τ is a fifth RK4 state); the `curvatures` of `expanded_torque`
+    apply in both. The end rate dω_T/dt is the turbine's own, in gear or in the inertia phase,
+    except in a step in which the gear changed or the engine's inertia rides on the turbine (there
+    the step's mean rate)."""
     turbine_start = state.turbine_speed
     end = _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed,
                                  torque_rate, grade_angle, brake_force, step, max_substep,
                                  torque_by_turbine_acceleration, tolerance, pump_model, curvatures)
     ramp = (end.turbine_speed - turbine_start) / step
-    tied_throughout = not state.shifting and not end.shifting and end.gear == state.gear
-    if tied_throughout and torque_by_turbine_acceleration == 0.0:
+    torque = expanded_torque(turbine_torque, torque_by_turbine_speed, curvatures, end.turbine_speed - turbine_start,
+                             end.pump_torque_change)
+    if end.shifting and torque_by_turbine_acceleration == 0.0:
+        end_rate = transmission.shift_rates(end.gear, end.target_gear, end.turbine_speed, end.speed, torque,
+                                            grade_angle, brake_force).turbine_acceleration
+    elif end.gear == state.gear and not state.shifting and torque_by_turbine_acceleration == 0.0:
         side = transmission.side(end.gear)
-        torque = expanded_torque(turbine_torque, torque_by_turbine_speed, curvatures,
-                                 end.turbine_speed - turbine_start, end.pump_torque_change)
         end_rate = side.driveline.turbine_speed(side.acceleration(end.speed, torque, grade_angle, brake_force))
-    else:  # a shift, or the engine's inertia on the turbine: the step's mean rate
+    else:  # the gear changed within the step, or the engine's inertia is on the turbine: the step's mean rate
         end_rate = ramp
     return end._replace(turbine_ramp=ramp, turbine_acceleration=end_rate)
 
@@ -296,25 +305,32 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
                      brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance, pump_model,
                      curvatures)
     turbine_start = state.turbine_speed
+    decay, by_turbine = pump_model
 
-    def torque_at(elapsed: float, turbine_speed: float) -> float:
+    def torque_at(turbine_speed: float, pump_part: float) -> float:
         return expanded_torque(turbine_torque, torque_by_turbine_speed, curvatures, turbine_speed - turbine_start,
-                               torque_rate * elapsed)
+                               pump_part)
 
+    def pump_part_rate(turbine_speed: float, pump_part: float) -> float:
+        return torque_rate + decay * pump_part + by_turbine * (turbine_speed - turbine_start)
+
+    state = state._replace(pump_torque_change=0.0)
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
-        state, synchronised_after = _shift_substep(transmission, state, k * h, h, torque_at, grade_angle,
-                                                   brake_force)
+        state, synchronised_after = _shift_substep(transmission, state, k * h, h, torque_at, pump_part_rate,
+                                                   grade_angle, brake_force)
         if synchronised_after is not None:
-            elapsed = k * h + synchronised_after
-            rest = step - elapsed
+            rest = step - k * h - synchronised_after
             if rest <= 1e-12 * step:
-                return state._replace(pump_torque_change=torque_rate * step)
-            tied = _tied(transmission, state, torque_at(elapsed, state.turbine_speed), torque_by_turbine_speed,
-                         torque_rate, grade_angle, brake_force, rest, max_substep, tolerance=tolerance)
-            return tied._replace(pump_torque_change=torque_rate * step)
-    return state._replace(pump_torque_change=torque_rate * step)
+                return state
+            # on in the new gear, the torque expanded again from the synchronisation
+            pump_part = state.pump_torque_change
+            tied = _tied(transmission, state, torque_at(state.turbine_speed, pump_part), torque_by_turbine_speed,
+                         pump_part_rate(state.turbine_speed, pump_part), grade_angle, brake_force, rest,
+                         max_substep, tolerance=tolerance, pump_model=pump_model)
+            return tied._replace(pump_torque_change=pump_part + tied.pump_torque_change)
+    return state
 
 
 def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_rate, grade_angle, brake_force,
@@ -328,24 +344,27 @@ def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_r
                           pump_torque_change=pump_part)
 
 
-ShiftVector = Tuple[float, float, float, float]  # (ω_T, v, distance, clutch heat)
+ShiftVector = Tuple[float, float, float, float, float]  # (ω_T, v, distance, clutch heat, pump part τ)
 
 
 def _shift_rk4(transmission: Transmission, state: GearboxState, start: float, h: float,
-               torque_at: Callable[[float, float], float], grade_angle: float, brake_force: float) -> ShiftVector:
-    """One RK4 step of the inertia phase's four states from `start` (time since the step began)."""
+               torque_at: Callable[[float, float], float], pump_part_rate: Callable[[float, float], float],
+               grade_angle: float, brake_force: float) -> ShiftVector:
+    """One RK4 step of the inertia phase's five states from `start` (time since the step began)."""
     from_gear, to_gear = state.gear, state.target_gear
 
     def rates(elapsed, y):
-        turbine_speed, speed = y[0], y[1]
-        shift = transmission.shift_rates(from_gear, to_gear, turbine_speed, speed, torque_at(elapsed, turbine_speed),
+        turbine_speed, speed, pump_part = y[0], y[1], y[4]
+        shift = transmission.shift_rates(from_gear, to_gear, turbine_speed, speed, torque_at(turbine_speed, pump_part),
                                          grade_angle, brake_force)
-        return (shift.turbine_acceleration, shift.acceleration, speed, shift.clutch_torque * shift.slip)
+        return (shift.turbine_acceleration, shift.acceleration, speed, shift.clutch_torque * shift.slip,
+                pump_part_rate(turbine_speed, pump_part))
 
-    return rk4_vector_step(rates, start, (state.turbine_speed, state.speed, state.distance, state.clutch_heat), h)
+    return rk4_vector_step(rates, start, (state.turbine_speed, state.speed, state.distance, state.clutch_heat,
+                                          state.pump_torque_change), h)
 
 
-def _shift_substep(transmission, state, start, h, torque_at, grade_angle, brake_force):
+def _shift_substep(transmission, state, start, h, torque_at, pump_part_rate, grade_angle, brake_force):
     """(state after the sub-step, None) while the shift goes on; (state at synchronisation, time
     into the sub-step) when the slip to the target gear passes zero within it, found by the
     Illinois method on the length of the sub-step (each trial a fresh RK4 step from its start)."""
@@ -353,7 +372,7 @@ def _shift_substep(transmission, state, start, h, torque_at, grade_angle, brake_
     slip_start = transmission.target_slip(target, state.turbine_speed, state.speed)
 
     def advanced(length):
-        y = _shift_rk4(transmission, state, start, length, torque_at, grade_angle, brake_force)
+        y = _shift_rk4(transmission, state, start, length, torque_at, pump_part_rate, grade_angle, brake_force)
         return y, transmission.target_slip(target, y[0], y[1])
 
     y, slip = advanced(h)
@@ -367,5 +386,5 @@ def _shift_substep(transmission, state, start, h, torque_at, grade_angle, brake_
 
 
 def _shifted(state: GearboxState, y: ShiftVector, length: float) -> GearboxState:
-    return state._replace(turbine_speed=y[0], speed=y[1], distance=y[2], clutch_heat=y[3],
+    return state._replace(turbine_speed=y[0], speed=y[1], distance=y[2], clutch_heat=y[3], pump_torque_change=y[4],
                           shift_elapsed=state.shift_elapsed + length)

@@ -17,7 +17,7 @@ import itertools
 import shutil
 from collections import deque
 from pathlib import Path
-from typing import Dict, Iterable, List, Sequence
+from typing import Dict, Iterable, List, Sequence, Tuple
 
 from fmpy import extract, platform, read_model_description
 from fmpy.fmi2 import (
@@ -114,6 +114,31 @@ class Port:
         status = self._set(self.instance.component, self.references, self.count, buffer)
         if status > WARNING_STATUS:
             self.instance.fail(self._set_name, status)
+
+
+class PortGroup:
+    """Variables of several instances read or written as one list, in the given order: one port
+    per instance and type (each port is one FMI call)."""
+
+    def __init__(self, fmus: Dict[str, "FmuInstance"], variables: Sequence[Tuple[str, str]]):
+        groups: Dict[Tuple[str, str], Tuple[List[str], List[int]]] = {}
+        for position, (role, name) in enumerate(variables):
+            names, positions = groups.setdefault((role, fmus[role].variables[name].type), ([], []))
+            names.append(name)
+            positions.append(position)
+        self.ports = [(fmus[role].port(names, kind), positions) for (role, kind), (names, positions) in groups.items()]
+        self.count = len(variables)
+
+    def read(self) -> list:
+        values = [None] * self.count
+        for port, positions in self.ports:
+            for position, value in zip(positions, port.read()):
+                values[position] = value
+        return values
+
+    def write(self, values: Sequence) -> None:
+        for port, positions in self.ports:
+            port.write([values[position] for position in positions])
 
 
 _FINALIZED: set = set()  # the FMU libraries whose pythonfmu bridge is reset at exit

@@ -21,6 +21,7 @@ Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k
 * ``iterative``: the step is repeated from saved FMU states (fmi2Get/SetFMUstate) with the
   torque and speed ramps of the previous pass, until the turbine torque at t_k+1 settles.
 """
+import math
 import time as wallclock
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -30,15 +31,17 @@ import numpy as np
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics, synchronisation_times
 from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
+from hdtc_physics.numerics import hermite
 from hdtc_physics.stepping import expanded_torque
 
 from ..core import interrupts
 from ..core.progress import RunProgress
 from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
-from .fmus import FmuInstance
-from .step_control import AdaptiveSteps, FixedSteps, on_time
-from .system import BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, System, scenario_system
+from .fmus import FmuInstance, PortGroup
+from .step_control import ON_TIME, AdaptiveSteps, FixedSteps, on_time
+from .system import (BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, OUTPUT_RATES, Connection,
+                     System, scenario_system)
 
 STOP_RETAKES = 8     # at most this many retakes of the step in which a stop criterion is met
 STOP_SLACK = 1e-4    # ... until the criterion's measure is within this of its crossing
@@ -98,6 +101,9 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
             problems.append(f"{role}.{name} has unit {found.unit!r}, the master drives it in {unit!r}")
     for role, name in tuple(recorded) + tuple((system.bond.vehicle, n) for n in BOND_VEHICLE_READS):
         variable(role, name, "output")
+    for link in system.connections:  # the rates a sampled FMU's inputs are interpolated with
+        if (link.source, link.output) in OUTPUT_RATES:
+            variable(link.source, OUTPUT_RATES[link.source, link.output], "output")
     return problems
 
 
@@ -195,21 +201,14 @@ class Recorder:
 
     def __init__(self, fmus: Dict[str, FmuInstance], recorded: Sequence[Tuple[str, str]], rows: List[tuple]):
         self.rows = rows
-        groups: Dict[Tuple[str, str], List[str]] = {}
-        for role, name in recorded:
-            groups.setdefault((role, fmus[role].variables[name].type), []).append(name)
-        self.ports = [fmus[role].port(names, kind) for (role, kind), names in groups.items()]
-        where = {(role, name): (k, names.index(name)) for k, ((role, _), names) in enumerate(groups.items())
-                 for name in names}
-        self.positions = [where[column] for column in recorded]
-        self.acceleration = where[("vehicle", "acceleration")]
+        self.outputs = PortGroup(fmus, recorded)
+        self.acceleration = list(recorded).index(("vehicle", "acceleration"))
 
     def record(self, time: float, inputs) -> float:
         """Append a row; returns the vehicle's acceleration (for the stop test)."""
-        values = [tuple(port.read()) for port in self.ports]
-        self.rows.append((time, *inputs, *(values[k][j] for k, j in self.positions)))
-        group, index = self.acceleration
-        return values[group][index]
+        values = self.outputs.read()
+        self.rows.append((time, *inputs, *values))
+        return values[self.acceleration]
 
 
 class ShiftLog:
@@ -257,43 +256,99 @@ class LockupLog:
             self.records.append({"time": changed, "event": "lock" if self.locked.read()[0] else "release"})
 
 
+def interpolated(start: tuple, end: tuple, fraction: float, step: float) -> Optional[list]:
+    """A sampled FMU's inputs `fraction` into a step of `step` seconds from their values at its ends
+    (`Sampled.ends`): the cubic Hermite where the source reports a rate, else the value, which must
+    be the same at both ends (None where one is not: it cannot be placed within the step)."""
+    values = []
+    for (value, rate), (end_value, end_rate) in zip(start, end):
+        if rate is not None:
+            values.append(hermite(fraction, value, end_value, rate * step, end_rate * step))
+        elif end_value == value:
+            values.append(value)
+        else:
+            return None
+    return values
+
+
 class Sampled:
-    """An FMU stepped once per sample period, with the ports of its connections."""
+    """An FMU stepped once per sample period, with the ports of its connections. It samples its
+    inputs as they are at a sample instant, or, within an adaptive step that passes the instant,
+    as the step's dense output gives them (`within`)."""
 
-    def __init__(self, instance, fmu: FmuInstance, fmus: Dict[str, FmuInstance], connections):
-        self.instance, self.fmu, self.period = instance, fmu, instance.sample_period
+    def __init__(self, instance, fmus: Dict[str, FmuInstance], connections):
+        self.instance, self.fmu, self.period = instance, fmus[instance.name], instance.sample_period
         self.last_sample = -1  # the index of the last sample instant it was stepped from
-        self.delivered: Dict[str, object] = {}
-        self.inputs = [(fmus[c.source].port([c.output], fmu.variables[c.input].type), fmu.port([c.input],
-                        fmu.variables[c.input].type)) for c in connections if c.target == instance.name]
-        self.outputs = [(fmu.port([c.output], fmu.variables[c.output].type),
-                         fmus[c.target].port([c.input], fmu.variables[c.output].type), c)
-                        for c in connections if c.source == instance.name]
+        feeds = [c for c in connections if c.target == instance.name]
+        self.sources = PortGroup(fmus, [(c.source, c.output) for c in feeds])
+        self.inputs = PortGroup(fmus, [(instance.name, c.input) for c in feeds])
+        self.rated = [k for k, c in enumerate(feeds) if (c.source, c.output) in OUTPUT_RATES]
+        self.rates = PortGroup(fmus, [(feeds[k].source, OUTPUT_RATES[feeds[k].source, feeds[k].output])
+                                      for k in self.rated])
+        self.links = [c for c in connections if c.source == instance.name]
+        self.commands = PortGroup(fmus, [(instance.name, c.output) for c in self.links])
+        self.targets = [fmus[c.target].port([c.input], self.fmu.variables[c.output].type) for c in self.links]
+        self.delivered: List[object] = [None] * len(self.links)
+        self.held_changed = False  # an input without a rate changed over the last step
 
-    def deliver(self, shifts: Optional[ShiftLog], time: float) -> bool:
-        """Its outputs, which hold from this sample instant on, to their targets; True if one
-        reaching the engine changed (the torque it reports depends on it)."""
-        engine_input_changed = False
-        for source, target, connection in self.outputs:
-            value = source.read()[0]
+    def deliver(self, shifts: Optional[ShiftLog], time: float) -> List[Connection]:
+        """Its outputs, which hold from this sample instant on, to their targets; the connections
+        whose value changed."""
+        values = self.commands.read()
+        changed = [c for c, value, old in zip(self.links, values, self.delivered) if value != old]
+        for connection, target, value in zip(self.links, self.targets, values):
             if shifts is not None and connection.input == "gear_command":
                 shifts.commanded(time, value)
-            if connection.target == "engine" and value != self.delivered.get(connection.input):
-                engine_input_changed = True
-            self.delivered[connection.input] = value
             target.write((value,))
-        return engine_input_changed
+        self.delivered = values
+        return changed
+
+    def changing(self) -> bool:
+        """Whether its outputs, which hold from its next sample instant on, differ from those delivered."""
+        return self.commands.read() != self.delivered
 
     def due(self, time: float) -> bool:
         """Whether `time` is a sample instant it has not yet been stepped from."""
         index = round(time / self.period)
         return index > self.last_sample and on_time(time, index * self.period)
 
-    def sample(self, time: float):
+    def sample(self, time: float, values: Optional[Sequence] = None):
+        """Step from the sample instant `time` with its inputs' sources as they are now, or `values`."""
         self.last_sample = round(time / self.period)
-        for source, target in self.inputs:
-            target.write((source.read()[0],))
+        self.inputs.write(self.sources.read() if values is None else values)
         self.fmu.do_step(time, self.period)
+
+    def ends(self) -> tuple:
+        """Its inputs' sources now, each (value, rate or None): one end of a step."""
+        rates: List[Optional[float]] = [None] * self.sources.count
+        for k, rate in zip(self.rated, self.rates.read()):
+            rates[k] = rate
+        return tuple(zip(self.sources.read(), rates))
+
+    def within(self, start_time: float, end_time: float, start: tuple) -> Optional[float]:
+        """Sample at its instants strictly inside the step from `start_time` (where its inputs were
+        `start`) to `end_time` (where they are now), on `interpolated`. None if its outputs stay as
+        delivered; else the instant the step is to be retaken to end at, so that the master samples
+        it there on the FMUs' own values: the one before the instant whose output changes (a
+        guard against the interpolation's error; that instant itself if it is the first), or the
+        first, where an input without a rate changed within the step."""
+        index = math.floor(start_time / self.period + ON_TIME) + 1
+        instants = []
+        while index * self.period < end_time and not on_time(index * self.period, end_time):
+            instants.append(index * self.period)
+            index += 1
+        finish = self.ends()
+        self.held_changed = interpolated(start, finish, 0.0, 1.0) is None
+        if not instants:
+            return None
+        if self.held_changed:
+            return instants[0]
+        step = end_time - start_time
+        for k, instant in enumerate(instants):
+            self.sample(instant, interpolated(start, finish, (instant - start_time) / step, step))
+            if self.changing():
+                return instants[k - 1] if k else instant
+        return None
 
 
 class Master:
@@ -316,7 +371,7 @@ class Master:
         self.driven = {}
         for input_name, role, name, _ in system.driven:
             self.driven.setdefault(input_name, []).append(fmus[role].port([name]))
-        self.sampled = [Sampled(i, fmus[i.name], fmus, system.connections) for i in system.sampled]
+        self.sampled = [Sampled(i, fmus, system.connections) for i in system.sampled]
         coupling, periods = scenario.coupling, [i.sample_period for i in system.sampled]
         self.control = (AdaptiveSteps(coupling.communication_step, coupling.min_step, coupling.max_step,
                                       scenario.run, periods) if coupling.adaptive
@@ -329,6 +384,9 @@ class Master:
         self.ramp = 0.0  # the turbine speed's mean rate over the last step: the vehicle's α_0
         self.torque_scale = 1.0  # N·m: the largest turbine torque so far, the error test's floor
 
+        # an adaptive step may pass the sampled FMUs' instants, which are then sampled on its dense output
+        self.dense = bool(self.sampled) and self.control.adaptive
+        self.along_cubic = False  # the last step was along the Hermite cubic (the engine's rates exact at its end)
         self.shifts = ShiftLog(vehicle) if self.sampled else None
         self.lockups = LockupLog(engine) if self.sampled else None
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
@@ -357,8 +415,7 @@ class Master:
         self.engine_ramp_in.write((0.0, 0.0, 0.0))  # plain schemes hold the turbine speed over each step
         engine.exit_initialization()
         for sampled in self.sampled:
-            for source, target in sampled.inputs:
-                target.write((source.read()[0],))
+            sampled.inputs.write(sampled.sources.read())
             sampled.fmu.exit_initialization()
         if fuel != scenario.run.fuel_supply_at_start:
             self.write_input("fuel_supply", fuel)
@@ -403,17 +460,26 @@ class Master:
         while control.count < scenario.steps_limit and not on_time(t, settings.max_time) and t < settings.max_time:
             for sampled in self.sampled:
                 if sampled.due(t):
-                    if sampled.deliver(self.shifts, t):
+                    changed = sampled.deliver(self.shifts, t)
+                    if changed:  # a new gear starts a shift: the turbine's rate jumps
+                        self.start_rate = None
+                    if any(connection.target == self.system.bond.engine for connection in changed):
                         self.exchange_torque()  # a new lock-up command moves the torque's rate at once
                     sampled.sample(t)
-            h = control.propose(t)
-            saved = self._save() if control.adaptive else None
+            bound = not self.dense or self._sample_bound()
+            h = control.propose(t, bound)
+            saved = self._save(() if bound else self.sampled) if control.adaptive else None
+            starts = [sampled.ends() for sampled in self.sampled] if self.dense else None
             try:
                 iterations += take_step(t, h)
                 if saved is not None and not control.judge(self._error_ratio(saved, h), h):
                     self._restore(saved)
                     continue
-                t_next = control.end_of(t, h)
+                t_next = control.end_of(t, h, bound)
+                if starts is not None:
+                    t_next, passes = self._sample_within(t, t_next, saved, starts, take_step)
+                    iterations += passes
+                    h = t_next - t
                 event = bool(events) and on_time(t_next, events[0].time)
                 if event:
                     events.pop(0)
@@ -434,9 +500,12 @@ class Master:
                         h = shorter
                         iterations += take_step(t, h)
                         t_next = t + h
+                        if starts is not None:  # the sampled FMUs again, within the shorter step
+                            t_next, passes = self._sample_within(t, t_next, saved, starts, take_step)
+                            iterations += passes
                         acceleration = record(t_next, inputs)
                         value = self._stop_value(t_next, acceleration)
-                        if value > 0.0:  # not met yet: this step stands, the next one meets it
+                        if value > 0.0 or t_next < t + h:  # not met yet: this step stands, the next one meets it
                             break
                         high, value_high = h, value
             finally:
@@ -473,21 +542,55 @@ class Master:
         return min(values) if values else None
 
     # -- adaptive steps ---------------------------------------------------------------------------
-    def _save(self) -> tuple:
-        """The FMU states and the master's coupling values at the start of a step."""
-        return (self.vehicle.get_state(), self.engine.get_state(), self.turbine_speed, self.torque,
-                self.by_acceleration, self.pump_acceleration, self.sent, self.ramp, self.start_rate)
+    def _save(self, sampled: Sequence[Sampled]) -> tuple:
+        """The FMU states (and those of the `sampled` FMUs, with their last sample instants) and the
+        master's coupling values at the start of a step."""
+        return (self.vehicle.get_state(), self.engine.get_state(),
+                (self.turbine_speed, self.torque, self.by_acceleration, self.pump_acceleration, self.sent,
+                 self.ramp, self.start_rate, self.along_cubic),
+                [(s, s.fmu.get_state(), s.last_sample) for s in sampled])
 
     def _restore(self, saved: tuple):
-        vehicle_state, engine_state, *values = saved
+        vehicle_state, engine_state, values, sampled_states = saved
         self.vehicle.set_state(vehicle_state)
         self.engine.set_state(engine_state)
         (self.turbine_speed, self.torque, self.by_acceleration, self.pump_acceleration, self.sent,
-         self.ramp, self.start_rate) = values
+         self.ramp, self.start_rate, self.along_cubic) = values
+        for sampled, state, last_sample in sampled_states:
+            sampled.fmu.set_state(state)
+            sampled.last_sample = last_sample
 
     def _free(self, saved: tuple):
         self.vehicle.free_state(saved[0])
         self.engine.free_state(saved[1])
+        for sampled, state, _ in saved[3]:
+            sampled.fmu.free_state(state)
+
+    def _sample_bound(self) -> bool:
+        """Whether the next step is to end at the next sample instant rather than pass it: a sampled
+        FMU's output changes there, a shift is under way, an input without a rate changed over the
+        last step, or the step's ends lack exact rates (the engine reports its speed ratio's rate
+        along the turbine speed it was given: exact only at the end of a step along the cubic)."""
+        return (self.start_rate is None or not self.along_cubic
+                or (self.shifts is not None and self.shifts.pending is not None)
+                or any(sampled.held_changed or sampled.changing() for sampled in self.sampled))
+
+    def _sample_within(self, t: float, end: float, saved: Optional[tuple], starts: list, take_step) -> tuple:
+        """Sample the sampled FMUs within the step [t, end] (`Sampled.within`); where one asks for it,
+        retake the step from the saved states to end earlier, and sample again within the shorter
+        step. Returns (the step's end, the FMU step passes of the retakes)."""
+        passes = 0
+        while True:
+            retake = None
+            for sampled, start in zip(self.sampled, starts):
+                instant = sampled.within(t, end, start)
+                if instant is not None and (retake is None or instant < retake):
+                    retake = instant
+            if retake is None:
+                return end, passes
+            self._restore(saved)
+            end = retake
+            passes += take_step(t, end - t)
 
     def _error_ratio(self, saved: tuple, h: float) -> float:
         """The step's error estimate over the tolerance: how far the turbine torque the engine now
@@ -495,7 +598,7 @@ class Master:
         of Δω_T and the vehicle's pump part τ, + ∂M_T/∂α_T·Δα_T), relative to the torque (at least a
         tenth of the largest so far). The miss is O(h²) at least: the expansion is exact to first
         order (to second in the speeds with the curvatures; the pump model is linear)."""
-        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _, *curvatures), ramp, _ = saved[2:]
+        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _, *curvatures), ramp, _, _ = saved[2]
         change = self.turbine_speed - turbine_speed
         pump_part = self.vehicle_pump_part.read()[0]
         predicted = expanded_torque(torque, by_speed, curvatures, change, pump_part) + by_acceleration * (
@@ -541,7 +644,8 @@ class Master:
         self.turbine_speed = end_speed
         self.ramp = ramp = (end_speed - start_speed) / h  # the vehicle's α_0 of the next step
         start_rate = self.start_rate
-        if start_rate is not None and (self.shifts is None or self.shifts.pending is None):
+        self.along_cubic = start_rate is not None
+        if self.along_cubic:
             # the cubic Hermite through (ω_T, dω_T/dt) at both ends, as its derivatives at the start
             self.engine_ramp_in.write((start_rate, 2.0 * (3.0 * ramp - 2.0 * start_rate - end_rate) / h,
                                        6.0 * (start_rate + end_rate - 2.0 * ramp) / (h * h)))

@@ -2,7 +2,9 @@
 
 Both controls land on the run's events (input changes, the earliest stop, the end) and on the
 sample instants of sampled FMUs; a fixed control does so by construction (every time is on its
-grid, `check_timing`), an adaptive one shortens the step that would pass one.
+grid, `check_timing`), an adaptive one shortens the step that would pass one. An adaptive step
+may pass sample instants where the master asks it to (`samples=False`): the master then samples
+those FMUs within the step on its dense output (`master.Sampled.within`).
 
 The adaptive control is the usual error-per-step controller of an embedded pair (cf. scipy's
 `RungeKutta._step_impl`): the master's error estimate of a step, divided by the tolerance, is
@@ -34,10 +36,10 @@ class FixedSteps:
     def __init__(self, step: float):
         self.step, self.count, self.rejected = step, 0, 0
 
-    def propose(self, time: float) -> float:
+    def propose(self, time: float, samples: bool = True) -> float:
         return self.step
 
-    def end_of(self, time: float, step: float) -> float:
+    def end_of(self, time: float, step: float, samples: bool = True) -> float:
         return (self.count + 1) * self.step
 
     def judge(self, ratio: float, step: float) -> bool:
@@ -67,19 +69,19 @@ class AdaptiveSteps:
         self.boundaries = sorted(boundaries) + [settings.max_time]
         self.after_rejection = False
 
-    def _boundary(self, time: float) -> float:
-        """The first boundary (event, earliest stop, end, sample instant) after `time`."""
+    def _boundary(self, time: float, samples: bool) -> float:
+        """The first boundary (event, earliest stop, end, and with `samples` a sample instant) after `time`."""
         nearest = next(b for b in self.boundaries if b > time and not on_time(time, b))
-        for period in self.periods:
+        for period in self.periods if samples else ():
             instant = (math.floor(time / period + ON_TIME) + 1) * period
             nearest = min(nearest, instant)
         return nearest
 
-    def propose(self, time: float) -> float:
-        return min(self.next_step, self._boundary(time) - time)
+    def propose(self, time: float, samples: bool = True) -> float:
+        return min(self.next_step, self._boundary(time, samples) - time)
 
-    def end_of(self, time: float, step: float) -> float:
-        boundary = self._boundary(time)
+    def end_of(self, time: float, step: float, samples: bool = True) -> float:
+        boundary = self._boundary(time, samples)
         return boundary if on_time(time + step, boundary) else time + step
 
     def judge(self, ratio: float, step: float) -> bool:

@@ -77,6 +77,10 @@ SHIFT_CONNECTIONS = (
     Connection(SHIFT_CONTROL, "gear_command", "vehicle", "gear_command"),
     Connection(SHIFT_CONTROL, "lockup_command", "engine", "lockup_command"),
 )
+# The time derivative of an output, as another output of the same FMU (pythonfmu exports no
+# fmi2GetRealOutputDerivatives): the adaptive master samples a sampled FMU within a step on the
+# cubic Hermite through the values and rates of the step's ends (master.Sampled)
+OUTPUT_RATES = {("vehicle", "vehicle_speed"): "acceleration", ("engine", "speed_ratio"): "speed_ratio_rate"}
 # The run's inputs (RunSettings.inputs_at) and the FMU inputs they drive, with their units.
 DRIVEN = (("fuel_supply", "engine", "fuel_supply", "1"),
           ("road_grade", "vehicle", "road_grade", "rad"),

@@ -494,9 +494,11 @@ def _transmission(path: Path, table, file_parameters, data: PowertrainData, requ
 
 
 def _coupling(path: Path, table, shifting: bool = False) -> Coupling:
-    """The [coupling] table. With a shift control (`shifting`) the turbine speed stays linear unless
-    the file says otherwise: the cubic's gain is below the error of the shifts' coupling there, and
-    the shift decisions at the samples are discontinuous in the speed (docs/coupling.md)."""
+    """The [coupling] table. With a shift control (`shifting`) and fixed steps the turbine speed
+    stays linear unless the file says otherwise: the cubic's gain is below the error of the shifts'
+    coupling there, and the shift decisions at the samples are discontinuous in the speed; adaptive
+    steps are cubic, which gives the rates at the steps' ends that sampling within a step needs
+    (docs/coupling.md)."""
     reader = _table(path, "coupling", table)
     scheme = reader.text("scheme", DEFAULT_SCHEME, choices=SCHEMES)
     step = reader.number("communication_step", DEFAULT_COMMUNICATION_STEP, lower=SMALLEST_STEP,
@@ -527,7 +529,8 @@ def _coupling(path: Path, table, shifting: bool = False) -> Coupling:
                                           lower_open=True, upper=1.0),
         step_control=control, min_step=min_step, max_step=max_step,
         pump_model=reader.boolean("pump_model", Coupling.pump_model),
-        speed_interpolation=reader.text("speed_interpolation", "linear" if shifting else Coupling.speed_interpolation,
+        speed_interpolation=reader.text("speed_interpolation",
+                                        "linear" if shifting and control != "adaptive" else Coupling.speed_interpolation,
                                         choices=SPEED_INTERPOLATIONS),
         tolerance=reader.number("tolerance", DEFAULT_TOLERANCE, lower=1e-10, upper=1e-1),
         engine_max_substep=reader.number("engine_max_substep", Coupling.engine_max_substep, lower=SMALLEST_STEP,

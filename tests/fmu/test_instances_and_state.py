@@ -302,3 +302,27 @@ def test_a_process_that_ran_an_fmu_exits_without_touching_freed_memory(fmus, tmp
     assert completed.returncode == 0 and completed.stdout.strip() == "done", completed.stderr[-2000:]
     reports = [line for line in completed.stderr.splitlines() if "finalizePythonInterpreter" in line]
     assert reports == [], "\n".join(reports)
+
+
+def test_the_speed_ratio_rate_is_the_speed_ratio_derivative_along_the_turbine_inputs(fmus):
+    """After a step along the turbine-speed polynomial of its inputs (ω_T0, acceleration, jerk, jerk
+    rate), the Engine's speed_ratio_rate is d(speed_ratio)/dt at the step's end: against a central
+    difference of steps of h ± δ from one saved state (RK4 sub-steps of 1 ms: their error is ~1e-12)."""
+    start, acceleration, jerk, jerk_rate, h, delta = 150.0, 20.0, -4.0, 3.0, 0.2, 1e-3
+    engine = engine_instance(fmus[0], "ratio-rate", {"max_substep": 1e-3}, turbine_speed=start)
+    saved = engine.get_state()
+
+    def speed_ratio_after(length):
+        engine.set_state(saved)
+        engine.set_values({"turbine_speed": start, "turbine_acceleration": acceleration, "turbine_jerk": jerk,
+                           "turbine_jerk_rate": jerk_rate})
+        engine.do_step(0.0, length)
+        engine.set_values({"turbine_speed": start + length * (acceleration + length * (jerk / 2 + length * jerk_rate / 6))})
+        return engine.get_real("speed_ratio")
+
+    expected = (speed_ratio_after(h + delta) - speed_ratio_after(h - delta)) / (2.0 * delta)
+    speed_ratio_after(h)
+    assert engine.get_real("speed_ratio_rate") == pytest.approx(expected, rel=1e-5)
+    assert abs(expected) > 1e-3, "a test that moves the speed ratio"
+    engine.free_state(saved)
+    engine.close()

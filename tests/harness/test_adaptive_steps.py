@@ -6,7 +6,7 @@ import pytest
 from hdtc.cli import main
 from hdtc.core.errors import ScenarioError
 from hdtc.cosim.master import run_cosimulation
-from hdtc.results.runs import solve
+from hdtc.results.runs import _solve_one, solve
 from hdtc.scenarios.scenario import load_scenario
 from hdtc.studies.paper import PAPER_FOLDER
 
@@ -63,19 +63,27 @@ def test_steps_land_on_events_and_the_run_ends_on_its_stop_criterion(fmus):
         assert relative_error(adaptive.metrics[key], fixed.metrics[key]) < 1e-4, key
 
 
-def test_automatic_transmission_shifts_at_the_same_times(fmus):
-    """two_speed.toml: the ShiftControl is stepped at its sample instants in both runs, so the shift
-    starts at the same instant; the adaptive run lands on every instant (steps never pass one)."""
-    path = "scenarios/automatic/two_speed.toml"
-    adaptive = run_cosimulation(load_scenario(path, tolerance=1e-5))
-    fixed = run_cosimulation(load_scenario(path))
-    assert [s["time"] for s in adaptive.shifts] == pytest.approx([s["time"] for s in fixed.shifts], abs=1e-9)
-    assert [s["to"] for s in adaptive.shifts] == [s["to"] for s in fixed.shifts]
+@pytest.mark.parametrize("name, passed_share", [("two_speed", 0.8), ("four_speed_lockup", 0.7),
+                                                ("kick_down_lockup", 0.2)])
+def test_automatic_transmission_shifts_at_the_same_times(fmus, name, passed_share):
+    """Adaptive steps pass the ShiftControl's sample instants, which the master samples on the
+    steps' dense output, retaking a step to the instant before a decision: every shift starts at the
+    reference's sample instant, the lock-up sticks and releases where the reference's does, and
+    at least `passed_share` of the instants lie inside steps (with fixed steps, or before: none)."""
+    path = f"scenarios/automatic/{name}.toml"
+    scenario = load_scenario(path, tolerance=1e-4)
+    adaptive = run_cosimulation(scenario)
+    reference = _solve_one(scenario)
+    assert adaptive.complete and reference.complete
+    assert [s["to"] for s in adaptive.shifts] == [s["to"] for s in reference.shifts]
+    assert [s["time"] for s in adaptive.shifts] == pytest.approx([s["time"] for s in reference.shifts], abs=1e-9)
+    assert [e["event"] for e in adaptive.lockups] == [e["event"] for e in reference.lockups]
+    assert [e["time"] for e in adaptive.lockups] == pytest.approx([e["time"] for e in reference.lockups], abs=1e-3)
     time = adaptive.series["time"]
-    period = load_scenario(path).transmission.sample_period
-    instants = np.arange(0.0, time[-1], period)
-    assert np.all(np.min(np.abs(time[:, None] - instants[None, :]), axis=0) < 1e-9), "a sample instant was passed"
-    assert relative_error(adaptive.metrics["max_speed"], fixed.metrics["max_speed"]) < 1e-5
+    instants = np.arange(0.0, time[-1], scenario.transmission.sample_period)
+    on_a_boundary = np.min(np.abs(time[:, None] - instants[None, :]), axis=0) < 1e-9
+    assert 1.0 - on_a_boundary.mean() >= passed_share, f"{on_a_boundary.sum()} of {len(instants)} instants ended steps"
+    assert relative_error(adaptive.metrics["max_speed"], reference.metrics["max_speed"]) < 1e-4
 
 
 @pytest.mark.parametrize("table, message", [

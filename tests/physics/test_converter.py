@@ -11,6 +11,7 @@ from hdtc_physics.converter import (
     pump_torque_coefficient_from_capacity_factor,
 )
 from hdtc_physics.data import load_converter_characteristic
+from hdtc_physics.powertrain import speed_ratio_rate
 
 from support import DATA
 
@@ -167,3 +168,19 @@ def test_hot_path_twins_equal_the_curves_with_slopes(converter):
     for i in np.linspace(-0.5, 0.999, 3000):
         assert converter._lambda_value(i) == pytest.approx(converter._lambda_and_slope(i)[0], abs=1e-15)
         assert converter._k_value(i) == pytest.approx(converter._k_and_slope(i)[0], abs=1e-15)
+
+
+@pytest.mark.parametrize("pump_speed, turbine_speed, pump_acceleration, turbine_acceleration", [
+    (300.0, 120.0, -40.0, 25.0), (250.0, 240.0, 3.0, 1.5), (400.0, 410.0, 10.0, -2.0)])
+def test_speed_ratio_rate_against_a_central_difference(pump_speed, turbine_speed, pump_acceleration,
+                                                       turbine_acceleration):
+    """di/dt of i = ω_T/ω_p along straight speeds, against (i(δ) − i(−δ))/2δ (error ~ δ² i''' ≈ 1e-13)."""
+    delta = 1e-4
+
+    def ratio(t):
+        return (turbine_speed + turbine_acceleration * t) / (pump_speed + pump_acceleration * t)
+
+    expected = (ratio(delta) - ratio(-delta)) / (2.0 * delta)
+    assert speed_ratio_rate(pump_speed, turbine_speed, pump_acceleration, turbine_acceleration) == pytest.approx(
+        expected, rel=1e-8, abs=1e-12)
+    assert speed_ratio_rate(0.0, turbine_speed, pump_acceleration, turbine_acceleration) == 0.0, "pump at rest"

@@ -191,3 +191,24 @@ def test_one_gear_reference_reproduces_the_paper_results_exactly():
                              idle_speed=parameters.idle_speed)
     for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
         assert relative_error(result.metrics[key], expected[key]) < 1e-12, key
+
+
+def test_the_inertia_phase_carries_the_pump_model_and_reports_its_own_end_rate():
+    """In a shift's inertia phase the Vehicle integrates the torque's pump part as in gear, τ' = R + D τ
+    (G = 0, J = 0 here): τ(h) = R (e^{D h} − 1)/D by hand; its end rate is the turbine's own,
+    dω_T/dt = (M_T(h) − T_s)/J_t with the clutch torque T_s of the design (not the step's mean)."""
+    model, p = four_speed(aero_drag_factor=0.0)
+    transmission = model.transmission
+    speed, torque, rate, decay, step = 10.0, 120.0, 40.0, -13.0, 0.05
+    state = GearboxState(speed, 0.0, 1, 0, transmission.turbine_speed(1, speed), 0.0, 0.0, 0.0)
+    end = advance_transmission(transmission, state, 2, torque, 0.0, rate, 0.0, 0.0, step, 0.005,
+                               pump_model=(decay, 0.0))
+    assert end.shifting, "the shift is still in its inertia phase after one step"
+    pump_part = rate * math.expm1(decay * step) / decay
+    # RK4 in 10 sub-steps of h D = -0.065: (h D)^5/120 ~ 1e-8 each
+    assert end.pump_torque_change == pytest.approx(pump_part, rel=1e-6), "tau = R (e^(D h) - 1)/D"
+    end_torque = torque + end.pump_torque_change  # M_T at the end by the Vehicle's own pump part
+    clutch = transmission.clutch_torque(end_torque, upshift=True)
+    assert end.turbine_acceleration == pytest.approx((end_torque - clutch) / p.turbine_inertia, rel=1e-9)
+    held = advance_transmission(transmission, state, 2, torque, 0.0, rate, 0.0, 0.0, step, 0.005)
+    assert held.pump_torque_change == pytest.approx(rate * step, rel=1e-12), "no pump model: tau = R t"
