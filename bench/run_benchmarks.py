@@ -16,6 +16,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -152,6 +153,47 @@ def adaptive_steps(repeats: int, out=print) -> str:
         out(f"  {label}: {steps} steps, {wall:.3f} s, worst {worst[0]:.1e}")
     return markdown_table(["run", "steps, six cases", "wall time, six cases [s]", "worst metric error (metric, case)"],
                           rows)
+
+
+# -- 8. the other scenarios ---------------------------------------------------------------------------
+OTHER_SCENARIOS = tuple(sorted((ROOT / "scenarios").glob("*.toml"))) + tuple(
+    sorted((ROOT / "scenarios" / "automatic").glob("*.toml")))
+
+
+def other_scenarios(repeats: int, out=print) -> Tuple[str, dict]:
+    """Every scenario beyond the paper's (road tests, automatic transmissions): the reference, the
+    fixed 0.05 s default and adaptive steps at PAPER_TOLERANCE, side by side; with a shift control,
+    whether the adaptive run's shifts start at the reference's instants."""
+    rows, totals = [], {"reference": 0.0, "fixed": 0.0, "adaptive": 0.0, "automatic reference": 0.0,
+                        "automatic adaptive": 0.0}
+    for path in OTHER_SCENARIOS:
+        scenario = load_scenario(path)
+        adaptive_scenario = load_scenario(path, tolerance=PAPER_TOLERANCE)
+        reference_time, reference = median_of(lambda: (lambda r: (r.wall_time, r))(solve(scenario)), repeats)
+        fixed_time, fixed = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(scenario)), repeats)
+        adaptive_time, adaptive = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(adaptive_scenario)),
+                                            repeats)
+        shifting = scenario.transmission is not None
+        same = ("yes" if len(adaptive.shifts) == len(reference.shifts) and all(
+            a["to"] == b["to"] and abs(a["time"] - b["time"]) <= 1e-9 for a, b in zip(adaptive.shifts, reference.shifts))
+            else "no") if shifting else "-"
+        for key, value in (("reference", reference_time), ("fixed", fixed_time), ("adaptive", adaptive_time)):
+            totals[key] += value
+            if shifting and key != "fixed":
+                totals[f"automatic {key}"] += value
+        fixed_error, adaptive_error = worst_metric(fixed.metrics, reference.metrics), worst_metric(
+            adaptive.metrics, reference.metrics)
+        rows.append([path.relative_to(ROOT / "scenarios").with_suffix("").as_posix(), f"{reference_time:.3f}",
+                     f"{fixed_time:.3f} ({fixed.communication_steps})", f"{fixed_error[0]:.1e}",
+                     f"{adaptive_time:.3f} ({adaptive.communication_steps})",
+                     f"{adaptive_error[0]:.1e} ({adaptive_error[1]})", f"{adaptive_time / reference_time:.2f}", same])
+        out(f"  {path.stem}: reference {reference_time:.3f} s, fixed {fixed_time:.3f} s, adaptive {adaptive_time:.3f} s")
+    rows.append(["**all**", f"{totals['reference']:.3f}", f"{totals['fixed']:.3f}", "", f"{totals['adaptive']:.3f}", "",
+                 f"**{totals['adaptive'] / totals['reference']:.2f}**", ""])
+    header = ["scenario", "reference [s]", "fixed 0.05 s [s] (steps)", "fixed worst error",
+              f"adaptive {PAPER_TOLERANCE:g} [s] (steps)", "adaptive worst error (metric)", "adaptive / reference",
+              "shifts at the reference's instants"]
+    return markdown_table(header, rows), totals
 
 
 # -- 2. cost per communication step -----------------------------------------------------------------
@@ -420,6 +462,8 @@ def main(argv=None) -> int:
     startup_table = startup(repeats, say)
     say("7. adaptive steps")
     adaptive_table = adaptive_steps(repeats, say)
+    say("8. the other scenarios")
+    other_table, other_totals = other_scenarios(repeats, say)
     speedup = (sweep_results[2]["points"] / sweep_results[2]["wall"]) / (sweep_results[1]["points"] / sweep_results[1]["wall"])
     running_speedup = sweep_results[2]["running_rate"] / sweep_results[1]["running_rate"]
     adaptive_sweep_ratio = sweep_results["2, adaptive"]["running_rate"] / sweep_results[2]["running_rate"]
@@ -433,6 +477,8 @@ def main(argv=None) -> int:
         adaptive_table=adaptive_table, adaptive_sweep_ratio=adaptive_sweep_ratio, sweep_tolerance=SWEEP_TOLERANCE,
         paper_tolerance=PAPER_TOLERANCE, ratio_adaptive=totals["adaptive"] / totals["reference"],
         adaptive_worst=totals["adaptive_worst"],
+        other_table=other_table, other_ratio=other_totals["adaptive"] / other_totals["reference"],
+        automatic_ratio=other_totals["automatic adaptive"] / other_totals["automatic reference"],
         goal="met here" if totals["adaptive"] <= 0.5 * totals["reference"] and totals["adaptive_worst"] <= 1e-4
         else "not met here",
         duration=time.perf_counter() - started,
@@ -553,6 +599,18 @@ the reference, all metrics (the road tests' included). The "before" rows are the
 and the second-order expansion, which go together).
 
 {adaptive_table}
+
+## 8. The other scenarios: road tests and automatic transmissions
+
+Every scenario beyond the paper's, each by the reference, by the co-simulation at the fixed 0.05 s
+default and with adaptive steps at tolerance {paper_tolerance:g}: wall times (communication steps),
+the largest relative metric error against the reference (the road tests' included). With adaptive
+steps the master samples the ShiftControl FMU within a step on the step's dense output
+(docs/coupling.md, "Sampled FMUs within a step"); the last column says whether every shift then
+starts at the reference's sample instant, to the gear. **Adaptive: {other_ratio:.2f} times the
+reference's time over all of them, {automatic_ratio:.2f} over the automatic-transmission ones.**
+
+{other_table}
 """
 
 if __name__ == "__main__":

@@ -10,8 +10,8 @@ from hdtc_physics.assembly import initial_pump_speed, make_engine_side, side_par
 from hdtc_physics.data import load_converter_characteristic, load_full_load_curve
 from hdtc_physics.lockup import locked_torque_by_speed, slip_direction, static_locked_torque
 from hdtc_physics.lockup_stepping import LockupState, advance_engine_lockup, initial_lockup_state
+from hdtc_physics.numerics import InputPolynomial
 from hdtc_physics.powertrain import speed_ratio_rate
-from hdtc_physics.stepping import TurbineSpeed
 
 from .slave import HdtcSlave
 from .variables import ENGINE_VARIABLES
@@ -104,8 +104,8 @@ class EngineSlave(HdtcSlave):
             curvatures = side.turbine_torque_curvatures(state.pump_speed, self.turbine_speed,
                                                         out.turbine_torque_by_pump_speed)
             # along the turbine speed's inputs, its rate at the end of the last step (the Hermite's: the vehicle's)
-            turbine_rate = TurbineSpeed(self.turbine_speed, self.turbine_acceleration, self.turbine_jerk,
-                                        self.turbine_jerk_rate).rate(self.last_step)
+            turbine_rate = InputPolynomial(self.turbine_speed, self.turbine_acceleration, self.turbine_jerk,
+                                           self.turbine_jerk_rate).derivative(self.last_step)
             ratio_rate = speed_ratio_rate(state.pump_speed, self.turbine_speed, pump_acceleration, turbine_rate)
         return {
             "turbine_torque": turbine_torque,

@@ -224,6 +224,16 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
 
 # The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
 # outputs depend on its state alone (no direct feedthrough).
+def _input_derivatives(name: str, derivatives: Tuple[str, ...], units: Tuple[str, ...]) -> Tuple[FmuVariable, ...]:
+    """The first three time derivatives of input `name` at the step's start (FMI's input derivatives,
+    which pythonfmu does not export): within a step the FMU takes the input as their Taylor
+    polynomial, x0 + x1 t + x2 t^2/2 + x3 t^3/6; 0 holds it."""
+    orders = ("First", "Second", "Third")
+    return tuple(FmuVariable(derivative, "input", unit, f"{order} time derivative of {name} at the step's start "
+                             "(0: held over the step)", start=0.0)
+                 for derivative, unit, order in zip(derivatives, units, orders))
+
+
 SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
     _fmu_only("schedule_file", "shift", "path",
               "Shift schedule (hdtc-shift-schedule TOML): absolute, file:// URI, or relative to the FMU's resources",
@@ -234,10 +244,16 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
                              lower=1, upper=MAX_GEARS, integer=True), 1),
     _fmu_only("initial_lockup_command", "shift", "1", "Lock-up command at t = 0 (1: closed, as the Engine's "
               "initial_lockup_engagement)", 0.0, lower=0.0, upper=1.0),
-    FmuVariable("vehicle_speed", "input", "m/s", "Vehicle speed v, sampled at t = m T", start=0.0, display_unit=KMH),
+    FmuVariable("vehicle_speed", "input", "m/s", "Vehicle speed v at the step's start, sampled at t = m T (within "
+                "a step along its derivative inputs)", start=0.0, display_unit=KMH),
+    *_input_derivatives("vehicle_speed", ("vehicle_acceleration", "vehicle_jerk", "vehicle_jerk_rate"),
+                        ("m/s2", "m/s3", "m/s4")),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi (the throttle), sampled at t = m T", start=1.0,
                 min=0.0, max=1.0),
-    FmuVariable("speed_ratio", "input", "1", "Converter speed ratio (for the lock-up schedule)", start=0.0),
+    FmuVariable("speed_ratio", "input", "1", "Converter speed ratio at the step's start (for the lock-up schedule; "
+                "within a step along its derivative inputs)", start=0.0),
+    *_input_derivatives("speed_ratio", ("speed_ratio_rate", "speed_ratio_second_derivative",
+                                        "speed_ratio_third_derivative"), ("1/s", "1/s2", "1/s3")),
     FmuVariable("shift_in_progress", "input", "", "From the Vehicle: true during a shift's inertia phase",
                 type="Boolean", start=False),
     FmuVariable("lockup_engagement", "input", "1",
@@ -246,6 +262,8 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
                 type="Integer"),
     FmuVariable("lockup_command", "output", "1", "Lock-up clutch command decided at the previous sample, 0 open "
                 "to 1 closed (always 0 without a [lockup] table in the schedule)"),
+    FmuVariable("decision_time", "output", "s", "The first sample instant within the last step whose decision "
+                "changed a command (it reaches the output one sample later); -1 if none did"),
 )
 
 FMU_VARIABLES = {"Engine": ENGINE_VARIABLES, "Vehicle": VEHICLE_VARIABLES, "ShiftControl": SHIFT_CONTROL_VARIABLES}
@@ -259,6 +277,8 @@ UNITS = {
     "rad": {"rad": 1},
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
+    "m/s3": {"m": 1, "s": -3},
+    "m/s4": {"m": 1, "s": -4},
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
     "rad/s3": {"rad": 1, "s": -3},
@@ -274,6 +294,8 @@ UNITS = {
     "s/rad": {"s": 1, "rad": -1},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "1/s3": {"s": -3},
     "N.s2/m2": {"kg": 1, "m": -1},
     "kg.m2": {"kg": 1, "m": 2},
     "kg/m3": {"kg": 1, "m": -3},

@@ -20,9 +20,9 @@ hybrid with two modes (`lockup`), and the step is split at its events:
 from typing import NamedTuple
 
 from .lockup import (LockupClutch, holding_torque, release_direction, slip_direction, slipping)
-from .numerics import illinois_crossing, rk4_vector_step, substep_count
+from .numerics import InputPolynomial, illinois_crossing, rk4_vector_step, substep_count
 from .powertrain import EngineSide
-from .stepping import SYNC_ITERATIONS, SYNC_TOLERANCE, TurbineSpeed, advance_engine
+from .stepping import SYNC_ITERATIONS, SYNC_TOLERANCE, advance_engine
 
 MAX_EVENTS_PER_SUBSTEP = 4  # stick, release, stick...: more within one sub-step is chatter, refused
 RELEASE_ITERATIONS = 50
@@ -70,15 +70,15 @@ def advance_engine_lockup(side: EngineSide, clutch: LockupClutch, state: LockupS
                           turbine_jerk: float = 0.0, turbine_jerk_rate: float = 0.0) -> LockupState:
     """The state at the end of a step of length `step` [s] from `start_time` with the lock-up
     `command` (0 … 1). With the clutch open `tolerance` > 0 integrates the pump under error control
-    (`advance_engine`) along the turbine speed's polynomial (`stepping.TurbineSpeed`); a slipping
+    (`advance_engine`) along the turbine speed's polynomial (`numerics.InputPolynomial`); a slipping
     or stuck clutch keeps RK4 sub-steps of `max_substep`, where its events are found, along the
     ramp to the same end speed."""
     if not state.locked and state.engagement == 0.0 and command == 0.0:
         pump_speed = advance_engine(side, state.pump_speed, turbine_speed, turbine_acceleration, fuel_supply, step,
                                     max_substep, tolerance, turbine_jerk, turbine_jerk_rate)
         return state._replace(pump_speed=pump_speed, turbine_acceleration=0.0)
-    turbine_acceleration = TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk,
-                                        turbine_jerk_rate).mean_rate(step)
+    turbine_acceleration = InputPolynomial(turbine_speed, turbine_acceleration, turbine_jerk,
+                                           turbine_jerk_rate).mean_rate(step)
     context = _Step(side, clutch, fuel_supply, command, state.engagement, turbine_speed, turbine_acceleration)
     # stuck from the start: carried from its own speed to the turbine's at the step's end
     stuck_acceleration = ((turbine_speed + turbine_acceleration * step - state.pump_speed) / step if state.locked

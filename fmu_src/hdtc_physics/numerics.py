@@ -5,7 +5,7 @@ Runge–Kutta step are written here on plain floats (cf. scipy's `rk_step`: a sm
 """
 import math
 from operator import mul
-from typing import Callable, Optional, Sequence, Tuple, Union
+from typing import Callable, NamedTuple, Optional, Sequence, Tuple, Union
 
 
 class NoRootError(ValueError):
@@ -96,6 +96,40 @@ def hermite(s: float, y0: float, y1: float, d0: float, d1: float) -> float:
     """The cubic Hermite on s ∈ [0, 1] with ends y0, y1 and end slopes d0, d1 (per unit s)."""
     s2, s3 = s * s, s * s * s
     return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * d1
+
+
+class InputPolynomial(NamedTuple):
+    """An input over a step as its value and first three time derivatives at the step's start
+    (FMI's input derivatives of order 1 to 3): x(t) = x0 + x1 t + x2 t²/2 + x3 t³/6."""
+
+    value: float
+    first: float
+    second: float = 0.0
+    third: float = 0.0
+
+    def at(self, elapsed: float) -> float:
+        return self.value + elapsed * (self.first + elapsed * (0.5 * self.second + elapsed * self.third / 6.0))
+
+    def derivative(self, elapsed: float) -> float:
+        """dx/dt at `elapsed` into the step."""
+        return self.first + elapsed * (self.second + 0.5 * elapsed * self.third)
+
+    def mean_rate(self, step: float) -> float:
+        """(x(step) − x0)/step: the ramp with the same end value."""
+        return (self.at(step) - self.value) / step
+
+    @classmethod
+    def hermite(cls, value: float, rate: float, end_value: float, end_rate: float, step: float,
+                at: float = 0.0) -> "InputPolynomial":
+        """The cubic Hermite with these values and rates at the ends of a step of `step` seconds (as
+        `hermite`), as its value and derivatives `at` seconds into the step."""
+        start_slope, end_slope = rate * step, end_rate * step  # the cubic in s = t/step is
+        second = 3.0 * (end_value - value) - 2.0 * start_slope - end_slope  # x0 + m0 s + c2 s² + c3 s³
+        third = 2.0 * (value - end_value) + start_slope + end_slope
+        s = at / step
+        return cls(value + s * (start_slope + s * (second + s * third)),
+                   (start_slope + s * (2.0 * second + 3.0 * s * third)) / step,
+                   (2.0 * second + 6.0 * s * third) / (step * step), 6.0 * third / (step * step * step))
 
 
 def rk4_step(

@@ -22,7 +22,8 @@ is a state of its own until the shift synchronises (found within the sub-step, s
 from typing import Callable, NamedTuple, Tuple
 
 from .gearset import Transmission
-from .numerics import illinois_crossing, integrate_controlled, rk4_step, rk4_vector_step, substep_count
+from .numerics import (InputPolynomial, illinois_crossing, integrate_controlled, rk4_step, rk4_vector_step,
+                       substep_count)
 from .powertrain import EngineSide, Powertrain, VehicleSide
 
 SYNC_TOLERANCE = 1e-9  # rad/s: the slip at which a shift counts as synchronised
@@ -47,27 +48,6 @@ def expanded_torque(start: float, by_speed: float, curvatures: Curvatures, chang
             + pump_part * (1.0 + pump_curvature * pump_part + cross_curvature * change))
 
 
-class TurbineSpeed(NamedTuple):
-    """The turbine speed over a step as the engine side receives it: ω_T0 and its first three
-    time derivatives at the step's start (FMI's input derivatives of order 1 to 3)."""
-
-    start: float             # ω_T0 [rad/s]
-    acceleration: float      # dω_T/dt [rad/s²]
-    jerk: float = 0.0        # d²ω_T/dt² [rad/s³]
-    jerk_rate: float = 0.0   # d³ω_T/dt³ [rad/s⁴]
-
-    def at(self, elapsed: float) -> float:
-        return self.start + elapsed * (self.acceleration + elapsed * (0.5 * self.jerk + elapsed * self.jerk_rate / 6.0))
-
-    def rate(self, elapsed: float) -> float:
-        """dω_T/dt at `elapsed` [s] into the step."""
-        return self.acceleration + elapsed * (self.jerk + 0.5 * elapsed * self.jerk_rate)
-
-    def mean_rate(self, step: float) -> float:
-        """(ω_T(step) − ω_T0)/step: the ramp with the same end speed."""
-        return (self.at(step) - self.start) / step
-
-
 def advance_engine(
     side: EngineSide,
     pump_speed: float,
@@ -81,11 +61,11 @@ def advance_engine(
     turbine_jerk_rate: float = 0.0,
 ) -> float:
     """Pump speed ω_p [rad/s] at the end of a step of length `step` [s] along the turbine speed
-    `TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)`: by RK4
+    `InputPolynomial(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)`: by RK4
     sub-steps no longer than `max_substep`, or with `tolerance` > 0 by error-controlled
     RODAS4 sub-steps (any step length: `numerics.integrate_controlled`)."""
     rate_of = side.pump_acceleration
-    turbine = TurbineSpeed(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)
+    turbine = InputPolynomial(turbine_speed, turbine_acceleration, turbine_jerk, turbine_jerk_rate)
     turbine_at = turbine.at
 
     def rate(elapsed: float, omega_p: float) -> float:

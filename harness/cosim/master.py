@@ -31,7 +31,7 @@ import numpy as np
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics, synchronisation_times
 from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
-from hdtc_physics.numerics import hermite
+from hdtc_physics.numerics import InputPolynomial
 from hdtc_physics.stepping import expanded_torque
 
 from ..core import interrupts
@@ -40,8 +40,8 @@ from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
 from .fmus import FmuInstance, PortGroup
 from .step_control import ON_TIME, AdaptiveSteps, FixedSteps, on_time
-from .system import (BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, OUTPUT_RATES, Connection,
-                     System, scenario_system)
+from .system import (BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, DECISION_TIME, INPUT_DERIVATIVES,
+                     OUTPUT_RATES, Connection, System, scenario_system)
 
 STOP_RETAKES = 8     # at most this many retakes of the step in which a stop criterion is met
 STOP_SLACK = 1e-4    # ... until the criterion's measure is within this of its crossing
@@ -101,9 +101,13 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
             problems.append(f"{role}.{name} has unit {found.unit!r}, the master drives it in {unit!r}")
     for role, name in tuple(recorded) + tuple((system.bond.vehicle, n) for n in BOND_VEHICLE_READS):
         variable(role, name, "output")
-    for link in system.connections:  # the rates a sampled FMU's inputs are interpolated with
+    for link in system.connections:  # what sampling within a step reads and sets
         if (link.source, link.output) in OUTPUT_RATES:
             variable(link.source, OUTPUT_RATES[link.source, link.output], "output")
+        for name in INPUT_DERIVATIVES.get((link.target, link.input), ()):
+            variable(link.target, name, "input")
+    for instance in system.sampled:
+        variable(instance.name, DECISION_TIME, "output")
     return problems
 
 
@@ -256,25 +260,10 @@ class LockupLog:
             self.records.append({"time": changed, "event": "lock" if self.locked.read()[0] else "release"})
 
 
-def interpolated(start: tuple, end: tuple, fraction: float, step: float) -> Optional[list]:
-    """A sampled FMU's inputs `fraction` into a step of `step` seconds from their values at its ends
-    (`Sampled.ends`): the cubic Hermite where the source reports a rate, else the value, which must
-    be the same at both ends (None where one is not: it cannot be placed within the step)."""
-    values = []
-    for (value, rate), (end_value, end_rate) in zip(start, end):
-        if rate is not None:
-            values.append(hermite(fraction, value, end_value, rate * step, end_rate * step))
-        elif end_value == value:
-            values.append(value)
-        else:
-            return None
-    return values
-
-
 class Sampled:
     """An FMU stepped once per sample period, with the ports of its connections. It samples its
-    inputs as they are at a sample instant, or, within an adaptive step that passes the instant,
-    as the step's dense output gives them (`within`)."""
+    inputs as they are at a sample instant, or, within an adaptive step that passes instants,
+    along the step's dense output (`within`)."""
 
     def __init__(self, instance, fmus: Dict[str, FmuInstance], connections):
         self.instance, self.fmu, self.period = instance, fmus[instance.name], instance.sample_period
@@ -282,14 +271,20 @@ class Sampled:
         feeds = [c for c in connections if c.target == instance.name]
         self.sources = PortGroup(fmus, [(c.source, c.output) for c in feeds])
         self.inputs = PortGroup(fmus, [(instance.name, c.input) for c in feeds])
-        self.rated = [k for k, c in enumerate(feeds) if (c.source, c.output) in OUTPUT_RATES]
+        # the inputs placed within a step: the source reports a rate, the FMU takes derivatives
+        self.rated = [k for k, c in enumerate(feeds) if (c.source, c.output) in OUTPUT_RATES
+                      and (instance.name, c.input) in INPUT_DERIVATIVES]
         self.rates = PortGroup(fmus, [(feeds[k].source, OUTPUT_RATES[feeds[k].source, feeds[k].output])
                                       for k in self.rated])
+        self.derivatives = PortGroup(fmus, [(instance.name, name) for k in self.rated
+                                            for name in INPUT_DERIVATIVES[instance.name, feeds[k].input]])
+        self.decision = self.fmu.port([DECISION_TIME])
+        self.extrapolating = False  # its derivative inputs are not 0
         self.links = [c for c in connections if c.source == instance.name]
         self.commands = PortGroup(fmus, [(instance.name, c.output) for c in self.links])
         self.targets = [fmus[c.target].port([c.input], self.fmu.variables[c.output].type) for c in self.links]
         self.delivered: List[object] = [None] * len(self.links)
-        self.held_changed = False  # an input without a rate changed over the last step
+        self.held_changed = False  # an input that is not placed within a step changed over the last step
 
     def deliver(self, shifts: Optional[ShiftLog], time: float) -> List[Connection]:
         """Its outputs, which hold from this sample instant on, to their targets; the connections
@@ -312,43 +307,56 @@ class Sampled:
         index = round(time / self.period)
         return index > self.last_sample and on_time(time, index * self.period)
 
-    def sample(self, time: float, values: Optional[Sequence] = None):
-        """Step from the sample instant `time` with its inputs' sources as they are now, or `values`."""
+    def sample(self, time: float):
+        """Step from the sample instant `time` with its inputs' sources as they are now, held."""
         self.last_sample = round(time / self.period)
-        self.inputs.write(self.sources.read() if values is None else values)
+        self.inputs.write(self.sources.read())
+        if self.extrapolating:
+            self.derivatives.write([0.0] * self.derivatives.count)
+            self.extrapolating = False
         self.fmu.do_step(time, self.period)
 
     def ends(self) -> tuple:
-        """Its inputs' sources now, each (value, rate or None): one end of a step."""
-        rates: List[Optional[float]] = [None] * self.sources.count
-        for k, rate in zip(self.rated, self.rates.read()):
-            rates[k] = rate
-        return tuple(zip(self.sources.read(), rates))
+        """Its inputs' sources now, and the rates of those placed within a step: one end of a step."""
+        return self.sources.read(), self.rates.read()
 
     def within(self, start_time: float, end_time: float, start: tuple) -> Optional[float]:
-        """Sample at its instants strictly inside the step from `start_time` (where its inputs were
-        `start`) to `end_time` (where they are now), on `interpolated`. None if its outputs stay as
-        delivered; else the instant the step is to be retaken to end at, so that the master samples
-        it there on the FMUs' own values: the one before the instant whose output changes (a
-        guard against the interpolation's error; that instant itself if it is the first), or the
-        first, where an input without a rate changed within the step."""
+        """Sample at its instants strictly inside the step from `start_time` (where `ends` gave
+        `start`) to `end_time` (now), in one FMU step from the first: the inputs with a rate as the
+        cubic Hermite through their values and rates at the step's ends (its derivatives at the
+        first instant), the others held, which they must be (the same at both ends). None if no
+        decision changed a command; else the instant the step is to be retaken to end at, so that
+        the master samples there on the FMUs' own values: the one before the decision (a guard
+        against the interpolation's error; the decision's own if it is the first), or the first,
+        where an input that is held changed within the step."""
         index = math.floor(start_time / self.period + ON_TIME) + 1
-        instants = []
-        while index * self.period < end_time and not on_time(index * self.period, end_time):
-            instants.append(index * self.period)
-            index += 1
-        finish = self.ends()
-        self.held_changed = interpolated(start, finish, 0.0, 1.0) is None
-        if not instants:
+        first = index * self.period
+        count = 0
+        while (index + count) * self.period < end_time and not on_time((index + count) * self.period, end_time):
+            count += 1
+        (values, rates), (end_values, end_rates) = start, self.ends()
+        rated = set(self.rated)
+        self.held_changed = any(value != end for k, (value, end) in enumerate(zip(values, end_values))
+                                if k not in rated)
+        if count == 0:
             return None
         if self.held_changed:
-            return instants[0]
+            return first
         step = end_time - start_time
-        for k, instant in enumerate(instants):
-            self.sample(instant, interpolated(start, finish, (instant - start_time) / step, step))
-            if self.changing():
-                return instants[k - 1] if k else instant
-        return None
+        values, derivatives = list(values), []
+        for k, rate, end_rate in zip(self.rated, rates, end_rates):
+            cubic = InputPolynomial.hermite(values[k], rate, end_values[k], end_rate, step, first - start_time)
+            values[k] = cubic.value
+            derivatives += cubic[1:]
+        self.inputs.write(values)
+        self.derivatives.write(derivatives)
+        self.extrapolating = True
+        self.last_sample = index + count - 1
+        self.fmu.do_step(first, count * self.period)
+        decided = self.decision.read()[0]
+        if decided < 0.0:
+            return None
+        return first if on_time(decided, first) else (round(decided / self.period) - 1) * self.period
 
 
 class Master:
@@ -568,11 +576,10 @@ class Master:
 
     def _sample_bound(self) -> bool:
         """Whether the next step is to end at the next sample instant rather than pass it: a sampled
-        FMU's output changes there, a shift is under way, an input without a rate changed over the
-        last step, or the step's ends lack exact rates (the engine reports its speed ratio's rate
-        along the turbine speed it was given: exact only at the end of a step along the cubic)."""
+        FMU's output changes there, an input it holds changed over the last step, or the step's ends
+        lack exact rates (the engine reports its speed ratio's rate along the turbine speed it was
+        given: exact only at the end of a step along the cubic)."""
         return (self.start_rate is None or not self.along_cubic
-                or (self.shifts is not None and self.shifts.pending is not None)
                 or any(sampled.held_changed or sampled.changing() for sampled in self.sampled))
 
     def _sample_within(self, t: float, end: float, saved: Optional[tuple], starts: list, take_step) -> tuple:

@@ -77,10 +77,17 @@ SHIFT_CONNECTIONS = (
     Connection(SHIFT_CONTROL, "gear_command", "vehicle", "gear_command"),
     Connection(SHIFT_CONTROL, "lockup_command", "engine", "lockup_command"),
 )
-# The time derivative of an output, as another output of the same FMU (pythonfmu exports no
-# fmi2GetRealOutputDerivatives): the adaptive master samples a sampled FMU within a step on the
-# cubic Hermite through the values and rates of the step's ends (master.Sampled)
+# Sampling within a step (master.Sampled.within): the time derivative of an output, as another
+# output of the same FMU (pythonfmu exports no fmi2GetRealOutputDerivatives), and the derivative
+# inputs of the sampled FMU's input it feeds (no fmi2SetRealInputDerivatives either); the master
+# passes the cubic Hermite through the values and rates at the step's ends as those derivatives.
 OUTPUT_RATES = {("vehicle", "vehicle_speed"): "acceleration", ("engine", "speed_ratio"): "speed_ratio_rate"}
+INPUT_DERIVATIVES = {
+    (SHIFT_CONTROL, "vehicle_speed"): ("vehicle_acceleration", "vehicle_jerk", "vehicle_jerk_rate"),
+    (SHIFT_CONTROL, "speed_ratio"): ("speed_ratio_rate", "speed_ratio_second_derivative",
+                                     "speed_ratio_third_derivative"),
+}
+DECISION_TIME = "decision_time"  # a sampled FMU's output: the first instant within a step whose decision changed a command
 # The run's inputs (RunSettings.inputs_at) and the FMU inputs they drive, with their units.
 DRIVEN = (("fuel_supply", "engine", "fuel_supply", "1"),
           ("road_grade", "vehicle", "road_grade", "rad"),

@@ -326,3 +326,49 @@ def test_the_speed_ratio_rate_is_the_speed_ratio_derivative_along_the_turbine_in
     assert abs(expected) > 1e-3, "a test that moves the speed ratio"
     engine.free_state(saved)
     engine.close()
+
+
+def test_the_shift_control_samples_along_its_derivative_inputs_and_names_the_first_decision(fmus):
+    """One step over 40 sample instants with the vehicle speed as v0 + a t (its derivative input)
+    decides the 1-2 upshift at the instant 40 one-period steps with the speed set at each instant
+    do: the first m with v0 + a m T > v_up,1(phi = 1), by hand; decision_time names it. With the
+    derivative 0 the speed is held over the step: no decision, decision_time -1."""
+    from hdtc_physics.data import load_shift_schedule
+
+    from support import DATA
+
+    schedule_file = DATA / "shift_schedule.toml"
+    upshift = load_shift_schedule(schedule_file).upshift_speed(1, 1.0)
+    start, acceleration, period, count = upshift - 1.24, 0.5, 0.1, 40
+    first = math.floor((upshift - start) / (acceleration * period)) + 1
+    parameters = {"schedule_file": str(schedule_file), "sample_period": period}
+
+    def instance(name):
+        shift_control = FmuInstance(fmus[2], name)
+        shift_control.instantiate(parameters)
+        shift_control.set_values({"vehicle_speed": start, "fuel_supply": 1.0})
+        shift_control.exit_initialization()
+        return shift_control
+
+    one_by_one = instance("one-by-one")
+    decided = None
+    for m in range(count):
+        one_by_one.set_values({"vehicle_speed": start + acceleration * m * period})
+        one_by_one.do_step(m * period, period)
+        if decided is None and one_by_one.get_value("gear_command") == 2:
+            decided = m
+    one_by_one.close()
+    assert decided == first
+
+    along = instance("along")
+    saved = along.get_state()
+    along.set_values({"vehicle_acceleration": acceleration})
+    along.do_step(0.0, count * period)
+    assert along.get_real("decision_time") == pytest.approx(first * period, abs=1e-12)
+    assert along.get_value("gear_command") == 2
+    along.set_state(saved)
+    along.set_values({"vehicle_acceleration": 0.0})
+    along.do_step(0.0, count * period)
+    assert along.get_real("decision_time") == -1.0 and along.get_value("gear_command") == 1, "held: below v_up"
+    along.free_state(saved)
+    along.close()

@@ -6,7 +6,8 @@ import pytest
 from scipy.interpolate import PchipInterpolator
 
 from hdtc_physics.curves import Polynomial, Table
-from hdtc_physics.numerics import NoRootError, brent_root, first_root_above, rk4_step, substep_count
+from hdtc_physics.numerics import (InputPolynomial, NoRootError, brent_root, first_root_above, hermite, rk4_step,
+                                    substep_count)
 
 
 def test_polynomial_value_and_derivative_by_hand():
@@ -63,3 +64,27 @@ def test_substep_count():
     assert substep_count(0.01, 0.005) == 2
     assert substep_count(0.011, 0.005) == 3
     assert substep_count(0.001, 0.005) == 1
+
+
+@pytest.mark.parametrize("at", [0.0, 0.25, 0.7])
+def test_the_hermite_input_polynomial_is_the_cubic_hermite_with_its_derivatives(at):
+    """InputPolynomial.hermite re-expanded `at` seconds into a 0.7 s step: its values are the cubic
+    Hermite's (`hermite`), it meets both ends' values and rates, and its derivatives are the
+    Hermite's by central differences (stencils exact for a cubic: the error is rounding alone)."""
+    value, rate, end_value, end_rate, step = 1.0, 2.0, 3.5, -1.0, 0.7
+    cubic = InputPolynomial.hermite(value, rate, end_value, end_rate, step, at)
+
+    def exact(t):
+        return hermite(t / step, value, end_value, rate * step, end_rate * step)
+
+    for t in (0.0, 0.1, 0.35, 0.6, 0.7):
+        assert cubic.at(t - at) == pytest.approx(exact(t), abs=1e-12), f"value at {t} s"
+    assert cubic.at(-at) == pytest.approx(value, abs=1e-12) and cubic.at(step - at) == pytest.approx(end_value, abs=1e-12)
+    assert cubic.derivative(-at) == pytest.approx(rate, abs=1e-11)
+    assert cubic.derivative(step - at) == pytest.approx(end_rate, abs=1e-11)
+    d = 1e-2
+    assert cubic.first == pytest.approx((8 * (exact(at + d) - exact(at - d)) - exact(at + 2 * d) + exact(at - 2 * d))
+                                        / (12 * d), rel=1e-9)
+    assert cubic.second == pytest.approx((exact(at + d) - 2 * exact(at) + exact(at - d)) / d**2, rel=1e-8)
+    assert cubic.third == pytest.approx((exact(at + 2 * d) - 2 * exact(at + d) + 2 * exact(at - d)
+                                         - exact(at - 2 * d)) / (2 * d**3), rel=1e-6)
