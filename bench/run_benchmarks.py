@@ -42,14 +42,22 @@ def median_of(function, repeats):
     return statistics.median(v[0] for v in values), values[0][1]
 
 
+def timed(run, *arguments, **options):
+    """For `median_of`: a function that makes the run and returns (its own wall time, the run)."""
+    def once():
+        record = run(*arguments, **options)
+        return record.wall_time, record
+    return once
+
+
 def worst_error(metrics, reference):
     return worst_metric(metrics, reference)[0]
 
 
 def worst_metric(metrics, reference):
     """(the largest relative error of any metric against the reference, that metric)."""
-    return max((abs(metrics[k] - reference[k]) / abs(reference[k]), k) for k in METRIC_KEYS
-               if metrics.get(k) is not None and reference.get(k))
+    return max(((abs(metrics[k] - reference[k]) / abs(reference[k]), k) for k in METRIC_KEYS
+                if metrics.get(k) is not None and reference.get(k)), default=(float("inf"), "no metrics"))
 
 
 # -- 1. the paper table ------------------------------------------------------------------------------
@@ -134,7 +142,7 @@ def adaptive_steps(repeats: int, out=print) -> str:
         wall = 0.0
         worst = (0.0, "", "")
         for scenario, reference in zip(scenarios, references):
-            time_taken, record = median_of(lambda: (lambda r: (r.wall_time, r))(solve(scenario, rtol=rtol)), repeats)
+            time_taken, record = median_of(timed(solve, scenario, rtol=rtol), repeats)
             wall += time_taken
             worst = max(worst, (*worst_metric(record.metrics, reference.metrics), scenario.name))
         rows.append([f"scipy LSODA, rtol {rtol:g}", "-", f"{wall:.3f}", f"{worst[0]:.1e} ({worst[1]}, {worst[2]})"])
@@ -144,7 +152,7 @@ def adaptive_steps(repeats: int, out=print) -> str:
         worst = (0.0, "", "")
         for scenario, reference in zip(scenarios, references):
             variant = load_scenario(scenario.path, **overrides)
-            time_taken, record = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(variant)), repeats)
+            time_taken, record = median_of(timed(cosimulate, variant), repeats)
             wall += time_taken
             steps += record.communication_steps
             rejected += record.rejected_steps or 0
@@ -161,18 +169,17 @@ OTHER_SCENARIOS = tuple(sorted((ROOT / "scenarios").glob("*.toml"))) + tuple(
 
 
 def other_scenarios(repeats: int, out=print) -> Tuple[str, dict]:
-    """Every scenario beyond the paper's (road tests, automatic transmissions): the reference, the
-    fixed 0.05 s default and adaptive steps at PAPER_TOLERANCE, side by side; with a shift control,
+    """Every scenario beyond the paper's (road tests, automatic transmissions): the reference, its
+    own fixed steps (0.05 s unless it says otherwise) and adaptive steps at PAPER_TOLERANCE, side by side; with a shift control,
     whether the adaptive run's shifts start at the reference's instants."""
     rows, totals = [], {"reference": 0.0, "fixed": 0.0, "adaptive": 0.0, "automatic reference": 0.0,
                         "automatic adaptive": 0.0}
     for path in OTHER_SCENARIOS:
         scenario = load_scenario(path)
         adaptive_scenario = load_scenario(path, tolerance=PAPER_TOLERANCE)
-        reference_time, reference = median_of(lambda: (lambda r: (r.wall_time, r))(solve(scenario)), repeats)
-        fixed_time, fixed = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(scenario)), repeats)
-        adaptive_time, adaptive = median_of(lambda: (lambda r: (r.wall_time, r))(cosimulate(adaptive_scenario)),
-                                            repeats)
+        reference_time, reference = median_of(timed(solve, scenario), repeats)
+        fixed_time, fixed = median_of(timed(cosimulate, scenario), repeats)
+        adaptive_time, adaptive = median_of(timed(cosimulate, adaptive_scenario), repeats)
         shifting = scenario.transmission is not None
         same = ("yes" if len(adaptive.shifts) == len(reference.shifts) and all(
             a["to"] == b["to"] and abs(a["time"] - b["time"]) <= 1e-9 for a, b in zip(adaptive.shifts, reference.shifts))
@@ -190,7 +197,7 @@ def other_scenarios(repeats: int, out=print) -> Tuple[str, dict]:
         out(f"  {path.stem}: reference {reference_time:.3f} s, fixed {fixed_time:.3f} s, adaptive {adaptive_time:.3f} s")
     rows.append(["**all**", f"{totals['reference']:.3f}", f"{totals['fixed']:.3f}", "", f"{totals['adaptive']:.3f}", "",
                  f"**{totals['adaptive'] / totals['reference']:.2f}**", ""])
-    header = ["scenario", "reference [s]", "fixed 0.05 s [s] (steps)", "fixed worst error",
+    header = ["scenario", "reference [s]", "fixed, its own step [s] (steps)", "fixed worst error",
               f"adaptive {PAPER_TOLERANCE:g} [s] (steps)", "adaptive worst error (metric)", "adaptive / reference",
               "shifts at the reference's instants"]
     return markdown_table(header, rows), totals
@@ -602,8 +609,8 @@ and the second-order expansion, which go together).
 
 ## 8. The other scenarios: road tests and automatic transmissions
 
-Every scenario beyond the paper's, each by the reference, by the co-simulation at the fixed 0.05 s
-default and with adaptive steps at tolerance {paper_tolerance:g}: wall times (communication steps),
+Every scenario beyond the paper's, each by the reference, by the co-simulation with its own fixed
+steps (the 0.05 s default unless its `[coupling]` says otherwise) and with adaptive steps at tolerance {paper_tolerance:g}: wall times (communication steps),
 the largest relative metric error against the reference (the road tests' included). With adaptive
 steps the master samples the ShiftControl FMU within a step on the step's dense output
 (docs/coupling.md, "Sampled FMUs within a step"); the last column says whether every shift then

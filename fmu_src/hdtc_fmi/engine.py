@@ -24,7 +24,7 @@ class EngineSlave(HdtcSlave):
     stall speed."""
 
     VARIABLES = ENGINE_VARIABLES
-    STATE_NAMES = ("state",)
+    STATE_NAMES = ("state", "last_step")  # the last step's length: the rates it reports use it
     STATE_TYPES = {"state": LockupState}
     description = ("ICE + reducer + hydrodynamic torque converter (Demić) with a lock-up clutch; input turbine "
                    "speed, output turbine torque")
@@ -52,9 +52,7 @@ class EngineSlave(HdtcSlave):
         else:
             pump_speed = initial_pump_speed(self.model, self.initial_mode, self.idle_speed, self.fuel_supply,
                                             self.turbine_speed)
-        return (initial_lockup_state(pump_speed, self.turbine_speed, engagement),)
-
-    last_step = 0.0  # s: the length of the last communication step (0 before the first)
+        return initial_lockup_state(pump_speed, self.turbine_speed, engagement), 0.0
 
     def advance(self, step: float) -> None:
         self.last_step = step

@@ -222,8 +222,6 @@ VEHICLE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("vehicle") + (
                 "integrated with (a shift, or the engine's inertia carried: the step's mean rate)"),
 )
 
-# The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
-# outputs depend on its state alone (no direct feedthrough).
 def _input_derivatives(name: str, derivatives: Tuple[str, ...], units: Tuple[str, ...]) -> Tuple[FmuVariable, ...]:
     """The first three time derivatives of input `name` at the step's start (FMI's input derivatives,
     which pythonfmu does not export): within a step the FMU takes the input as their Taylor
@@ -234,6 +232,8 @@ def _input_derivatives(name: str, derivatives: Tuple[str, ...], units: Tuple[str
                  for derivative, unit, order in zip(derivatives, units, orders))
 
 
+# The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
+# outputs depend on its state alone (no direct feedthrough).
 SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
     _fmu_only("schedule_file", "shift", "path",
               "Shift schedule (hdtc-shift-schedule TOML): absolute, file:// URI, or relative to the FMU's resources",

@@ -119,14 +119,14 @@ class InputPolynomial(NamedTuple):
         return (self.at(step) - self.value) / step
 
     @classmethod
-    def hermite(cls, value: float, rate: float, end_value: float, end_rate: float, step: float,
-                at: float = 0.0) -> "InputPolynomial":
+    def from_ends(cls, value: float, rate: float, end_value: float, end_rate: float, step: float,
+                  elapsed: float = 0.0) -> "InputPolynomial":
         """The cubic Hermite with these values and rates at the ends of a step of `step` seconds (as
-        `hermite`), as its value and derivatives `at` seconds into the step."""
+        `hermite`), as its value and derivatives `elapsed` seconds into the step."""
         start_slope, end_slope = rate * step, end_rate * step  # the cubic in s = t/step is
         second = 3.0 * (end_value - value) - 2.0 * start_slope - end_slope  # x0 + m0 s + c2 s² + c3 s³
         third = 2.0 * (value - end_value) + start_slope + end_slope
-        s = at / step
+        s = elapsed / step
         return cls(value + s * (start_slope + s * (second + s * third)),
                    (start_slope + s * (2.0 * second + 3.0 * s * third)) / step,
                    (2.0 * second + 6.0 * s * third) / (step * step), 6.0 * third / (step * step * step))

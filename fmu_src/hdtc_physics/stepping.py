@@ -251,7 +251,8 @@ def advance_transmission(
     inertia phase keeps RK4 sub-steps of `max_substep`, where its synchronisation is found. The
     engine's `pump_model` (D, G) of `advance_vehicle` is used in gear and in a shift's inertia
     phase (there the pump part τ is a fifth RK4 state); the `curvatures` of `expanded_torque`
-    apply in both. The end rate dω_T/dt is the turbine's own, in gear or in the inertia phase,
+    apply in both (the rest of a step after a synchronisation is expanded again from there, to
+    first order). The end rate dω_T/dt is the turbine's own, in gear or in the inertia phase,
     except in a step in which the gear changed or the engine's inertia rides on the turbine (there
     the step's mean rate)."""
     turbine_start = state.turbine_speed
@@ -298,13 +299,13 @@ def _advanced_transmission(transmission, state, gear_command, turbine_torque, to
     n = substep_count(step, max_substep)
     h = step / n
     for k in range(n):
-        state, synchronised_after = _shift_substep(transmission, state, k * h, h, torque_at, pump_part_rate,
-                                                   grade_angle, brake_force)
+        state, synchronised_after = _shift_substep(transmission, state, h, torque_at, pump_part_rate, grade_angle,
+                                                   brake_force)
         if synchronised_after is not None:
             rest = step - k * h - synchronised_after
             if rest <= 1e-12 * step:
                 return state
-            # on in the new gear, the torque expanded again from the synchronisation
+            # on in the new gear, the torque expanded again from the synchronisation (to first order)
             pump_part = state.pump_torque_change
             tied = _tied(transmission, state, torque_at(state.turbine_speed, pump_part), torque_by_turbine_speed,
                          pump_part_rate(state.turbine_speed, pump_part), grade_angle, brake_force, rest,
@@ -327,24 +328,25 @@ def _tied(transmission, state, turbine_torque, torque_by_turbine_speed, torque_r
 ShiftVector = Tuple[float, float, float, float, float]  # (ω_T, v, distance, clutch heat, pump part τ)
 
 
-def _shift_rk4(transmission: Transmission, state: GearboxState, start: float, h: float,
+def _shift_rk4(transmission: Transmission, state: GearboxState, h: float,
                torque_at: Callable[[float, float], float], pump_part_rate: Callable[[float, float], float],
                grade_angle: float, brake_force: float) -> ShiftVector:
-    """One RK4 step of the inertia phase's five states from `start` (time since the step began)."""
+    """One RK4 step of the inertia phase's five states (autonomous: the torque's time dependence is
+    the pump part τ, a state)."""
     from_gear, to_gear = state.gear, state.target_gear
 
-    def rates(elapsed, y):
+    def rates(_elapsed, y):
         turbine_speed, speed, pump_part = y[0], y[1], y[4]
         shift = transmission.shift_rates(from_gear, to_gear, turbine_speed, speed, torque_at(turbine_speed, pump_part),
                                          grade_angle, brake_force)
         return (shift.turbine_acceleration, shift.acceleration, speed, shift.clutch_torque * shift.slip,
                 pump_part_rate(turbine_speed, pump_part))
 
-    return rk4_vector_step(rates, start, (state.turbine_speed, state.speed, state.distance, state.clutch_heat,
-                                          state.pump_torque_change), h)
+    return rk4_vector_step(rates, 0.0, (state.turbine_speed, state.speed, state.distance, state.clutch_heat,
+                                        state.pump_torque_change), h)
 
 
-def _shift_substep(transmission, state, start, h, torque_at, pump_part_rate, grade_angle, brake_force):
+def _shift_substep(transmission, state, h, torque_at, pump_part_rate, grade_angle, brake_force):
     """(state after the sub-step, None) while the shift goes on; (state at synchronisation, time
     into the sub-step) when the slip to the target gear passes zero within it, found by the
     Illinois method on the length of the sub-step (each trial a fresh RK4 step from its start)."""
@@ -352,7 +354,7 @@ def _shift_substep(transmission, state, start, h, torque_at, pump_part_rate, gra
     slip_start = transmission.target_slip(target, state.turbine_speed, state.speed)
 
     def advanced(length):
-        y = _shift_rk4(transmission, state, start, length, torque_at, pump_part_rate, grade_angle, brake_force)
+        y = _shift_rk4(transmission, state, length, torque_at, pump_part_rate, grade_angle, brake_force)
         return y, transmission.target_slip(target, y[0], y[1])
 
     y, slip = advanced(h)

@@ -1,10 +1,12 @@
 """The co-simulation master: steps a system of FMUs together (docs/coupling.md).
 
 The system (`system.System`) is the Engine and Vehicle FMUs joined by the power bond, and for
-an automatic transmission the ShiftControl FMU. An FMU with a sample period is stepped once per
-period, from each of its sample instants: there its outputs (which hold from that instant on)
-are passed to their targets, then its inputs are set from the outputs of that instant, then it
-steps. Recording (`Recorder`, libcosim's observer) is separate from stepping (`Master`).
+an automatic transmission the ShiftControl FMU. An FMU with a sample period is stepped from each
+of its sample instants: at a communication point there its outputs (which hold from that instant
+on) are passed to their targets, then its inputs are set from the outputs of that instant, then
+it steps over the period; adaptive steps may pass instants, which it then samples on the step's
+dense output (`Sampled.within`). Recording (`Recorder`, libcosim's observer) is separate from
+stepping (`Master`).
 
 The power bond, torque forward, speed back: the vehicle's `turbine_speed` (no direct feedthrough) feeds the
 engine, the engine's `turbine_torque` (direct feedthrough on turbine speed) feeds the vehicle.
@@ -21,7 +23,6 @@ Time is t_k = k·h from the integer step count k. Coupling schemes, per step t_k
 * ``iterative``: the step is repeated from saved FMU states (fmi2Get/SetFMUstate) with the
   torque and speed ramps of the previous pass, until the turbine torque at t_k+1 settles.
 """
-import math
 import time as wallclock
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -39,7 +40,7 @@ from ..core.progress import RunProgress
 from ..core.errors import FmuFileError, SimulationError
 from ..scenarios.scenario import Scenario
 from .fmus import FmuInstance, PortGroup
-from .step_control import ON_TIME, AdaptiveSteps, FixedSteps, on_time
+from .step_control import AdaptiveSteps, FixedSteps, on_time
 from .system import (BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, DECISION_TIME, INPUT_DERIVATIVES,
                      OUTPUT_RATES, Connection, System, scenario_system)
 
@@ -74,8 +75,9 @@ class CosimResult:
 
 
 def connection_problems(system: System, fmus: Dict[str, FmuInstance],
-                        recorded: Sequence[Tuple[str, str]] = RECORD) -> List[str]:
-    """What the FMU files lack for the system's connections (names, causality, types, units)."""
+                        recorded: Sequence[Tuple[str, str]] = RECORD, within_steps: bool = False) -> List[str]:
+    """What the FMU files lack for the system's connections (names, causality, types, units), and
+    with `within_steps` for sampling the sampled FMUs within a step."""
     problems = []
 
     def variable(role, name, causality):
@@ -101,12 +103,12 @@ def connection_problems(system: System, fmus: Dict[str, FmuInstance],
             problems.append(f"{role}.{name} has unit {found.unit!r}, the master drives it in {unit!r}")
     for role, name in tuple(recorded) + tuple((system.bond.vehicle, n) for n in BOND_VEHICLE_READS):
         variable(role, name, "output")
-    for link in system.connections:  # what sampling within a step reads and sets
+    for link in system.connections if within_steps else ():
         if (link.source, link.output) in OUTPUT_RATES:
             variable(link.source, OUTPUT_RATES[link.source, link.output], "output")
         for name in INPUT_DERIVATIVES.get((link.target, link.input), ()):
             variable(link.target, name, "input")
-    for instance in system.sampled:
+    for instance in system.sampled if within_steps else ():
         variable(instance.name, DECISION_TIME, "output")
     return problems
 
@@ -158,7 +160,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     iterations = 0
     rejected = 0
     recorded = RECORD + scenario.record_variables
-    problems = connection_problems(system, fmus, recorded)
+    problems = connection_problems(system, fmus, recorded, scenario.coupling.adaptive)
     if problems:
         for fmu in fmus.values():
             fmu.close()
@@ -261,24 +263,24 @@ class LockupLog:
 
 
 class Sampled:
-    """An FMU stepped once per sample period, with the ports of its connections. It samples its
-    inputs as they are at a sample instant, or, within an adaptive step that passes instants,
-    along the step's dense output (`within`)."""
+    """An FMU stepped from each of its sample instants, with the ports of its connections. It
+    samples its inputs as they are at a sample instant, or, within an adaptive step that passes
+    instants, along the step's dense output (`within`, with `within_steps`)."""
 
-    def __init__(self, instance, fmus: Dict[str, FmuInstance], connections):
+    def __init__(self, instance, fmus: Dict[str, FmuInstance], connections, within_steps: bool = False):
         self.instance, self.fmu, self.period = instance, fmus[instance.name], instance.sample_period
         self.last_sample = -1  # the index of the last sample instant it was stepped from
         feeds = [c for c in connections if c.target == instance.name]
         self.sources = PortGroup(fmus, [(c.source, c.output) for c in feeds])
         self.inputs = PortGroup(fmus, [(instance.name, c.input) for c in feeds])
         # the inputs placed within a step: the source reports a rate, the FMU takes derivatives
-        self.rated = [k for k, c in enumerate(feeds) if (c.source, c.output) in OUTPUT_RATES
+        self.rated = [k for k, c in enumerate(feeds) if within_steps and (c.source, c.output) in OUTPUT_RATES
                       and (instance.name, c.input) in INPUT_DERIVATIVES]
         self.rates = PortGroup(fmus, [(feeds[k].source, OUTPUT_RATES[feeds[k].source, feeds[k].output])
                                       for k in self.rated])
         self.derivatives = PortGroup(fmus, [(instance.name, name) for k in self.rated
                                             for name in INPUT_DERIVATIVES[instance.name, feeds[k].input]])
-        self.decision = self.fmu.port([DECISION_TIME])
+        self.decision = self.fmu.port([DECISION_TIME]) if within_steps else None
         self.extrapolating = False  # its derivative inputs are not 0
         self.links = [c for c in connections if c.source == instance.name]
         self.commands = PortGroup(fmus, [(instance.name, c.output) for c in self.links])
@@ -329,7 +331,7 @@ class Sampled:
         the master samples there on the FMUs' own values: the one before the decision (a guard
         against the interpolation's error; the decision's own if it is the first), or the first,
         where an input that is held changed within the step."""
-        index = math.floor(start_time / self.period + ON_TIME) + 1
+        index = self.last_sample + 1  # every instant before it was sampled: the FMU's next one
         first = index * self.period
         count = 0
         while (index + count) * self.period < end_time and not on_time((index + count) * self.period, end_time):
@@ -345,7 +347,7 @@ class Sampled:
         step = end_time - start_time
         values, derivatives = list(values), []
         for k, rate, end_rate in zip(self.rated, rates, end_rates):
-            cubic = InputPolynomial.hermite(values[k], rate, end_values[k], end_rate, step, first - start_time)
+            cubic = InputPolynomial.from_ends(values[k], rate, end_values[k], end_rate, step, first - start_time)
             values[k] = cubic.value
             derivatives += cubic[1:]
         self.inputs.write(values)
@@ -379,7 +381,8 @@ class Master:
         self.driven = {}
         for input_name, role, name, _ in system.driven:
             self.driven.setdefault(input_name, []).append(fmus[role].port([name]))
-        self.sampled = [Sampled(i, fmus, system.connections) for i in system.sampled]
+        self.dense = bool(system.sampled) and scenario.coupling.adaptive
+        self.sampled = [Sampled(i, fmus, system.connections, self.dense) for i in system.sampled]
         coupling, periods = scenario.coupling, [i.sample_period for i in system.sampled]
         self.control = (AdaptiveSteps(coupling.communication_step, coupling.min_step, coupling.max_step,
                                       scenario.run, periods) if coupling.adaptive
@@ -392,8 +395,6 @@ class Master:
         self.ramp = 0.0  # the turbine speed's mean rate over the last step: the vehicle's α_0
         self.torque_scale = 1.0  # N·m: the largest turbine torque so far, the error test's floor
 
-        # an adaptive step may pass the sampled FMUs' instants, which are then sampled on its dense output
-        self.dense = bool(self.sampled) and self.control.adaptive
         self.along_cubic = False  # the last step was along the Hermite cubic (the engine's rates exact at its end)
         self.shifts = ShiftLog(vehicle) if self.sampled else None
         self.lockups = LockupLog(engine) if self.sampled else None
@@ -451,8 +452,10 @@ class Master:
         """Step to the end, a stop criterion or MAX_STEPS; returns (steps, steady, FMU step passes).
 
         An adaptive step is taken from saved FMU states: one whose error estimate exceeds the
-        tolerance is retaken shorter, and the step in which a stop criterion is met is retaken to
-        the criterion's crossing (regula falsi, to STOP_SLACK), so the run ends on it."""
+        tolerance is retaken shorter (counted in `rejected`), one within which a sampled FMU's
+        decision changes a command is retaken to end before it (`_sample_within`, not counted),
+        and the step in which a stop criterion is met is retaken to the criterion's crossing
+        (regula falsi, to STOP_SLACK), so the run ends on it."""
         scenario, settings, control = self.scenario, self.scenario.run, self.control
         inputs = settings.inputs_at(0.0)
         self.initialize(inputs)
@@ -469,8 +472,8 @@ class Master:
             for sampled in self.sampled:
                 if sampled.due(t):
                     changed = sampled.deliver(self.shifts, t)
-                    if changed:  # a new gear starts a shift: the turbine's rate jumps
-                        self.start_rate = None
+                    if any(connection.input == "gear_command" for connection in changed):
+                        self.start_rate = None  # a new gear starts a shift: the turbine's rate jumps
                     if any(connection.target == self.system.bond.engine for connection in changed):
                         self.exchange_torque()  # a new lock-up command moves the torque's rate at once
                     sampled.sample(t)
@@ -511,9 +514,10 @@ class Master:
                         if starts is not None:  # the sampled FMUs again, within the shorter step
                             t_next, passes = self._sample_within(t, t_next, saved, starts, take_step)
                             iterations += passes
+                            h = t_next - t
                         acceleration = record(t_next, inputs)
                         value = self._stop_value(t_next, acceleration)
-                        if value > 0.0 or t_next < t + h:  # not met yet: this step stands, the next one meets it
+                        if value > 0.0:  # not met yet: this step stands, the next one meets it
                             break
                         high, value_high = h, value
             finally:
@@ -582,7 +586,7 @@ class Master:
         return (self.start_rate is None or not self.along_cubic
                 or any(sampled.held_changed or sampled.changing() for sampled in self.sampled))
 
-    def _sample_within(self, t: float, end: float, saved: Optional[tuple], starts: list, take_step) -> tuple:
+    def _sample_within(self, t: float, end: float, saved: tuple, starts: list, take_step) -> tuple:
         """Sample the sampled FMUs within the step [t, end] (`Sampled.within`); where one asks for it,
         retake the step from the saved states to end earlier, and sample again within the shorter
         step. Returns (the step's end, the FMU step passes of the retakes)."""
@@ -690,6 +694,7 @@ class Master:
                 self.engine_speed_in.write((end_speed,))
                 self.turbine_speed = end_speed
                 self.exchange_torque()
+                self.along_cubic = False  # the corrector steps the Engine along the ramp
                 passes += 1
                 if abs(self.torque - previous) <= coupling.iteration_tolerance * (abs(self.torque) + 1.0):
                     break

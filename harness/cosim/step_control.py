@@ -72,8 +72,8 @@ class AdaptiveSteps:
     def _boundary(self, time: float, samples: bool) -> float:
         """The first boundary (event, earliest stop, end, and with `samples` a sample instant) after `time`."""
         nearest = next(b for b in self.boundaries if b > time and not on_time(time, b))
-        for period in self.periods if samples else ():
-            instant = (math.floor(time / period + ON_TIME) + 1) * period
+        for period in self.periods if samples else ():  # past `time` by more than on_time's tolerance
+            instant = (math.floor((time + ON_TIME * max(1.0, abs(time))) / period) + 1) * period
             nearest = min(nearest, instant)
         return nearest
 

@@ -307,7 +307,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     record.finish()
     record_interval = interval
     setup = gearset.get("setup")
-    if coupling.adaptive:  # the master lands on every event, sample instant and the end; no grid
+    if coupling.adaptive:  # the master lands on every event, command change and the end; no grid
         record_every = 1
     else:
         interval = coupling.communication_step if interval is None else interval

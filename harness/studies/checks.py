@@ -56,7 +56,8 @@ def check_files(files: Sequence[Path]) -> List[FileCheck]:
         except FmuFileError as error:
             result.problems.append(str(error))
             continue
-        result.problems += connection_problems(system, fmus, RECORD + scenario.record_variables)
+        result.problems += connection_problems(system, fmus, RECORD + scenario.record_variables,
+                                               scenario.coupling.adaptive)
     return results
 
 

@@ -91,6 +91,24 @@ def test_state_round_trip_gives_identical_outputs(fmus):
     assert first == second
 
 
+def test_a_restored_state_reports_the_rates_it_was_saved_with(fmus):
+    """The outputs after fmi2SetFMUstate are those at the save, also those that depend on the last
+    step's length (speed_ratio_rate along the turbine inputs): a master that rejects a longer step
+    and restores must see the rates of the step before it."""
+    engine = engine_instance(fmus[0], "restored-rates", turbine_speed=200.0)
+    engine.set_values({"turbine_acceleration": 30.0, "turbine_jerk": -5.0})
+    outputs = ["speed_ratio", "speed_ratio_rate", "turbine_torque_rate", "pump_acceleration"]
+    engine.do_step(0.0, 0.1)
+    saved = engine.get_state()
+    before = [engine.get_real(n) for n in outputs]
+    engine.do_step(0.1, 0.4)  # a longer step, then rejected
+    engine.set_state(saved)
+    after = [engine.get_real(n) for n in outputs]
+    engine.free_state(saved)
+    engine.close()
+    assert after == before
+
+
 def test_serialized_state_restores_another_instance(fmus):
     vehicle = vehicle_run(fmus[1], "serial", 90.0)
     advance(vehicle, 40)

@@ -68,11 +68,11 @@ def test_substep_count():
 
 @pytest.mark.parametrize("at", [0.0, 0.25, 0.7])
 def test_the_hermite_input_polynomial_is_the_cubic_hermite_with_its_derivatives(at):
-    """InputPolynomial.hermite re-expanded `at` seconds into a 0.7 s step: its values are the cubic
+    """InputPolynomial.from_ends re-expanded `at` seconds into a 0.7 s step: its values are the cubic
     Hermite's (`hermite`), it meets both ends' values and rates, and its derivatives are the
     Hermite's by central differences (stencils exact for a cubic: the error is rounding alone)."""
     value, rate, end_value, end_rate, step = 1.0, 2.0, 3.5, -1.0, 0.7
-    cubic = InputPolynomial.hermite(value, rate, end_value, end_rate, step, at)
+    cubic = InputPolynomial.from_ends(value, rate, end_value, end_rate, step, at)
 
     def exact(t):
         return hermite(t / step, value, end_value, rate * step, end_rate * step)
