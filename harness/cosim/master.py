@@ -276,6 +276,7 @@ class Sampled:
         # the inputs placed within a step: the source reports a rate, the FMU takes derivatives
         self.rated = [k for k, c in enumerate(feeds) if within_steps and (c.source, c.output) in OUTPUT_RATES
                       and (instance.name, c.input) in INPUT_DERIVATIVES]
+        self.held = [k for k in range(len(feeds)) if k not in self.rated]  # must not change within a step
         self.rates = PortGroup(fmus, [(feeds[k].source, OUTPUT_RATES[feeds[k].source, feeds[k].output])
                                       for k in self.rated])
         self.derivatives = PortGroup(fmus, [(instance.name, name) for k in self.rated
@@ -337,9 +338,7 @@ class Sampled:
         while (index + count) * self.period < end_time and not on_time((index + count) * self.period, end_time):
             count += 1
         (values, rates), (end_values, end_rates) = start, self.ends()
-        rated = set(self.rated)
-        self.held_changed = any(value != end for k, (value, end) in enumerate(zip(values, end_values))
-                                if k not in rated)
+        self.held_changed = any(values[k] != end_values[k] for k in self.held)
         if count == 0:
             return None
         if self.held_changed:
