@@ -17,6 +17,13 @@ def build_paper_model(planetary_ratio: float = 1.0, **overrides):
     return make_powertrain(dataclasses.replace(data, parameters=parameters)), parameters
 
 
+# Figures of the monolithic reference (LSODA, rtol 1e-10) compared with values stored on another
+# machine: bit for bit only where they were made; elsewhere the solver's step sequence follows the
+# last-digit differences of CPU and libm. 1e-9 is about the solver's own global error at that rtol,
+# a thousand times the differences seen between machines, far below any change of the model.
+REFERENCE_ROUND_OFF = 1e-9
+
+
 def relative_error(got: float, expected: float) -> float:
     return abs(got - expected) / abs(expected)
 

@@ -12,7 +12,7 @@ from hdtc_physics.reference import solve_reference
 from hdtc_physics.run import RunSettings
 from hdtc_physics.stepping import GearboxState, advance_transmission, advance_vehicle
 
-from support import build_paper_model, relative_error
+from support import REFERENCE_ROUND_OFF, build_paper_model, relative_error
 
 FOUR_SPEED = dict(gear_count=4, gear_ratio_2=1.5, gear_ratio_3=1.0, gear_ratio_4=0.75)
 
@@ -175,9 +175,11 @@ def test_no_torque_impulse_at_a_shift():
         assert shift["clutch_heat"] > 0.0 and math.isfinite(shift["duration"])
 
 
-def test_one_gear_reference_reproduces_the_paper_results_exactly():
-    """The hybrid machinery leaves a one-gear run bit for bit as it was (the expected values of the
-    paper scenarios were generated before it existed)."""
+def test_one_gear_reference_reproduces_the_paper_results_to_round_off():
+    """The hybrid machinery leaves a one-gear run as it was (the expected values of the paper
+    scenarios were generated before it existed): bit for bit on the machine that generated them;
+    elsewhere LSODA's step sequence carries the CPU's and libm's last-digit differences (seen: up to
+    1.04e-12 relative), so the figures agree to `REFERENCE_ROUND_OFF`."""
     import tomllib
 
     from support import ROOT
@@ -190,7 +192,8 @@ def test_one_gear_reference_reproduces_the_paper_results_exactly():
     result = solve_reference(model, load_scenario(path, require_fmus=False).run, initial_mode="stall",
                              idle_speed=parameters.idle_speed)
     for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
-        assert relative_error(result.metrics[key], expected[key]) < 1e-12, key
+        error = relative_error(result.metrics[key], expected[key])
+        assert error < REFERENCE_ROUND_OFF, f"{key}: {result.metrics[key]!r} against {expected[key]!r} ({error:.2e})"
 
 
 def test_the_inertia_phase_carries_the_pump_model_and_reports_its_own_end_rate():
