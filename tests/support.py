@@ -1,5 +1,10 @@
 """Helpers shared by the tests (importable because pytest puts tests/ on sys.path)."""
+import contextlib
 import dataclasses
+import os
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 from hdtc_physics.assembly import make_powertrain
@@ -65,20 +70,35 @@ def csv_number(text: str) -> float:
     return booleans[text] if text in booleans else float(text)
 
 
-def kill_when_journaled(command, journal, fields, rows: int = 3, timeout: float = 300.0):
-    """Run a study's `command` in a session of its own and SIGKILL it (and its workers) once its
-    partial `journal` holds `rows` rows (or after `timeout` s)."""
-    import os
-    import signal
-    import subprocess
-    import time
+@contextlib.contextmanager
+def session(command, **options):
+    """`command` started in a session of its own; on the way out, whatever the test's outcome, the
+    session is killed (SIGKILL) and reaped, so a failing test leaves nothing running. (A study's
+    local Dask cluster has a session of its own: it ends itself when the study's process dies.)"""
+    process = subprocess.Popen(command, start_new_session=True, **options)
+    try:
+        yield process
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
 
+
+def wait_until(condition, timeout: float, what: str, poll: float = 0.05) -> None:
+    """Poll `condition()` until it is true; AssertionError naming `what` after `timeout` s (generous:
+    a loaded machine is slow, and the wait ends as soon as the condition holds)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"{what}: not within {timeout:g} s"
+        time.sleep(poll)
+
+
+def kill_when_journaled(command, journal, fields, rows: int = 3, timeout: float = 300.0):
+    """Run a study's `command` in a session of its own and SIGKILL it once its partial `journal`
+    holds `rows` rows (or after `timeout` s)."""
     from hdtc.studies.journal import read_journal
 
-    process = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)
-    deadline = time.time() + timeout
-    while time.time() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < rows):
-        time.sleep(0.2)
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
+    with session(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < rows):
+            time.sleep(0.2)

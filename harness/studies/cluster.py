@@ -8,23 +8,31 @@
   `asyncio.wait_for` finds out within the timeout, and says what answered instead.
 * A scheduler without workers is refused after the same timeout (it would take the points and
   never run them).
-* The local cluster keeps its scratch space (and its workers their temporary files) in a
-  temporary folder removed when it closes, binds no fixed port, logs nothing; its workers ignore
-  SIGINT, and on an interrupt this process stops them within a second.
+* The local cluster runs in a process of its own session (`local_cluster`), so a Ctrl-C at the
+  terminal reaches this process alone, which is never inside distributed's start-up and takes a
+  signal at any moment, start-up included; every way out ends that session within seconds. It
+  keeps its scratch space (and its workers their temporary files) in a temporary folder removed
+  when it ends, binds no fixed port, logs nothing.
 """
 import asyncio
 import contextlib
+import json
 import logging
 import os
+import select
 import signal
+import subprocess
+import sys
 import tempfile
 import time
 from contextlib import contextmanager
 from typing import Iterator, Optional
 
+from ..core import interrupts
 from ..core.errors import ClusterError
 
-DEFAULT_TIMEOUT = 10.0  # s
+DEFAULT_TIMEOUT = 10.0  # s: to reach a scheduler
+START_TIMEOUT = 300.0  # s: for a local cluster to start (a loaded machine takes its time)
 SCHEMES = ("tcp", "tls", "ws", "wss")
 
 
@@ -83,25 +91,93 @@ def check_scheduler(address: str, timeout: float) -> None:
         raise ClusterError(f"--scheduler {address}: a Dask {kind} answered, not a scheduler")
 
 
-def _stop_workers_quickly(cluster, grace: float = 0.5) -> None:
-    """Close the local workers within `grace` seconds instead of the nanny's fixed 4 s."""
-    async def close_all():
-        await asyncio.gather(*(worker.close(timeout=grace) for worker in list(cluster.workers.values())),
-                             return_exceptions=True)
+def _read_address(process, timeout: float) -> str:
+    """The address the cluster process prints when its workers are up. Waits in short selects,
+    so that a signal is taken at once; ClusterError if it exits or is silent for `timeout` s."""
+    deadline = time.monotonic() + timeout
+    line = b""
+    while not line.endswith(b"\n"):
+        if time.monotonic() > deadline:
+            raise ClusterError(f"the local Dask cluster did not start within {timeout:g} s")
+        ready, _, _ = select.select([process.stdout], [], [], 0.1)
+        if ready:
+            chunk = os.read(process.stdout.fileno(), 4096)
+            if not chunk:
+                raise ClusterError(f"the local Dask cluster did not start (exit code {process.wait()})")
+            line += chunk
+    return json.loads(line)["address"]
 
-    with contextlib.suppress(Exception):
-        cluster.sync(close_all)
+
+def _last_line(stream) -> str:
+    lines = [line for line in stream.read().decode(errors="replace").splitlines() if line.strip()]
+    return lines[-1].strip() if lines else "no message"
+
+
+def _end_session(process, grace: float = 2.0) -> None:
+    """Close the cluster process's stdin (it kills its workers, its session and itself), kill the
+    session after `grace` s if it has not, and wait until nothing of it runs."""
+    with contextlib.suppress(OSError):
+        process.stdin.close()
+    try:
+        process.wait(grace)
+    except subprocess.TimeoutExpired:
+        pass
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    process.stdout.close()
+    deadline = time.monotonic() + grace  # a killed process may finish its last system call
+    while _session_running(process.pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+def _session_running(session: int) -> bool:
+    """Whether a process of process group `session` still runs (zombies do not: pid 1 of a
+    container may be slow to reap them)."""
+    for entry in os.scandir("/proc"):
+        if entry.name.isdigit():
+            try:
+                with open(f"/proc/{entry.name}/stat") as handle:
+                    fields = handle.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == session and fields[0] not in ("Z", "X"):
+                return True
+    return False
+
+
+@contextmanager
+def local_cluster(workers: int, timeout: float = START_TIMEOUT) -> Iterator[str]:
+    """A local cluster of `workers` processes in a session of its own; yields its scheduler's
+    address. Every way out (a signal included, at any moment of the start) ends the session and
+    removes its scratch folder."""
+    with tempfile.TemporaryDirectory(prefix="hdtc-dask-", ignore_cleanup_errors=True) as scratch, \
+            open(os.path.join(scratch, "cluster.log"), "w+b") as log:
+        process = None
+        try:
+            with interrupts.deferred():  # a signal now is taken once the process is known, to end it
+                process = subprocess.Popen(
+                    [sys.executable, "-m", "hdtc.studies.local_cluster", str(workers), scratch, json.dumps(sys.path)],
+                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, start_new_session=True,
+                    env={**os.environ, "TMPDIR": scratch})
+            try:
+                address = _read_address(process, timeout)
+            except ClusterError as error:
+                log.seek(0)
+                raise ClusterError(f"{error}: {_last_line(log)}") from None
+            yield address
+        finally:
+            if process is not None:
+                _end_session(process)
 
 
 @contextmanager
 def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
                 timeout: float = DEFAULT_TIMEOUT) -> Iterator[object]:
     """A connected `distributed.Client`, closed (and its local cluster shut down) on exit."""
-    import dask
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     with contextlib.ExitStack() as stack:
-        cluster = None
         if scheduler:
             address = check_address(scheduler)
             check_scheduler(address, timeout)
@@ -121,32 +197,7 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
                 raise ClusterError(f"--scheduler {address}: the scheduler has no workers (waited {timeout:g} s)") \
                     from None
         else:
-            scratch = stack.enter_context(tempfile.TemporaryDirectory(prefix="hdtc-dask-"))
-            stack.enter_context(dask.config.set({"temporary-directory": scratch}))
-            # the workers' own temporary files (unpacked FMUs) go into the scratch folder too, so
-            # they are removed with it even when a worker is killed at shutdown
-            # The workers must ignore SIGINT (a Ctrl-C reaches the whole process group; this process
-            # stops them): they inherit SIG_IGN while they start. This process must not lose a
-            # Ctrl-C meanwhile: SIGINT is also blocked, so one that comes stays pending (Linux keeps
-            # a blocked signal even while it is ignored) until the handler is back and it is
-            # unblocked, and then stops the run cleanly.
-            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-            handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
-            try:
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None,
-                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                       silence_logs=logging.CRITICAL, env={"TMPDIR": scratch})
-                stack.callback(cluster.close)
-            finally:
-                signal.signal(signal.SIGINT, handler)
-                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-            client = Client(cluster)
+            address = stack.enter_context(local_cluster(workers or os.cpu_count() or 1))
+            client = Client(address, timeout=f"{timeout}s")
             stack.callback(client.close)
-        try:
-            yield client
-        except BaseException:
-            if cluster is not None:  # interrupted or failed: do not wait for the workers' tasks
-                client.close()
-                _stop_workers_quickly(cluster)
-            raise
+        yield client

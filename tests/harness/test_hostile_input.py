@@ -22,7 +22,7 @@ import pytest
 
 from hdtc.cli import main
 
-from support import DATA, ROOT
+from support import DATA, ROOT, session, wait_until
 
 PAPER = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 SHORT = f"""[scenario]
@@ -372,11 +372,13 @@ def test_a_signal_in_the_middle_of_a_run(fmus, tmp_path, signum, code, word):
     (out / "short" / "cosimulation").mkdir(parents=True)
     (out / "short" / "cosimulation" / "metrics.json").write_text('{"previous": true}')
     environment = private_temp(tmp_path)
-    process = subprocess.Popen([sys.executable, "-m", "hdtc", "run", scenario, "--out", out], cwd=tmp_path,
-                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)  # well into the stepping
-    process.send_signal(signum)
-    _, stderr = process.communicate(timeout=120)
+    temp = Path(environment["TMPDIR"])
+    with session([sys.executable, "-m", "hdtc", "run", scenario, "--out", out], cwd=tmp_path, env=environment,
+                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+        wait_until(lambda: any(temp.iterdir()), 300, "the FMUs unpacked")
+        time.sleep(1.0)  # into the stepping (any moment must do)
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=120)
     assert process.returncode == code, stderr
     assert stderr.strip() == f"hdtc run: {word}", stderr
     assert json.loads((out / "short" / "cosimulation" / "metrics.json").read_text()) == {"previous": True}
@@ -497,13 +499,21 @@ def test_a_scheduler_that_does_not_answer(fmus, tmp_path, peer):
         "previous results\n", "nothing in --out touched"
 
 
-@pytest.mark.parametrize("command, signum, code, delay", [("sweep", signal.SIGTERM, 143, 8.0),
-                                                          ("sweep", signal.SIGINT, 130, 8.0),
-                                                          ("sweep", signal.SIGINT, 130, 1.2),
-                                                          ("reference", signal.SIGINT, 130, 8.0)])
-def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, command, signum, code, delay):
-    """Workers stopped within seconds, the previous table untouched, no Dask scratch left behind;
-    also for a Ctrl-C while the local cluster starts (1.2 s in: it waits until the workers are up)."""
+def journal_rows(out: Path) -> int:
+    """Rows in a study's journal in `out` (whatever its file is named; probe.csv is the user's)."""
+    journals = [p for p in out.glob("*.csv") if p.name != "probe.csv"] + list(out.glob(".*.csv"))
+    return max((p.read_text().count("\n") - 1 for p in journals), default=0)
+
+
+@pytest.mark.parametrize("command, signum, moment", [("sweep", signal.SIGTERM, "a point journaled"),
+                                                     ("sweep", signal.SIGINT, "a point journaled"),
+                                                     ("sweep", signal.SIGINT, "the cluster starting"),
+                                                     ("sweep", signal.SIGTERM, "the cluster starting"),
+                                                     ("reference", signal.SIGINT, "solving")])
+def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, command, signum, moment):
+    """Stopped within seconds with 130/143 and one line, the previous table untouched, no worker
+    and no Dask scratch left behind: mid-sweep, and while the local cluster starts (the moment its
+    scratch folder appears); the reference mid-solve."""
     out = tmp_path / "o"
     out.mkdir()
     (out / "probe.csv").write_text("previous results\n")
@@ -514,14 +524,36 @@ def test_a_signal_in_the_middle_of_a_sweep_or_a_reference_solve(fmus, tmp_path, 
         path = scenario_with(tmp_path, SHORT.replace("max_time = 2.0", "max_time = 36000.0"))
         argv = ["reference", path, "--out", out]
     environment = private_temp(tmp_path)
-    process = subprocess.Popen([sys.executable, "-m", "hdtc", *map(str, argv)], cwd=tmp_path, env=environment,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
-    sent = time.monotonic()
-    process.send_signal(signum)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == code, stderr
+    temp = Path(environment["TMPDIR"])
+    with session([sys.executable, "-m", "hdtc", *map(str, argv)], cwd=tmp_path, env=environment,
+                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+        if moment == "the cluster starting":
+            wait_until(lambda: any(temp.glob("hdtc-dask-*")), 300, moment)
+        elif moment == "a point journaled":
+            wait_until(lambda: journal_rows(out) >= 1, 600, moment)
+        else:
+            time.sleep(3.0)  # any moment must do
+        sent = time.monotonic()
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=120)
+        stopped = time.monotonic() - sent
+    assert process.returncode == 128 + signum, stderr
     assert stderr.strip().endswith(("interrupted", "terminated")) and stderr.count("\n") == 1, stderr
-    assert time.monotonic() - sent < 15, "stopped promptly"
+    assert stopped < 15, f"stopped {stopped:.1f} s after the signal"
     assert (out / "probe.csv").read_text() == "previous results\n"
-    assert list(Path(environment["TMPDIR"]).iterdir()) == [], "no Dask scratch or unpacked FMU left behind"
+    assert list(temp.iterdir()) == [], "no Dask scratch or unpacked FMU left behind"
+    assert not cluster_processes(temp), "no worker left running"
+
+
+def cluster_processes(temp: Path) -> list:
+    """Processes whose TMPDIR is `temp` (this test's private one) or inside it: a study's cluster
+    and its workers."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            environment = (entry / "environ").read_bytes().split(b"\0") if entry.name.isdigit() else []
+        except OSError:
+            continue
+        if any(variable.startswith(f"TMPDIR={temp}".encode()) for variable in environment):
+            found.append(int(entry.name))
+    return found
