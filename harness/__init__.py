@@ -5,9 +5,11 @@ The public API, imported on first use so that `import hdtc` and `hdtc --help` st
 * `load_scenario(path, **overrides)`, `cosimulate(scenario_or_path, **options)`,
   `reference(scenario_or_path, **options)` → `Run` (`.metrics`, `.series`, `.complete`,
   `.plot_dynamic_factor(ax)`, `.save(folder)`, ...);
-* `paper()`, `sweep(path, ...)` → pandas DataFrames; `regress`, `check`, `build`, `export`,
-  `match`, `j643`, `coupling_study`, `libcosim`: the command line's other commands;
-* `errors`: the exceptions they raise.
+* `paper()`, `sweep(path, ...)` → pandas DataFrames; `optimize`, `regress`, `check`, `build`,
+  `export`, `match`, `j643`, `shift_map`, `coupling_study`, `libcosim`: the command line's
+  other commands;
+* `errors`: the exceptions they raise (a bad argument: `ArgumentError`, a ValueError, or
+  `ArgumentTypeError`, a TypeError).
 
 Room by room (imports only go down the list): `core` (errors, files, signals, tables),
 `fmu` (building and checking the FMU files), `scenarios`, `cosim` (FMU instances and the
@@ -16,8 +18,9 @@ master), `results` (runs, result files, plots), `interop` (SSP/OSP, libcosim), `
 """
 from importlib import import_module
 
-_API = ("load_scenario", "overridable", "scenario_files", "cosimulate", "reference", "paper", "paper_cases", "sweep", "regress",
-        "regen", "check", "build", "export", "match", "j643", "coupling_study", "libcosim")
+_API = ("load_scenario", "overridable", "scenario_files", "cosimulate", "reference", "paper", "paper_cases", "sweep",
+        "optimize", "regress", "regen", "check", "build", "export", "match", "j643", "shift_map", "coupling_study",
+        "libcosim")
 _ELSEWHERE = {"Run": ".results.run", "Scenario": ".scenarios.scenario", "errors": ".core.errors"}
 __all__ = list(_API) + list(_ELSEWHERE) + ["__version__"]
 

@@ -35,63 +35,6 @@ DEFAULT_OUT = "out"
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")  # = scenarios.scenario.SCHEMES (tested)
 
 
-# -- argument types: every number is finite, and positive where it must be -----------------------------
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
-    return value
-
-
-def positive(text: str) -> float:
-    value = _number(text)
-    if value <= 0.0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
-    return value
-
-
-def fraction(text: str) -> float:
-    value = _number(text)
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be in (0, 1]")
-    return value
-
-
-def speed_fraction(text: str) -> float:
-    value = _number(text)
-    if not 0.05 <= value <= 1.5:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be in [0.05, 1.5] (a fraction of the max-power speed)")
-    return value
-
-
-def within(low: float, high: float, unit: str = ""):
-    """A finite number in [low, high]."""
-    def parse(text: str) -> float:
-        value = _number(text)
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"{text!r}: must be in [{low:g}, {high:g}]{' ' + unit if unit else ''}")
-        return value
-
-    return parse
-
-
-def count(highest: int):
-    """A whole number in [1, highest]."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if not 1 <= value <= highest:
-            raise argparse.ArgumentTypeError(f"{text!r}: must be in [1, {highest}]")
-        return value
-
-    return parse
-
-
 class _Version(argparse.Action):
     """--version, looked up only when asked for (importlib.metadata costs a noticeable start-up)."""
 
@@ -464,6 +407,9 @@ def command_docs(args) -> int:
 
 # -- the parser -------------------------------------------------------------------------------------
 def parser() -> argparse.ArgumentParser:
+    from hdtc_physics.converter import CAPACITY_FACTOR_UNITS
+
+    from .core import arguments
     from .core.project import BUILD_DIR, PAPER_DATA
 
     common = argparse.ArgumentParser(add_help=False)
@@ -483,9 +429,9 @@ def parser() -> argparse.ArgumentParser:
     def step_options(parser_):
         """--step (fixed communication steps) or --tolerance (adaptive ones) for the co-simulation."""
         steps = parser_.add_mutually_exclusive_group()
-        steps.add_argument("--step", type=positive,
+        steps.add_argument("--step", type=arguments.STEP.parse,
                            help="fixed communication steps of this length [s] (checked as the scenario's own step is)")
-        steps.add_argument("--tolerance", type=within(1e-10, 0.1, ""),
+        steps.add_argument("--tolerance", type=arguments.TOLERANCE.parse,
                            help="adaptive communication steps under this relative error tolerance "
                                 "(interface-jacobian scheme; docs/coupling.md)")
 
@@ -537,10 +483,10 @@ def parser() -> argparse.ArgumentParser:
     study = command("coupling-study", command_coupling_study,
                     "metric error against communication step for each coupling scheme")
     study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
-    study.add_argument("--steps", type=within(1e-4, 10.0, "s"), nargs="+",
+    study.add_argument("--steps", type=arguments.STUDY_STEP.parse, nargs="+",
                        help="communication steps to try [s] (default: 0.005 0.01 0.02 0.05 0.1 0.2 0.5; with --locked "
                             "0.025 0.05 0.1 0.2)")
-    study.add_argument("--repeats", type=count(100), default=3, help="runs per setting; the wall time is their median")
+    study.add_argument("--repeats", type=arguments.REPEATS.parse, default=3, help="runs per setting; the wall time is their median")
     study.add_argument("--locked", action="store_true",
                        help="the locked-mode study instead: a scenario that runs with the lock-up stuck, coupled with "
                             "and without the engine's inertia term, plainly, and with a heavy flywheel (r > 1)")
@@ -549,20 +495,20 @@ def parser() -> argparse.ArgumentParser:
 
     export = command("export", command_export, "write a scenario as an SSP or OSP system structure for other FMI tools")
     export.add_argument("scenario", help="scenario file (TOML)")
-    export.add_argument("--format", required=True, choices=["ssp", "osp"], help="system structure format")
+    export.add_argument("--format", required=True, choices=arguments.FORMATS, help="system structure format")
     export.add_argument("--out", required=True, help="folder to write into")
 
     sweep = command("sweep", command_sweep, "run a design-space sweep on Dask (docs/sweeps.md)")
     sweep.add_argument("sweep", help="sweep file (TOML)")
-    sweep.add_argument("--solver", choices=["cosimulation", "reference"], default="cosimulation",
+    sweep.add_argument("--solver", choices=arguments.SOLVERS, default="cosimulation",
                        help="how each point is solved (default: %(default)s)")
     sweep.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
                        "(default: a local cluster)")
-    sweep.add_argument("--timeout", type=within(0.1, 3600.0, "s"), default=None,
+    sweep.add_argument("--timeout", type=arguments.TIMEOUT.parse, default=None,
                        help="seconds to wait for the scheduler (default: 10)")
-    sweep.add_argument("--workers", type=count(256), help="worker processes of the local cluster (default: one per core)")
+    sweep.add_argument("--workers", type=arguments.WORKERS.parse, help="worker processes of the local cluster (default: one per core)")
     sweep.add_argument("--resume", action="store_true", help="keep the points already in the journal, run the rest")
-    sweep.add_argument("--max-points", type=count(10**7),
+    sweep.add_argument("--max-points", type=arguments.MAX_POINTS.parse,
                        help="allow a sweep of more points than the default limit (2000)")
     outputs(sweep)
     sweep.set_defaults(out="out/sweeps")
@@ -570,13 +516,13 @@ def parser() -> argparse.ArgumentParser:
     optimize = command("optimize", command_optimize,
                        "optimise a design with Optuna, evaluating on Dask (docs/optimize.md)")
     optimize.add_argument("optimization", help="optimisation file (TOML)")
-    optimize.add_argument("--trials", type=count(100_000),
+    optimize.add_argument("--trials", type=arguments.TRIALS.parse,
                           help="evaluations in all, those of a resumed study included (default: the file's trials)")
     optimize.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
                           "(default: a local cluster)")
-    optimize.add_argument("--timeout", type=within(0.1, 3600.0, "s"), default=None,
+    optimize.add_argument("--timeout", type=arguments.TIMEOUT.parse, default=None,
                           help="seconds to wait for the scheduler (default: 10)")
-    optimize.add_argument("--workers", type=count(256),
+    optimize.add_argument("--workers", type=arguments.WORKERS.parse,
                           help="worker processes of the local cluster (default: one per core)")
     optimize.add_argument("--resume", action="store_true",
                           help="continue the study in the journal: its trials are told again, the rest asked")
@@ -585,9 +531,9 @@ def parser() -> argparse.ArgumentParser:
 
     match = command("match", command_match, "reducer ratio for a target stall speed (eq. 56) and the matching chart")
     match.add_argument("--data", default=str(PAPER_DATA), help="hdtc-powertrain data file (default: the paper's)")
-    match.add_argument("--fraction", type=speed_fraction, nargs="+", default=[0.75, 0.8, 0.85],
+    match.add_argument("--fraction", type=arguments.SPEED_FRACTION.parse, nargs="+", default=[0.75, 0.8, 0.85],
                        help="target stall speeds as fractions of the max-power speed (default: %(default)s)")
-    match.add_argument("--fuel", type=fraction, default=1.0, help="fuel supply of the stall point (default 1)")
+    match.add_argument("--fuel", type=arguments.FUEL.parse, default=1.0, help="fuel supply of the stall point (default 1)")
     match.add_argument("--out", default=DEFAULT_OUT, help="folder for matching_chart.png (default: %(default)s)")
     match.add_argument("--json", action="store_true", help="print the matched ratios as JSON")
 
@@ -597,27 +543,25 @@ def parser() -> argparse.ArgumentParser:
     j643 = command("j643", command_j643, "write a lambda-form converter characteristic as SAE J643 test data")
     j643.add_argument("converter", help="hdtc-converter file in lambda form")
     j643.add_argument("--out", required=True, help="J643 file to write (replaced only if the new one loads)")
-    j643.add_argument("--unit", default="rpm/sqrt(N.m)", choices=["rpm/sqrt(N.m)", "rad/s/sqrt(N.m)"],
+    j643.add_argument("--unit", default="rpm/sqrt(N.m)", choices=CAPACITY_FACTOR_UNITS,
                       help="unit of the capacity factor K (default: %(default)s)")
-    from .studies.j643 import DENSITY_RANGE, DIAMETER_RANGE, STEP_RANGE
-
-    j643.add_argument("--diameter", type=within(*DIAMETER_RANGE, "m"), required=True,
-                      help="active diameter D of the tested converter [m], %g to %g" % DIAMETER_RANGE)
-    j643.add_argument("--density", type=within(*DENSITY_RANGE, "kg/m3"), required=True,
-                      help="fluid density of the test [kg/m3], %g to %g" % DENSITY_RANGE)
-    j643.add_argument("--speed-ratio-step", type=within(*STEP_RANGE), default=0.05,
-                      help="spacing of the rows, %g to %g (default 0.05)" % STEP_RANGE)
+    j643.add_argument("--diameter", type=arguments.DIAMETER.parse, required=True,
+                      help=f"active diameter D of the tested converter, {arguments.DIAMETER.accepts}")
+    j643.add_argument("--density", type=arguments.DENSITY.parse, required=True,
+                      help=f"fluid density of the test, {arguments.DENSITY.accepts}")
+    j643.add_argument("--speed-ratio-step", type=arguments.SPEED_RATIO_STEP.parse, default=0.05,
+                      help=f"spacing of the rows, {arguments.SPEED_RATIO_STEP.accepts} (default 0.05)")
 
     shift_map = command("shift-map", command_shift_map,
                         "acceleration-optimal shift schedule from the crossings of the gears' D curves")
     shift_map.add_argument("data", help="hdtc-powertrain data file")
-    shift_map.add_argument("--gear-ratios", type=within(0.2, 10.0), nargs="+",
+    shift_map.add_argument("--gear-ratios", type=arguments.GEAR_RATIO.parse, nargs="+",
                            help="ratio of each gear, gear 1 first (default: the data file's gearset)")
-    shift_map.add_argument("--gear-efficiencies", type=within(0.01, 1.0), nargs="+",
+    shift_map.add_argument("--gear-efficiencies", type=arguments.GEAR_EFFICIENCY.parse, nargs="+",
                            help="efficiency of each gear (default: the data's planetary efficiency for all)")
-    shift_map.add_argument("--fuel", type=fraction, nargs="+", default=[0.25, 0.5, 0.75, 1.0],
+    shift_map.add_argument("--fuel", type=arguments.FUEL.parse, nargs="+", default=[0.25, 0.5, 0.75, 1.0],
                            help="fuel supplies of the schedule's lines (default: %(default)s)")
-    shift_map.add_argument("--downshift-fraction", type=within(0.3, 0.99), default=0.8,
+    shift_map.add_argument("--downshift-fraction", type=arguments.DOWNSHIFT_FRACTION.parse, default=0.8,
                            help="downshift speed as a fraction of the upshift speed (default: %(default)s)")
     shift_map.add_argument("--out", required=True, help="schedule file to write (TOML; replaced only when whole)")
     shift_map.add_argument("--plot", help="PNG of every gear's D curve (default: --out with .png)")
@@ -625,9 +569,9 @@ def parser() -> argparse.ArgumentParser:
 
     libcosim = command("libcosim", command_libcosim, "run an exported system structure in libcosim (docs/interop.md)")
     libcosim.add_argument("system", help="folder of an OspSystemStructure.xml, or a .ssd/.ssp file")
-    libcosim.add_argument("--kind", choices=["osp", "ssp"], required=True, help="system structure format")
-    libcosim.add_argument("--step", type=within(1e-4, 10.0, "s"), required=True, help="communication step [s]")
-    libcosim.add_argument("--stop", type=within(1e-3, 36000.0, "s"), required=True, help="stop time [s]")
+    libcosim.add_argument("--kind", choices=arguments.FORMATS, required=True, help="system structure format")
+    libcosim.add_argument("--step", type=arguments.LIBCOSIM_STEP.parse, required=True, help="communication step [s]")
+    libcosim.add_argument("--stop", type=arguments.LIBCOSIM_STOP.parse, required=True, help="stop time [s]")
     libcosim.add_argument("--out", required=True, help="CSV file for the vehicle's trace")
     return main
 

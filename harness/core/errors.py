@@ -34,6 +34,16 @@ class OutputError(InputError):
     """Results cannot be written where the user asked (permission, read-only, disk full, ...)."""
 
 
+class ArgumentError(InputError, ValueError):
+    """A bad argument of a command or an API function: out of its range, or not one of its
+    choices; the message names the argument, the value and what it accepts."""
+
+
+class ArgumentTypeError(InputError, TypeError):
+    """An argument of an API function of the wrong type (a string where numbers belong, a bool
+    where a number does, ...); the message names the argument and what it accepts."""
+
+
 class ClusterError(InputError):
     """The Dask scheduler named by `--scheduler` cannot be used."""
 

@@ -32,7 +32,6 @@ OSP_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
-FORMATS = ("osp", "ssp")
 
 
 def _portable(value, variable) -> object:
@@ -171,8 +170,6 @@ def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
     """Write the system structure of `scenario` in `folder`; returns the files written."""
     from ..core.files import atomic_write
 
-    if form not in FORMATS:
-        raise ScenarioError(f"--format {form}: must be one of {', '.join(FORMATS)}")
     fmus = _fmu_files(scenario)
     for path in fmus.values():  # a system of files that are not FMUs runs nowhere
         read_fmu_description(path)

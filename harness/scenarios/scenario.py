@@ -30,6 +30,7 @@ from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle, rad_s_to_rpm
 
+from ..core import arguments
 from ..core.errors import ScenarioError
 from ..core.files import resolved, safe_name_problem
 from ..core.project import BUILD_DIR
@@ -222,7 +223,8 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     """Load and check a scenario file, with `overrides` (see `overridable()`) applied to its
     values first; `require_fmus=False` lets the FMU files be missing (a sweep worker that builds
     its own)."""
-    path = resolved(path, ScenarioError)
+    path = resolved(arguments.path("path", path), ScenarioError)
+    arguments.flag("require_fmus", require_fmus)
     document = read_toml(path, ScenarioError, "scenario file")
     unknown = sorted(set(document) - set(TABLES))
     if unknown:

@@ -22,18 +22,18 @@ import time
 from contextlib import contextmanager
 from typing import Iterator, Optional
 
-from ..core.errors import ClusterError
+from ..core.errors import ArgumentError, ClusterError
 
 DEFAULT_TIMEOUT = 10.0  # s
 SCHEMES = ("tcp", "tls", "ws", "wss")
 
 
 def check_address(address: str) -> str:
-    """The scheduler address, canonical (tcp://host:port); ClusterError if it is not one."""
+    """The scheduler address, canonical (tcp://host:port); ArgumentError if it is not one."""
     from distributed.comm.addressing import get_address_host_port, parse_address, unparse_address, unparse_host_port
 
     def bad(reason: str):
-        return ClusterError(f"--scheduler {address!r}: not a scheduler address ({reason}); expected tcp://HOST:PORT")
+        return ArgumentError(f"--scheduler {address!r}: not a scheduler address ({reason}); expected tcp://HOST:PORT")
 
     if not isinstance(address, str) or not address.strip() or any(c.isspace() for c in address):
         raise bad("empty, or with spaces")

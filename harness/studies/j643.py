@@ -3,30 +3,17 @@
 Everything is checked before anything is written, and the new file replaces an existing one
 only after it has been written beside it and loaded back as a valid converter file.
 """
-import math
 from pathlib import Path
 
-from hdtc_physics.converter import CAPACITY_FACTOR_UNITS
 from hdtc_physics.data import DataError, format_j643_file, load_converter_characteristic
 
 from ..core.errors import InputError, OutputError
 from ..core.files import atomic_write
 
 
-DIAMETER_RANGE = (0.01, 5.0)        # m
-DENSITY_RANGE = (100.0, 30000.0)    # kg/m3
-STEP_RANGE = (1e-3, 1.0)            # spacing of the speed ratios
-
-
 def write_j643(converter: Path, out: Path, *, diameter: float, density: float, unit: str,
                speed_ratio_step: float) -> int:
-    """Write `out`; returns the number of rows."""
-    for name, value, (low, high) in (("--diameter", diameter, DIAMETER_RANGE), ("--density", density, DENSITY_RANGE),
-                                     ("--speed-ratio-step", speed_ratio_step, STEP_RANGE)):
-        if not (math.isfinite(value) and low <= value <= high):
-            raise InputError(f"{name} {value!r}: must be in [{low:g}, {high:g}]")
-    if unit not in CAPACITY_FACTOR_UNITS:
-        raise InputError(f"--unit {unit!r}: must be one of {', '.join(CAPACITY_FACTOR_UNITS)}")
+    """Write `out`; returns the number of rows. The arguments are checked by the API (`hdtc.j643`)."""
     if out.is_dir():
         raise OutputError(f"--out {out}: is a folder; give the name of the file to write")
     characteristic, _ = load_converter_characteristic(converter)

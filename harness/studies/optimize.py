@@ -42,18 +42,18 @@ from hdtc_physics.parameters import PARAMETERS_BY_NAME
 from hdtc_physics.tomlfile import StrictTable, read_toml
 
 from ..core import interrupts
+from ..core.arguments import SOLVERS, TRIALS
 from ..core.errors import ClusterError, ScenarioError, one_line
 from ..core.files import atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
-from .sweep import (FIGURES, SOLVERS, bounds, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
+from .sweep import (FIGURES, bounds, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
                     study_digest, sweepable, typed)
 
 SAMPLERS = ("tpe", "cmaes")
 STRUCTURAL = ("gear_count",)  # parameters that cannot vary alone
 DEFAULT_TRIALS = 40
-MAX_TRIALS = 100_000
 CONSTRAINT = re.compile(r"^\s*(?P<figure>[a-z_0-9]+)\s*(?P<op>>=|<=)\s*(?P<bound>[-+0-9.eE]+)\s*$")
 TRIAL_FIELDS = ("objective", "feasible", "violation")
 # the files of a study besides its journal: tables, the optimum's scenario (and schedule), the plots
@@ -160,7 +160,7 @@ def load_optimization(path) -> Optimization:
                                                                 "optimisation file")
     objective = _objective(head)
     constraints = _constraints(head)
-    trials = _integer(head, "trials", DEFAULT_TRIALS, 1, MAX_TRIALS)
+    trials = _integer(head, "trials", DEFAULT_TRIALS, 1, TRIALS.highest)
     seed = _integer(head, "seed", 0, 0, 2**32 - 1)
     sampler = head.text("sampler", "tpe", choices=SAMPLERS)
     solver = head.text("solver", "cosimulation", choices=SOLVERS)

@@ -14,7 +14,7 @@ import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.data import format_shift_schedule, load_powertrain, load_shift_schedule
-from hdtc_physics.parameters import MAX_GEARS, ParameterError
+from hdtc_physics.parameters import ParameterError
 from hdtc_physics.shift_control import ShiftSchedule
 from hdtc_physics.shift_map import dynamic_factor_curve, gear_speed_limit, shift_map
 
@@ -26,12 +26,9 @@ CURVE_POINTS = 120
 
 
 def gear_parameters(ratios: Sequence[float], efficiencies: Optional[Sequence[float]], efficiency: float) -> dict:
-    """The model parameters of a gearset given as ratios (gear 1 first) and efficiencies."""
-    if not 2 <= len(ratios) <= MAX_GEARS:
-        raise ScenarioError(f"--gear-ratios: {len(ratios)} given; a shift map needs 2 to {MAX_GEARS} gears")
+    """The model parameters of a gearset given as ratios (gear 1 first) and efficiencies (one
+    per ratio, as `hdtc.shift_map` checks; default: `efficiency` for all)."""
     efficiencies = list(efficiencies) if efficiencies else [efficiency] * len(ratios)
-    if len(efficiencies) != len(ratios):
-        raise ScenarioError(f"--gear-efficiencies: {len(efficiencies)} given for {len(ratios)} gears")
     values = {"gear_count": len(ratios), "planetary_ratio": ratios[0], "planetary_efficiency": efficiencies[0]}
     for k, (ratio, eta) in enumerate(zip(ratios[1:], efficiencies[1:]), start=2):
         values[f"gear_ratio_{k}"], values[f"gear_efficiency_{k}"] = ratio, eta

@@ -42,7 +42,6 @@ from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
 
 METHODS = ("grid", "list", "latin-hypercube")
-SOLVERS = ("cosimulation", "reference")
 INPUT_PARAMETERS = ("fuel_supply",)  # run inputs that can be swept besides the model parameters
 DEFAULT_MAX_POINTS = 2000
 DEFAULT_PLOTS = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed")
