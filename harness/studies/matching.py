@@ -12,6 +12,7 @@ from typing import List, Sequence
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.data import PowertrainData
 from hdtc_physics.equilibrium import (
+    NoEquilibriumError,
     max_power_point,
     max_torque_point,
     pump_equilibrium_speed,
@@ -19,6 +20,8 @@ from hdtc_physics.equilibrium import (
     zero_torque_speed,
 )
 from hdtc_physics.units import rad_s_to_rpm
+
+from ..core.errors import ArgumentError
 
 
 CHART_SPEED_RATIOS = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98)
@@ -36,7 +39,8 @@ class MatchPoint:
 
 def match(data: PowertrainData, fractions: Sequence[float], fuel_supply: float = 1.0) -> List[MatchPoint]:
     """For each target stall speed (a fraction of the max-power speed): i_r by eq. (56), and the
-    stall point the model then gives (which must land on the target)."""
+    stall point the model then gives (which must land on the target). A fraction where the engine
+    gives no torque is an ArgumentError naming it."""
     import dataclasses
 
     powertrain = make_powertrain(data)
@@ -44,9 +48,13 @@ def match(data: PowertrainData, fractions: Sequence[float], fuel_supply: float =
     full_load = side.engine.full_load
     top = max_power_point(full_load).speed
     points = []
-    for fraction in fractions:
-        ratio = reducer_ratio_for_stall_speed(full_load, side.converter, side.reducer.efficiency,
-                                              fraction * top, fuel_supply)
+    for index, fraction in enumerate(fractions):
+        try:
+            ratio = reducer_ratio_for_stall_speed(full_load, side.converter, side.reducer.efficiency,
+                                                  fraction * top, fuel_supply)
+        except NoEquilibriumError as error:
+            raise ArgumentError(f"fractions[{index}] = {fraction:g}: {error} ({fraction:g} x the max-power speed, "
+                                f"{rad_s_to_rpm(fraction * top):.0f} rpm, of {data.path})") from None
         parameters = data.parameters.replaced({"reducer_ratio": ratio}, "hdtc match")
         matched = make_powertrain(dataclasses.replace(data, parameters=parameters)).engine_side
         pump_speed = pump_equilibrium_speed(matched, 0.0, fuel_supply)

@@ -113,6 +113,8 @@ CASES = [
     ("match fractions number", lambda t: hdtc.match(fractions=0.8), TypeError, ["fractions = 0.8", "sequence"]),
     ("match fractions range", lambda t: hdtc.match(fractions=[0.8, 7]), ValueError,
      ["fractions[1] = 7", "[0.05, 1.5]"]),
+    ("match fraction without torque", lambda t: hdtc.match(fractions=[0.8, 1.5]), ValueError,
+     ["fractions[1] = 1.5", "no stall point", "max-power speed"]),
     ("match fractions empty", lambda t: hdtc.match(fractions=[]), ValueError, ["fractions = []", "at least 1"]),
     ("match data", lambda t: hdtc.match(data=3), TypeError, ["data = 3"]),
     ("j643 diameter text", lambda t: hdtc.j643(CONVERTER, t / "j.toml", diameter="0.11", density=870), TypeError,
