@@ -7,7 +7,7 @@ from pathlib import Path
 
 from hdtc_physics.data import DataError, format_j643_file, load_converter_characteristic
 
-from ..core.errors import InputError, OutputError
+from ..core.errors import ArgumentError, InputError, OutputError
 from ..core.files import atomic_write
 
 
@@ -19,8 +19,8 @@ def write_j643(converter: Path, out: Path, *, diameter: float, density: float, u
     characteristic, _ = load_converter_characteristic(converter)
     count = int(characteristic.valid_speed_ratio / speed_ratio_step + 1e-9)
     if count < 1:
-        raise InputError(f"--speed-ratio-step {speed_ratio_step:g}: larger than the data's range of speed ratios "
-                         f"(0 to {characteristic.valid_speed_ratio:g}); at least two rows are needed")
+        raise ArgumentError(f"speed_ratio_step = {speed_ratio_step:g}: larger than the data's range of speed ratios "
+                            f"(0 to {characteristic.valid_speed_ratio:g}); at least two rows are needed")
     ratios = [round(k * speed_ratio_step, 12) for k in range(count + 1)]
     source = (f"generated from {converter.name} by `hdtc j643` "
               f"(D = {diameter:g} m, rho = {density:g} kg/m3)")
