@@ -32,33 +32,55 @@ def read_csv(path):
 PAPER_CASES = ("fuel100_im1", "fuel50_im1", "fuel75_im1", "fuel100_im1.5", "fuel75_im1.5", "fuel50_im1.5")
 
 
-def container_metrics(container, case, folder):
-    """The metrics of `fmpy simulate Powertrain.fmu` for a paper case, run to the reference's end."""
-    scenario = load_scenario(ROOT / "scenarios" / "paper" / f"{case}.toml")
-    reference = solve(scenario)
-    stop = np.ceil(reference.simulated_time / 0.05) * 0.05
-    output = folder / f"{case}.csv"
+def simulate_container(container, scenario, stop: float, output: Path) -> dict:
+    """`fmpy simulate` of Powertrain.fmu with a paper case's planetary ratio and fuel supply as start
+    values, at the reference's 0.05 s output grid: its result columns."""
     completed = subprocess.run([FMPY, "simulate", str(container), "--output-interval", "0.05", "--stop-time", str(stop),
                                 "--start-values", "vehicle.planetary_ratio", str(scenario.model_parameters.planetary_ratio),
                                 "fuel_supply", str(scenario.run.fuel_supply), "--output-file", str(output)],
                                capture_output=True, text=True, timeout=900)
     assert completed.returncode == 0, completed.stderr
-    side = build_paper_model(scenario.model_parameters.planetary_ratio)[0].vehicle_side
-    metrics = compute_metrics(read_csv(output), rolling_resistance_coefficient=side.rolling_resistance_coefficient,
-                              rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
-    return metrics, reference.metrics
+    return read_csv(output)
+
+
+def paper_case(case):
+    return load_scenario(ROOT / "scenarios" / "paper" / f"{case}.toml")
 
 
 @pytest.mark.parametrize("case", PAPER_CASES)
-def test_container_fmu_matches_the_reference_on_the_six_paper_cases(fmus, tmp_path, case):
+def test_container_fmu_follows_the_reference_on_each_paper_case(fmus, tmp_path, case):
     """Powertrain.fmu (its defaults: the paper data, stall start) through `fmpy simulate` with each
-    case's fuel supply and planetary ratio: every metric within 1e-3 of the monolithic reference.
-    The container steps Gauss–Seidel at 1 ms with the torque rate linked: D_max about 6e-4 high
-    at i_m = 1.5 (docs/interop.md). One test per case, so that the test workers share them."""
-    metrics, reference = container_metrics(built_container(), case, tmp_path)
+    case's fuel supply and planetary ratio as start values, over the first 10 s (the stall start
+    and the steepest acceleration): speed, acceleration, dynamic factor, engine speed and turbine
+    torque within 1e-4 of the monolithic reference at every output instant, relative to their
+    largest values (measured: at most 8.4e-6, the acceleration at i_m = 1.5). A start value that
+    did not arrive would be off by percents."""
+    scenario = paper_case(case)
+    reference = solve(scenario).data
+    series = simulate_container(built_container(), scenario, 10.0, tmp_path / f"{case}.csv")
+    count = len(series["time"])
+    assert np.allclose(series["time"], reference["time"][:count], rtol=0, atol=1e-9), "the same output instants"
+    for key in ("vehicle_speed", "acceleration", "dynamic_factor", "engine_speed", "turbine_torque"):
+        expected = reference[key][:count]
+        error = np.max(np.abs(series[key] - expected)) / np.max(np.abs(expected))
+        assert error < 1e-4, f"{case} {key}: the container is {error:.2e} off the reference"
+
+
+def test_container_fmu_matches_the_reference_over_a_whole_run(fmus, tmp_path):
+    """The whole of fuel100_im1.5 (to the reference's end, 145 s) through the container: every figure
+    of Table 5 (D_max, V_Dmax, v_max, j_max) within 1e-3 of the reference. The container steps
+    Gauss–Seidel at 1 ms with the torque rate linked: D_max about 6e-4 high (docs/interop.md)."""
+    scenario = paper_case("fuel100_im1.5")
+    reference = solve(scenario)
+    series = simulate_container(built_container(), scenario, np.ceil(reference.simulated_time / 0.05) * 0.05,
+                                tmp_path / "run.csv")
+    side = build_paper_model(scenario.model_parameters.planetary_ratio)[0].vehicle_side
+    metrics = compute_metrics(series, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
+                              rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
     for key in ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration"):
-        error = relative_error(metrics[key], reference[key])
-        assert error < 1e-3, f"{case} {key}: container {metrics[key]:.6g}, reference {reference[key]:.6g}, error {error:.2e}"
+        error = relative_error(metrics[key], reference.metrics[key])
+        assert error < 1e-3, f"{key}: container {metrics[key]:.6g}, reference {reference.metrics[key]:.6g}, " \
+                             f"error {error:.2e}"
 
 
 def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
