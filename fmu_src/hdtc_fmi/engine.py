@@ -9,7 +9,7 @@ from pythonfmu.enums import Fmi2Status
 from hdtc_physics.assembly import initial_pump_speed, make_engine_side, side_parameters
 from hdtc_physics.data import load_converter_characteristic, load_full_load_curve
 from hdtc_physics.lockup import locked_torque_by_speed, slip_direction, static_locked_torque
-from hdtc_physics.lockup_stepping import LockupState, advance_engine_lockup, initial_lockup_state
+from hdtc_physics.lockup_stepping import LockupState, advance_engine_lockup, clutch_open, initial_lockup_state
 from hdtc_physics.numerics import InputPolynomial
 from hdtc_physics.powertrain import speed_ratio_rate
 
@@ -54,13 +54,17 @@ class EngineSlave(HdtcSlave):
                                             self.turbine_speed)
         return initial_lockup_state(pump_speed, self.turbine_speed, engagement), 0.0
 
-    def advance(self, step: float) -> None:
-        self.last_step = step
-        self.state = advance_engine_lockup(
+    def substeps(self, step: float):
+        in_use = not clutch_open(self.state, self.lockup_command)
+        return self.rk4_substeps(step, "the lock-up clutch in use" if in_use else None)
+
+    def advance(self, step: float) -> tuple:
+        state = advance_engine_lockup(
             self.model, self.model.lockup, self.state, self.turbine_speed, self.turbine_acceleration,
             self.fuel_supply, self.lockup_command, step, self.max_substep, self.time, self.tolerance,
             self.turbine_jerk, self.turbine_jerk_rate,
         )
+        return state, step
 
     def _clutch_outputs(self) -> dict:
         state = self.state

@@ -8,6 +8,8 @@ changes only at a sample instant. So a master that hits every sample instant see
 when it is made; one that steps past them (with the inputs' polynomials over the step) learns
 from `decision_time` the first instant within the step whose decision changed a command.
 """
+import math
+
 from pythonfmu.default_experiment import DefaultExperiment
 
 from hdtc_physics.data import load_shift_schedule
@@ -40,21 +42,27 @@ class ShiftControlSlave(HdtcSlave):
     def initial_state(self) -> tuple:
         return (initial_controller_state(self.initial_gear, self.fuel_supply, self.initial_lockup_command), -1.0)
 
-    def advance(self, step: float) -> None:
+    def substeps(self, step: float):
+        controller = self.model
+        period = controller.sample_period
+        samples = math.ceil((self.time + step - controller.sample_time(self.state.sample)) / period)
+        return samples, f"samples of sample_period = {period:g} s"
+
+    def advance(self, step: float) -> tuple:
         start, end = self.time, self.time + step
         controller, state = self.model, self.state
         speed = InputPolynomial(self.vehicle_speed, self.vehicle_acceleration, self.vehicle_jerk, self.vehicle_jerk_rate)
         ratio = InputPolynomial(self.speed_ratio, self.speed_ratio_rate, self.speed_ratio_second_derivative,
                                 self.speed_ratio_third_derivative)
-        self.decision_time = -1.0
+        decision_time = -1.0
         while controller.sample_time(state.sample) < end - 1e-9 * max(1.0, end):
             instant = controller.sample_time(state.sample)
             before = (state.decided_gear, state.decided_lockup)
             state = controller.sample(state, speed.at(instant - start), self.fuel_supply, bool(self.shift_in_progress),
                                       self.lockup_engagement, ratio.at(instant - start))
-            if self.decision_time < 0.0 and (state.decided_gear, state.decided_lockup) != before:
-                self.decision_time = instant
-        self.state = controller.finish_step(state, end)
+            if decision_time < 0.0 and (state.decided_gear, state.decided_lockup) != before:
+                decision_time = instant
+        return controller.finish_step(state, end), decision_time
 
     def compute_outputs(self) -> dict:
         return {"gear_command": self.state.output_gear, "lockup_command": self.state.output_lockup,

@@ -10,26 +10,31 @@ exception is always fmi2Fatal and leaves the instance unusable, see docs/fmus.md
 
 * a bad parameter or data file raises in exit_initialization_mode after logging the reason with
   status Error (variable, value, allowed range): fmi2Fatal;
-* a get or set the FMU cannot honour (an unknown value reference, a set of an output, a fixed
-  parameter after initialization) never raises: it is logged with status Error, the set is
-  ignored (a get returns NaN, "" or 0), and the next `do_step` returns False (fmi2Discard) naming
-  it, so the instance stays usable and a master that checks the step learns of it;
-* a step that cannot be taken (non-finite or out-of-range input, a communication point that does
-  not continue the last step, arithmetic that fails) is logged and `do_step` returns False:
-  fmi2Discard. The instance stays usable: set valid inputs, or restore a saved state, and step again.
+* a call the FMU cannot honour (an unknown value reference, a set of an output, of a fixed
+  parameter after initialization or of a non-finite or out-of-range input, a call after
+  fmi2Terminate other than a get, an FMU state or fmi2Reset, a state of another model) never
+  raises: it is logged with status Error and ignored (a get returns NaN, "" or 0), and the next
+  `do_step` returns False (fmi2Discard) naming it, so the instance stays usable and a master that
+  checks the step learns of it;
+* a step that cannot be taken (a communication point that does not continue the last step, one
+  that would take more than `MAX_SUBSTEPS` internal steps, arithmetic that fails or ends in a
+  non-finite state) is logged and `do_step` returns False: fmi2Discard, the state as it was
+  before the step. The instance stays usable: step again (shorter), or restore a saved state.
 
 Log messages are FMI format strings: a "%" in a message is written "%%".
 """
 import ctypes
+import json
 import math
 import sys
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from hdtc_physics.data import DataError, load_powertrain
+from hdtc_physics.numerics import MAX_SUBSTEPS, substep_count
 from hdtc_physics.parameters import ParameterError
 
 from .variables import BUNDLED_DATA_FOLDER, FmuVariable, start_values
@@ -37,10 +42,26 @@ from .variables import BUNDLED_DATA_FOLDER, FmuVariable, start_values
 AUTHOR = "hdtc-fmu"
 FMI_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 DEFAULT_DATA = Path(BUNDLED_DATA_FOLDER) / "powertrain.toml"  # inside the FMU's resources folder
+AFTER_TERMINATE = "after fmi2Terminate only gets, FMU states, fmi2Reset and fmi2FreeInstance are allowed (FMI 2.0)"
 
 
 class StepRejected(ValueError):
     """Raised inside a step to end it with fmi2Discard; the message is logged."""
+
+
+def _numbers(name: str, value) -> list:
+    """(name, value) of a state attribute, a NamedTuple's by field."""
+    return list(zip((f"{name}.{field}" for field in value._fields), value)) if isinstance(value, tuple) else [(name, value)]
+
+
+def non_finite(state: dict, before: dict) -> Optional[str]:
+    """The first number of a `state` (name → value) that is NaN, or infinite where it was finite `before`
+    (a sentinel such as the shift control's "no shift yet", -inf, stays), as "name = value"; None if none."""
+    for name, value in state.items():
+        for (label, number), (_, earlier) in zip(_numbers(name, value), _numbers(name, before[name])):
+            if isinstance(number, float) and (math.isnan(number) or math.isinf(number) and earlier != number):
+                return f"{label} = {number!r}"
+    return None
 
 
 def _hold_module_namespace(module_name: str) -> None:
@@ -59,7 +80,7 @@ def _hold_module_namespace(module_name: str) -> None:
 class HdtcSlave(Fmi2Slave):
     """Base of both FMUs: registers `VARIABLES`, holds parameters, inputs and state.
 
-    Subclasses provide `build_model()`, `initial_state()`, `advance(step)`,
+    Subclasses provide `build_model()`, `initial_state()`, `advance(step)`, `substeps(step)`,
     `compute_outputs()` and `STATE_NAMES` (the attributes that make up their state, with the
     NamedTuple types of structured ones in `STATE_TYPES`).
     """
@@ -84,9 +105,12 @@ class HdtcSlave(Fmi2Slave):
         for variable in self.VARIABLES:
             if variable.causality != "output":
                 setattr(self, variable.name, defaults[variable.name])
+        for name in self.STATE_NAMES:  # from the inputs at initialization (a state saved before holds None)
+            setattr(self, name, None)
         self.model = None
         self.time = 0.0
         self.initialized = False
+        self.terminated = False
         self._outputs: Optional[Dict[str, float]] = None
         self._refused: Optional[str] = None  # a call refused since the last step (see `refuse`)
         for variable in self.VARIABLES:
@@ -126,6 +150,12 @@ class HdtcSlave(Fmi2Slave):
         if is_parameter and self.initialized:  # refused before it changes anything
             self.refuse(f"{name}: a fixed parameter cannot change after initialization (set {value!r} ignored)")
             return
+        if not is_parameter:
+            try:
+                self.check_input(name, value)
+            except StepRejected as reason:
+                self.refuse(f"set: {reason} (ignored: {name} stays {getattr(self, name)!r})")
+                return
         setattr(self, name, value)
         self._outputs = None
         if not self.initialized:  # before the first step the initial state follows the inputs
@@ -165,6 +195,8 @@ class HdtcSlave(Fmi2Slave):
         return values
 
     def _set_values(self, kind, vrs, values):
+        if self._refused_after_terminate("set"):
+            return
         for vr, value in zip(vrs, values):
             variable = self._variable(vr, kind, "set")
             if variable is not None:
@@ -192,30 +224,47 @@ class HdtcSlave(Fmi2Slave):
         self._set_values(String, vrs, values)
 
     # -- FMI life cycle -------------------------------------------------------------------------
+    def _refused_after_terminate(self, call: str) -> bool:
+        if self.terminated:
+            self.refuse(f"{call}: {AFTER_TERMINATE}")
+        return self.terminated
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._refused_after_terminate("fmi2SetupExperiment")
+
+    def enter_initialization_mode(self):
+        self._refused_after_terminate("fmi2EnterInitializationMode")
+
     def exit_initialization_mode(self):
-        self._ensure_ready()
-        self.initialized = True
+        if not self._refused_after_terminate("fmi2ExitInitializationMode"):
+            self._ensure_ready()
+            self.initialized = True
+
+    def terminate(self):
+        self.terminated = True
 
     def _ensure_ready(self):
         """Build the model from the parameters if needed; before the first step, (re)compute the
         initial state from the current inputs (a stall start depends on fuel and turbine speed)."""
         try:
             if self.model is None:
-                values = {name: self._checked_parameter(name) for name in self._parameter_names}
-                self.model = self.build_model(values)
+                self.model = self._built_model({name: getattr(self, name) for name in self._parameter_names})
             if not self.initialized:
-                for name in self._input_names:
-                    self.check_input(name, getattr(self, name))
                 for name, value in zip(self.STATE_NAMES, self.initial_state()):
                     setattr(self, name, value)
-        except (ParameterError, DataError, ValueError) as error:  # StepRejected is a ValueError
+        except (ParameterError, DataError, ValueError) as error:
             self.model = None
             self.log(f"{self.instance_name}: {error}", Fmi2Status.error)
             raise
 
-    def _checked_parameter(self, name: str):
+    def _built_model(self, parameters: dict):
+        """The model of these parameter values, each checked (ParameterError, DataError)."""
+        return self.build_model({name: self._checked_parameter(name, parameters[name])
+                                 for name in self._parameter_names})
+
+    def _checked_parameter(self, name: str, value):
         spec = self._variables[name].spec
-        value = spec.check(getattr(self, name), name)
+        value = spec.check(value, name)
         if spec.unit == "path":
             value = self.resolve_path(value)
         return value
@@ -228,7 +277,10 @@ class HdtcSlave(Fmi2Slave):
         return str(path if path.is_absolute() else self.resources_folder / path)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step; on failure (logged, False: fmi2Discard) the state stays as it was."""
         try:
+            if self.terminated:
+                raise StepRejected(f"fmi2DoStep: {AFTER_TERMINATE}")
             if self._refused is not None:
                 refused, self._refused = self._refused, None
                 raise StepRejected(f"an earlier call was refused: {refused}")
@@ -241,15 +293,31 @@ class HdtcSlave(Fmi2Slave):
                 )
             if not (step_size > 0.0 and math.isfinite(step_size)):
                 raise StepRejected(f"communication step {step_size!r} s: must be > 0")
-            for name in self._input_names:
-                self.check_input(name, getattr(self, name))
-            self.advance(step_size)
+            work = self.substeps(step_size)
+            if work is not None and work[0] > MAX_SUBSTEPS:
+                raise StepRejected(f"communication step {step_size:g} s would take {work[0]} {work[1]}, more than "
+                                   f"the {MAX_SUBSTEPS} one step may take: take shorter steps")
+            ended = dict(zip(self.STATE_NAMES, self.advance(step_size)))
+            broken = non_finite(ended, {name: getattr(self, name) for name in self.STATE_NAMES})
+            if broken:
+                raise ArithmeticError(f"the step would end with {broken}, so it is not taken (an input beyond "
+                                      "what the model can integrate?)")
         except (StepRejected, ArithmeticError, ValueError) as reason:  # StepRejected is a ValueError
             self.log(f"{self.instance_name} at t = {current_time:.16g} s: {reason}", Fmi2Status.error)
             return False
+        for name, value in ended.items():
+            setattr(self, name, value)
         self.time = current_time + step_size
         self._outputs = self._state_outputs = None
         return True
+
+    def rk4_substeps(self, step: float, event_phase: Optional[str]) -> Optional[Tuple[int, str]]:
+        """`substeps` of the Engine and Vehicle: RK4 sub-steps of max_substep with tolerance = 0 or in
+        an `event_phase` (named, None if the step has none); None where error control bounds them."""
+        if self.tolerance > 0.0 and event_phase is None:
+            return None
+        reason = event_phase or "tolerance = 0; tolerance > 0 takes error-controlled ones of any length"
+        return substep_count(step, self.max_substep), f"RK4 sub-steps of max_substep = {self.max_substep:g} s ({reason})"
 
     def check_input(self, name: str, value: float):
         variable = self._variables[name]
@@ -293,25 +361,67 @@ class HdtcSlave(Fmi2Slave):
         return self._outputs
 
     # -- FMU state ------------------------------------------------------------------------------
+    # A state is tagged with its model's name; one that is not this model's, or is malformed, is
+    # refused with the reason (an exception would be fmi2Fatal), and the instance keeps its own.
     def _get_fmu_state(self) -> dict:
         names = self._parameter_names + self._input_names + self.STATE_NAMES
-        return {"values": {name: getattr(self, name) for name in names},
+        return {"model": self.modelName, "values": {name: getattr(self, name) for name in names},
                 "time": self.time, "initialized": self.initialized}
 
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict:
+        """A serialized state; bytes that are not one give a state `_set_fmu_state` refuses, naming why."""
+        try:
+            return json.loads(state.decode("utf-8"))
+        except ValueError as error:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+            return {"unreadable": f"the serialized bytes are not an FMU state ({error})"}
+
     def _set_fmu_state(self, state: dict):
-        values = state["values"]
-        if any(values[name] != getattr(self, name) for name in self._parameter_names):
-            self.model = None
+        try:
+            values, time, initialized = self._restorable(state)
+            model = self.model
+            if model is None or any(values[name] != getattr(self, name) for name in self._parameter_names):
+                model = self._built_model(values) if initialized else None  # else built at initialization
+        except (ParameterError, DataError, ValueError, TypeError) as reason:
+            self.refuse(f"fmi2SetFMUstate: {reason}; the state is ignored")
+            return
         for name, value in values.items():
-            kind = self.STATE_TYPES.get(name)
-            if kind is not None and not isinstance(value, kind):  # a serialized state: JSON made it a list
-                value = kind(*value)
             setattr(self, name, value)
-        self.time = state["time"]
-        self.initialized = state["initialized"]
+        self.model, self.time, self.initialized = model, time, initialized
         self._outputs = self._state_outputs = None
-        if self.initialized:
-            self._ensure_ready()  # rebuilds the model if the parameters differed; keeps the state
+
+    def _restorable(self, state) -> Tuple[dict, float, bool]:
+        """(values, time, initialized) of a state of this model; ValueError or TypeError why it is not one."""
+        if not isinstance(state, dict) or "unreadable" in state:
+            raise ValueError(state["unreadable"] if isinstance(state, dict) else f"not an FMU state: {state!r:.80}")
+        model = state.get("model")
+        if model != self.modelName:
+            raise ValueError(f"a state of the {model} FMU, not of this {self.modelName}" if model else
+                             f"not a state of the {self.modelName} FMU (it has no model tag)")
+        missing = {"values", "time", "initialized"} - set(state)
+        if missing:
+            raise ValueError(f"a malformed state: no {', '.join(sorted(missing))}")
+        values, names = state["values"], set(self._parameter_names + self._input_names + self.STATE_NAMES)
+        held = set(values) if isinstance(values, dict) else set()
+        if held != names:
+            raise ValueError(f"its variables are not those of this {self.modelName} (missing: "
+                             f"{sorted(names - held)}, unknown: {sorted(held - names)})")
+        restored = {}
+        for name in values:
+            value, kind = values[name], self.STATE_TYPES.get(name)
+            if kind is not None and value is not None and not isinstance(value, kind):  # JSON made it a list
+                value = kind(*value)
+            restored[name] = value
+        for name in self._input_names:
+            self.check_input(name, restored[name])
+        time, initialized = state["time"], bool(state["initialized"])
+        state_values = {name: restored[name] for name in self.STATE_NAMES}
+        broken = non_finite(state_values, state_values)
+        if initialized and None in state_values.values():
+            broken = f"no {', '.join(name for name, value in state_values.items() if value is None)}"
+        if broken or not math.isfinite(time):
+            raise ValueError(f"it holds {broken}" if broken else f"its time {time!r} is not finite")
+        return restored, time, initialized
 
     # -- to be provided by the FMUs -------------------------------------------------------------
     def build_model(self, parameters: dict):  # pragma: no cover - abstract
@@ -320,7 +430,13 @@ class HdtcSlave(Fmi2Slave):
     def initial_state(self) -> tuple:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def advance(self, step: float) -> None:  # pragma: no cover - abstract
+    def advance(self, step: float) -> tuple:  # pragma: no cover - abstract
+        """The values of `STATE_NAMES` at the end of a step from the current state and inputs."""
+        raise NotImplementedError
+
+    def substeps(self, step: float) -> Optional[Tuple[int, str]]:  # pragma: no cover - abstract
+        """(count, what) of the internal steps a communication step would take (a step of more than
+        MAX_SUBSTEPS is refused before any work); None where error control bounds them."""
         raise NotImplementedError
 
     def compute_outputs(self) -> Dict[str, float]:  # pragma: no cover - abstract

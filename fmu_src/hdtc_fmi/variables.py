@@ -78,6 +78,10 @@ def _tolerance(side: str) -> FmuVariable:
 
 RPM = "rpm"
 KMH = "km/h"
+# |omega_T| beyond which the Engine refuses a turbine speed (95,000 rpm): no converter turns that fast (about five
+# times the paper's pump speed at the engine's governed 6913 rpm), while the paper's car turns it at 2800 rad/s at
+# 60 m/s, and at 5800 rad/s at 77 m/s (its terminal speed down a 30 % grade, fuel cut) in a 2.4 first gear.
+TURBINE_SPEED_LIMIT = 1.0e4  # rad/s
 BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, inside its resources
 
 # Alone, the Engine FMU starts at the data set's initial mode, "stall": with its default turbine speed
@@ -87,7 +91,7 @@ ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     _tolerance("engine"),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
-                start=0.0, display_unit=RPM),
+                start=0.0, min=-TURBINE_SPEED_LIMIT, max=TURBINE_SPEED_LIMIT, display_unit=RPM),
     FmuVariable("turbine_acceleration", "input", "rad/s2",
                 "Rate of change of turbine speed at the step's start (0: turbine speed held constant)", start=0.0),
     FmuVariable("turbine_jerk", "input", "rad/s3",

@@ -8,7 +8,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from hdtc_physics.assembly import make_transmission, side_parameters
 from hdtc_physics.parameters import ParameterError
 from hdtc_physics.road import aero_drag
-from hdtc_physics.stepping import GearboxState, advance_transmission, initial_gearbox_state
+from hdtc_physics.stepping import GearboxState, advance_transmission, initial_gearbox_state, shift_ahead
 
 from .slave import HdtcSlave, StepRejected
 from .variables import VEHICLE_VARIABLES
@@ -45,8 +45,11 @@ class VehicleSlave(HdtcSlave):
             raise StepRejected(f"input gear_command = {command}: must be 0 (hold) or a gear 1 to {self.model.count}")
         return command
 
-    def advance(self, step: float) -> None:
-        self.state = advance_transmission(
+    def substeps(self, step: float):
+        return self.rk4_substeps(step, "a shift's inertia phase" if shift_ahead(self.state, self._command()) else None)
+
+    def advance(self, step: float) -> tuple:
+        state = advance_transmission(
             self.model, self.state, self._command(), self.turbine_torque, self.turbine_torque_speed_derivative,
             self.turbine_torque_rate, self.road_grade, self.brake_force, step, self.max_substep,
             self.turbine_torque_acceleration_derivative, self.tolerance,
@@ -54,6 +57,7 @@ class VehicleSlave(HdtcSlave):
             (self.turbine_torque_pump_curvature, self.turbine_torque_cross_curvature,
              self.turbine_torque_speed_curvature),
         )
+        return (state,)
 
     def _gear_outputs(self) -> dict:
         state = self.state

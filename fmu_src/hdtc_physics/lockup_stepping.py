@@ -64,6 +64,11 @@ class _Step(NamedTuple):
         return self.turbine_speed + self.turbine_acceleration * elapsed
 
 
+def clutch_open(state: LockupState, command: float) -> bool:
+    """Open over the whole step (no capacity, none commanded): the engine steps as `advance_engine`."""
+    return not state.locked and state.engagement == 0.0 and command == 0.0
+
+
 def advance_engine_lockup(side: EngineSide, clutch: LockupClutch, state: LockupState, turbine_speed: float,
                           turbine_acceleration: float, fuel_supply: float, command: float, step: float,
                           max_substep: float, start_time: float = 0.0, tolerance: float = 0.0,
@@ -73,7 +78,7 @@ def advance_engine_lockup(side: EngineSide, clutch: LockupClutch, state: LockupS
     (`advance_engine`) along the turbine speed's polynomial (`numerics.InputPolynomial`); a slipping
     or stuck clutch keeps RK4 sub-steps of `max_substep`, where its events are found, along the
     ramp to the same end speed."""
-    if not state.locked and state.engagement == 0.0 and command == 0.0:
+    if clutch_open(state, command):
         pump_speed = advance_engine(side, state.pump_speed, turbine_speed, turbine_acceleration, fuel_supply, step,
                                     max_substep, tolerance, turbine_jerk, turbine_jerk_rate)
         return state._replace(pump_speed=pump_speed, turbine_acceleration=0.0)

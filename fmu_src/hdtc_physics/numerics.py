@@ -219,7 +219,9 @@ RODAS_COUPLING = (  # c_ij
     (7.496443313967647, -10.24680431464352, -33.99990352819905, 11.7089089320616),
     (8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054))
 GROWTH_LIMITS = (0.2, 5.0)  # smallest and largest factor from one sub-step's length to the next's
-MAX_CONTROLLED_SUBSTEPS = 100_000
+# The most sub-steps one communication step takes: the controlled integration gives up beyond it, and
+# the FMUs refuse a step that would take more RK4 sub-steps (or samples), so no step runs for long.
+MAX_SUBSTEPS = 100_000
 DIFFERENCE_STEP = 1.4901161193847656e-08  # √ε: the relative step of the difference quotients
 
 
@@ -343,7 +345,7 @@ def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float,
     elapsed, length, smallest = 0.0, step, 1e-10 * step
     shrink, grow = GROWTH_LIMITS
     jacobian = None
-    for _ in range(MAX_CONTROLLED_SUBSTEPS):
+    for _ in range(MAX_SUBSTEPS):
         length = min(length, step - elapsed)
         if jacobian is None:
             jacobian = difference_jacobian(rate, elapsed, state, first, scales, columns_at(state), autonomous)
@@ -362,5 +364,5 @@ def integrate_controlled(rate: Callable[[float, Tuple[float, ...]], Tuple[float,
             state, first, jacobian = end, rate(elapsed, end), None
         exponent = -0.25 if ratio <= 1.0 else -0.5
         length *= min(grow, max(shrink, 0.9 * ratio ** exponent)) if ratio > 0.0 else grow
-    raise ArithmeticError(f"the controlled integration took more than {MAX_CONTROLLED_SUBSTEPS} sub-steps "
+    raise ArithmeticError(f"the controlled integration took more than {MAX_SUBSTEPS} sub-steps "
                           f"over {step:g} s")

@@ -273,6 +273,12 @@ def advance_transmission(
     return end._replace(turbine_ramp=ramp, turbine_acceleration=end_rate)
 
 
+def shift_ahead(state: GearboxState, gear_command: int) -> bool:
+    """Whether a step from `state` spends time in a shift's inertia phase: one in progress, or one the
+    `gear_command` starts (at rest the gear changes at once, `_advanced_transmission`)."""
+    return state.shifting or (gear_command != state.gear and state.speed != 0.0)
+
+
 def _advanced_transmission(transmission, state, gear_command, turbine_torque, torque_by_turbine_speed, torque_rate,
                            grade_angle, brake_force, step, max_substep, torque_by_turbine_acceleration, tolerance,
                            pump_model, curvatures):

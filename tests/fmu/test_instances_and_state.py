@@ -167,7 +167,7 @@ def test_bad_data_file_is_rejected(fmus, tmp_path):
 @pytest.mark.parametrize("name, value, words", [
     ("fuel_supply", math.nan, "input fuel_supply = nan: must be finite, >= 0, <= 1"),
     ("fuel_supply", 1.5, "input fuel_supply = 1.5: must be finite, >= 0, <= 1"),
-    ("turbine_speed", math.inf, "input turbine_speed = inf: must be finite rad/s"),
+    ("turbine_speed", math.inf, "input turbine_speed = inf: must be finite, >= -10000, <= 10000 rad/s"),
 ])
 def test_impossible_inputs_discard_the_step_with_a_reason(fmus, name, value, words):
     engine = engine_instance(fmus[0], "inputs")

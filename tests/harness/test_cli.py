@@ -103,7 +103,7 @@ def broken_vehicle(fmus, folder: Path) -> Path:
                 data = (f"from {package}.vehicle import VehicleSlave\nfrom {package}.slave import StepRejected\n\n\n"
                         "class Vehicle(VehicleSlave):\n    def advance(self, step):\n"
                         "        if self.time >= 1.0:\n            raise StepRejected('test: the road ends here')\n"
-                        "        super().advance(step)\n").encode()
+                        "        return super().advance(step)\n").encode()
             copy.writestr(info, data)
     return target
 
