@@ -51,7 +51,9 @@ class StepRejected(ValueError):
 
 def _numbers(name: str, value) -> list:
     """(name, value) of a state attribute, a NamedTuple's by field."""
-    return list(zip((f"{name}.{field}" for field in value._fields), value)) if isinstance(value, tuple) else [(name, value)]
+    if isinstance(value, tuple):
+        return [(f"{name}.{field}", number) for field, number in zip(value._fields, value)]
+    return [(name, value)]
 
 
 def non_finite(state: dict, before: dict) -> Optional[str]:
@@ -317,7 +319,8 @@ class HdtcSlave(Fmi2Slave):
         if self.tolerance > 0.0 and event_phase is None:
             return None
         reason = event_phase or "tolerance = 0; tolerance > 0 takes error-controlled ones of any length"
-        return substep_count(step, self.max_substep), f"RK4 sub-steps of max_substep = {self.max_substep:g} s ({reason})"
+        return (substep_count(step, self.max_substep),
+                f"RK4 sub-steps of max_substep = {self.max_substep:g} s ({reason})")
 
     def check_input(self, name: str, value: float):
         variable = self._variables[name]
@@ -416,11 +419,14 @@ class HdtcSlave(Fmi2Slave):
             self.check_input(name, restored[name])
         time, initialized = state["time"], bool(state["initialized"])
         state_values = {name: restored[name] for name in self.STATE_NAMES}
+        unset = [name for name, value in state_values.items() if value is None]  # saved before initialization
+        if initialized and unset:
+            raise ValueError(f"an initialized state without {', '.join(unset)}")
         broken = non_finite(state_values, state_values)
-        if initialized and None in state_values.values():
-            broken = f"no {', '.join(name for name, value in state_values.items() if value is None)}"
-        if broken or not math.isfinite(time):
-            raise ValueError(f"it holds {broken}" if broken else f"its time {time!r} is not finite")
+        if broken:
+            raise ValueError(f"it holds {broken}")
+        if not math.isfinite(time):
+            raise ValueError(f"its time {time!r} is not finite")
         return restored, time, initialized
 
     # -- to be provided by the FMUs -------------------------------------------------------------

@@ -245,3 +245,26 @@ def test_a_step_that_would_end_in_nan_is_discarded_and_the_state_kept(fmus, mode
     assert fmu.get_real(output) == clean.get_real(output)
     for each in (clean, fmu):
         each.close()
+
+
+def test_a_state_saved_before_initialization_restores_the_instance_to_then(fmus):
+    """fmi2GetFMUstate is allowed from instantiation on (it was fmi2Fatal before initialization);
+    restored, that state asks for initialization again, after which the Engine steps as a fresh one."""
+    fresh = instance(fmus[0], "fresh", inputs={"turbine_speed": 200.0})
+    engine = FmuInstance(fmus[0], "restored")
+    engine.instantiate({})
+    engine.set_values({"turbine_speed": 200.0})
+    saved = engine.get_state()
+    engine.exit_initialization()
+    for k in range(5):
+        engine.do_step(k * STEP, STEP)
+    engine.set_state(saved)
+    engine.free_state(saved)
+    assert "do_step before initialization" in refused_step(engine, 0.0)
+    engine.exit_initialization()
+    for k in range(5):
+        for fmu in (fresh, engine):
+            fmu.do_step(k * STEP, STEP)
+    assert engine.get_real("pump_speed") == fresh.get_real("pump_speed")
+    for fmu in (fresh, engine):
+        fmu.close()
