@@ -348,11 +348,19 @@ AUTOMATIC_LINKS = CONTAINER_LINKS + (("Vehicle", "vehicle_speed", "ShiftControl"
                                      ("ShiftControl", "gear_command", "Vehicle", "gear_command"),
                                      ("ShiftControl", "lockup_command", "Engine", "lockup_command"))
 AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + PUMP_MODEL_INPUTS + SPEED_CUBIC_INPUTS
-CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, inputs left unlinked on purpose)
-    "Powertrain": (("Vehicle", "Engine"), CONTAINER_INPUTS, CONTAINER_LINKS, UNLINKED_INPUTS),
+# The ShiftControl's bundled schedule is the paper's two-speed one (i_1 = 1.5, i_2 = 1.0): the
+# automatic container starts its Vehicle with those two gears, or its own default run would command
+# a gear the one-gear Vehicle lacks. The toolbox's runtime applies these start values inside
+# fmi2SetupExperiment: a host changes them after it (docs/interop.md).
+AUTOMATIC_START_VALUES = (("Vehicle", "gear_count", "2"), ("Vehicle", "planetary_ratio", "1.5"),
+                          ("Vehicle", "gear_ratio_2", "1.0"))
+CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, inputs left unlinked on purpose,
+    #                  start values of embedded FMUs)
+    "Powertrain": (("Vehicle", "Engine"), CONTAINER_INPUTS, CONTAINER_LINKS, UNLINKED_INPUTS, ()),
     "AutomaticPowertrain": (("Vehicle", "Engine", "ShiftControl"), AUTOMATIC_INPUTS, AUTOMATIC_LINKS,
-                            AUTOMATIC_UNLINKED),
+                            AUTOMATIC_UNLINKED, AUTOMATIC_START_VALUES),
 }
+CONTAINER_STOP_TIME = 120.0  # s: the default experiment, past 0-100 km/h and the two-speed upshift
 
 
 class _ExpectedContainerMessages(logging.Filter):
@@ -376,10 +384,10 @@ def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP,
     at a fixed internal step: Powertrain.fmu (Vehicle, then Engine) or AutomaticPowertrain.fmu
     (Vehicle, Engine, then ShiftControl). Inputs fuel_supply, road_grade and brake_force; every
     output of the FMUs; their parameters as "<fmu>.<name>" (engine., vehicle., shiftcontrol.),
-    with the FMUs' own defaults."""
+    with the FMUs' own defaults (AutomaticPowertrain: the Vehicle with the schedule's two gears)."""
     from fmu_manipulation_toolbox.container import FMUContainer
 
-    models, inputs, links, unlinked = CONTAINERS[name]
+    models, inputs, links, unlinked, start_values = CONTAINERS[name]
     toolbox = logging.getLogger("fmu_manipulation_toolbox")
     expected = _ExpectedContainerMessages(unlinked)
     toolbox.addFilter(expected)
@@ -396,6 +404,9 @@ def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP,
                 container.add_output(f"{source_role}.fmu", source, source)
                 exposed.add((source_role, source))
         container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
+        for model, parameter, value in start_values:
+            container.add_start_value(f"{model}.fmu", parameter, value)
+        container.stop_time = CONTAINER_STOP_TIME
         container.make_fmu(f"{name}.fmu", step_size=step, sequential=True)
     finally:
         toolbox.removeFilter(expected)

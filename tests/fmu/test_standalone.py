@@ -1,5 +1,6 @@
 """Each FMU alone: through the `fmpy simulate` command line, and in a fresh interpreter."""
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -132,3 +133,24 @@ def test_both_fmus_one_after_the_other_in_one_process(fmus):
     assert completed.returncode == 0, completed.stderr
     engine, vehicle, again = map(float, completed.stdout.split())
     assert engine == again and vehicle > 0.0
+
+
+@pytest.mark.parametrize("name", ["Engine", "Vehicle", "ShiftControl", "Powertrain", "AutomaticPowertrain"])
+def test_every_shipped_fmu_passes_its_default_experiment(fmus, tmp_path, name):
+    """`fmpy simulate NAME.fmu` with no options at all, as a user's first try: it runs to its
+    default experiment's stop time with finite outputs (the automatic container shifts up with
+    its bundled two-speed schedule, which its Vehicle's start values match)."""
+    from xml.etree import ElementTree
+    import zipfile
+
+    from support import built_container
+
+    fmu = built_container(name) if name.endswith("Powertrain") else fmus[0].with_name(f"{name}.fmu")
+    with zipfile.ZipFile(fmu) as archive:
+        stop = float(ElementTree.fromstring(archive.read("modelDescription.xml")).find("DefaultExperiment")
+                     .get("stopTime"))
+    last = simulate(fmu, tmp_path / f"{name}.csv")
+    assert last["time"] == pytest.approx(stop), f"stopped at {last['time']} s, not at {stop} s"
+    assert all(math.isfinite(value) for value in last.values()), last
+    if name == "AutomaticPowertrain":
+        assert last["gear"] == 2.0, "shifted into the second gear"
