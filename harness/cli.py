@@ -14,6 +14,7 @@ import json
 import math
 import os
 import sys
+import re
 from pathlib import Path
 from typing import List
 
@@ -48,8 +49,18 @@ class _Version(argparse.Action):
         parser_.exit()
 
 
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with its errors on one line (and exit code 2) instead of usage text."""
+    """argparse with its errors on one line (and exit code 2) instead of usage text, and negative
+    numbers in exponent form (`--tolerance -1e-5`) read as values, as `-0.5` is: argparse's own
+    pattern knows only `-5` and `-.5`, so the value would be taken for an option and reported as
+    missing, hiding the range check's message."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message):
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

@@ -9,6 +9,7 @@ tables before the checks, so they get exactly the checks the file's own values g
 that need the FMUs (variables, causality, units) are in `cosim.master.connection_problems`.
 """
 import copy
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, Optional, Tuple
@@ -366,11 +367,12 @@ def kind_hint(document: dict, expected: str) -> str:
 def check_timing(path: Path, settings: RunSettings, step: float, interval: float) -> int:
     """Every time of the run on the communication grid of `step`, within the run, and the run
     not longer than MAX_STEPS steps; returns the steps per recorded sample."""
-    steps = settings.max_time / step
+    ratio = settings.max_time / step
+    steps = round(ratio) if abs(ratio - round(ratio)) <= 1e-9 * ratio else math.ceil(ratio)  # 200 s / 1e-4 s: 2,000,000
     if steps > MAX_STEPS:
         raise ScenarioError(
             f"{path}: a run of max_time = {settings.max_time:g} s at communication step {step:g} s takes "
-            f"{steps:.3g} steps, more than the {MAX_STEPS:,} allowed: use a larger step or a shorter run")
+            f"{steps:,} steps, more than the {MAX_STEPS:,} allowed: use a larger step or a shorter run")
     _on_grid(path, "stop", "max_time", settings.max_time, step)
     _on_grid(path, "record", "interval", interval, step)
     seen = {}

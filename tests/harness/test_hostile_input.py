@@ -127,7 +127,12 @@ CASES = [
     ("locked start too slow", lambda t, f: ["run", _locked_variant(t, "speed = 22.22222222222222", "speed = 0.5"),
                                             "--out", t / "o"], 2, "below its idle speed"),
     ("step too many", lambda t, f: ["run", PAPER, "--step", "0.0001", "--out", t / "out"], 2,
-     "more than the 2,000,000 allowed"),
+     "takes 9,000,000 steps, more than the 2,000,000 allowed"),
+    ("step count at the limit", lambda t, f: ["run", scenario_with(t, SHORT.replace("max_time = 2.0", "max_time = 200.0")),
+                                              "--step", "0.0001", "--json", "--out", _file(t, "taken")], 2,
+     "exists and is not a folder"),  # 2,000,000 steps exactly are allowed: the next check speaks
+    ("tolerance negative exponent", lambda t, f: ["run", PAPER, "--tolerance", "-1e-5", "--out", t / "out"], 2,
+     "argument --tolerance: '-1e-5': must be in [1e-10, 0.1]"),
     ("scheme unknown", lambda t, f: ["run", PAPER, "--scheme", "magic", "--out", t / "out"], 2,
      "invalid choice: 'magic' (choose from 'interface-jacobian', 'gauss-seidel', 'jacobi', 'iterative')"),
     ("unknown option", lambda t, f: ["run", PAPER, "--fast"], 2, "unrecognized arguments: --fast"),
