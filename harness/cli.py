@@ -127,6 +127,7 @@ def _solve_all(args, solve, solver: str, **overrides) -> int:
     for scenario, folder in zip(scenarios, folders):
         run = solve(scenario)
         run.save(folder, plots=not args.no_plots)
+        _warn(args, run)
         entries.append(run.summary())
         lines += _metrics_lines(run, folder)
         if not run.complete:
@@ -136,6 +137,19 @@ def _solve_all(args, solve, solver: str, **overrides) -> int:
     else:
         print("\n".join(lines))
     return _incomplete(args, failed)
+
+
+WARNINGS_SHOWN = 5  # per run on stderr; report.md and metrics.json keep them all
+
+
+def _warn(args, run) -> None:
+    """The run's warnings, one line each on stderr (also with --json, whose stdout stays JSON)."""
+    distinct = list(dict.fromkeys(run.warnings))
+    for warning in distinct[:WARNINGS_SHOWN]:
+        _log(f"hdtc {args.command}: warning: {run.name} [{run.solver}]: {one_line(warning)}")
+    if len(distinct) > WARNINGS_SHOWN:
+        _log(f"hdtc {args.command}: warning: {run.name} [{run.solver}]: {len(distinct) - WARNINGS_SHOWN} more "
+             "warning(s) in its report.md")
 
 
 def _incomplete(args, failed) -> int:

@@ -1,6 +1,7 @@
 """Helpers shared by the tests (importable because pytest puts tests/ on sys.path)."""
 import contextlib
 import dataclasses
+import io
 import os
 import signal
 import subprocess
@@ -62,6 +63,22 @@ def built_container(name: str = "Powertrain"):
         if not container.is_file() or container.stat().st_mtime < max(fmu.stat().st_mtime for fmu in fmus):
             build_container(BUILD_DIR, name=name)
     return container
+
+
+def hdtc_in_process(argv, cwd: Path):
+    """`hdtc ARGV` run in this process through `hdtc.cli.main` (the `hdtc` script's own error
+    boundary) from the folder `cwd`: (exit code, stdout, stderr)."""
+    from hdtc.cli import main
+
+    stdout, stderr = io.StringIO(), io.StringIO()
+    previous = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            code = main([str(a) for a in argv])
+    finally:
+        os.chdir(previous)
+    return code, stdout.getvalue(), stderr.getvalue()
 
 
 def csv_number(text: str) -> float:

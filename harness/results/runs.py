@@ -12,6 +12,8 @@ import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.equilibrium import NoEquilibriumError
+from hdtc_physics.shift_map import engine_speed_limit
+from hdtc_physics.units import rad_s_to_rpm
 from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
 
 from ..core.errors import ScenarioError
@@ -102,6 +104,30 @@ def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
                True, None, result.end_time, None, result.wall_time, shifts=result.shifts, lockups=result.lockups)
 
 
+def with_range_warnings(run: Run) -> Run:
+    """`run` with a warning where it left the engine's data: the road drove the engine past its
+    speed limit (the full-load torque's zero above its peak), where the model only extrapolates
+    the full-load curve (a steep coast downhill)."""
+    speeds = run.data.get("engine_speed")
+    if speeds is None or len(speeds) == 0:
+        return run
+    try:
+        limit = engine_speed_limit(reference_model(run.scenario)[0])
+    except NoEquilibriumError:  # a curve that never falls to zero has no limit to pass
+        return run
+    top = float(np.max(speeds))
+    if top <= limit * (1.0 + OVERSPEED_MARGIN):
+        return run
+    at = float(run.data["time"][int(np.argmax(speeds))])
+    warning = (f"the engine reached {rad_s_to_rpm(top):,.0f} rpm at {at:.1f} s, {top / limit:.2f} times its speed "
+               f"limit ({rad_s_to_rpm(limit):,.0f} rpm, where the full-load torque falls to zero): the road drove it "
+               "beyond its data, and the model extrapolates the full-load curve there")
+    return replace(run, warnings=tuple(run.warnings) + (warning,))
+
+
+OVERSPEED_MARGIN = 1e-3  # the speed limit passed by more than round-off
+
+
 def recorded(run: Run) -> Run:
     """`run` with its series thinned to the scenario's `[record] interval` (the first and last
     samples always kept). The runs are recorded at every communication step and their figures
@@ -122,10 +148,11 @@ def recorded(run: Run) -> Run:
 
 def cosimulate(scenario: Scenario, progress: bool = False) -> Run:
     """The scenario through the FMUs, with its road-test figures."""
-    return recorded(with_road_tests(_cosimulate_one(scenario, progress), _cosimulate_one))
+    return recorded(with_range_warnings(with_road_tests(_cosimulate_one(scenario, progress), _cosimulate_one)))
 
 
 def solve(scenario: Scenario, progress: bool = False, **options) -> Run:
     """The scenario by the monolithic reference (`solve_reference` options: method, rtol, atol),
     with its road-test figures; scipy is imported here, when a reference is solved."""
-    return recorded(with_road_tests(_solve_one(scenario, progress, **options), lambda s: _solve_one(s, **options)))
+    return recorded(with_range_warnings(with_road_tests(_solve_one(scenario, progress, **options),
+                                                        lambda s: _solve_one(s, **options))))

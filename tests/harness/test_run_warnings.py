@@ -1,0 +1,64 @@
+"""Warnings a run earns: one line each on stderr from `hdtc run` / `hdtc reference` (stdout stays
+the results, JSON with --json), and in metrics.json; none where nothing is amiss."""
+import json
+
+import pytest
+
+from hdtc_physics.units import rad_s_to_rpm
+
+from support import DATA, ROOT, hdtc_in_process
+
+DOWNHILL = f"""[scenario]
+name = "downhill"
+data = "{DATA / 'powertrain.toml'}"
+[initial]
+mode = "idle"
+[inputs]
+fuel_supply = 0.0
+road_grade_percent = -100.0
+[stop]
+max_time = 60.0
+steady_state = false
+"""
+
+
+def warnings_of(stderr: str) -> list:
+    return [line for line in stderr.splitlines() if ": warning: " in line]
+
+
+def test_a_lockup_run_under_a_plain_coupling_warns_on_stderr(fmus, tmp_path):
+    """Gauss–Seidel passes the locked engine's inertia torque a step late (D_max far off): the
+    README promises a warning, so `hdtc run` prints it, not only metrics.json."""
+    code, stdout, stderr = hdtc_in_process(["run", ROOT / "scenarios" / "automatic" / "locked_first_gear.toml",
+                                            "--scheme", "gauss-seidel", "--json", "--no-plots", "--out",
+                                            tmp_path / "o"], tmp_path)
+    assert code == 0, stderr
+    [warning] = warnings_of(stderr)
+    assert warning.startswith("hdtc run: warning: locked_first_gear [cosimulation]: the lock-up clutch was stuck "
+                              "for 100 % of the run with the gauss-seidel scheme"), warning
+    json.loads(stdout)  # stdout stays JSON
+    metrics = json.loads((tmp_path / "o" / "locked_first_gear" / "cosimulation" / "metrics.json").read_text())
+    assert any("gauss-seidel" in w for w in metrics["warnings"])
+
+
+@pytest.mark.parametrize("command", ["run", "reference"])
+def test_an_engine_driven_past_its_speed_limit_warns(fmus, tmp_path, command):
+    """A 45° descent with the fuel off drives the engine far past 6913 rpm, where the full-load
+    torque falls to zero: both solvers say so, with the run's own top engine speed."""
+    scenario = tmp_path / "downhill.toml"
+    scenario.write_text(DOWNHILL)
+    code, _, stderr = hdtc_in_process([command, scenario, "--no-plots", "--out", tmp_path / "o"], tmp_path)
+    assert code == 0, stderr
+    [warning] = warnings_of(stderr)
+    solver = "cosimulation" if command == "run" else "reference"
+    series = (tmp_path / "o" / "downhill" / solver / "series.csv").read_text().splitlines()
+    column = series[0].split(",").index("engine_speed")
+    top = max(float(row.split(",")[column]) for row in series[1:])
+    assert f"the engine reached {rad_s_to_rpm(top):,.0f} rpm" in warning, (warning, rad_s_to_rpm(top))
+    assert "its speed limit (6,913 rpm" in warning, warning
+
+
+def test_a_paper_run_warns_of_nothing(fmus, tmp_path):
+    code, _, stderr = hdtc_in_process(["run", ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml", "--no-plots",
+                                       "--quiet", "--out", tmp_path / "o"], tmp_path)
+    assert code == 0 and stderr == "", stderr
