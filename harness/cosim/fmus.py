@@ -15,6 +15,7 @@ import atexit
 import ctypes
 import itertools
 import shutil
+import tempfile
 from collections import deque
 from pathlib import Path
 from typing import Dict, Iterable, List, Sequence, Tuple
@@ -37,7 +38,7 @@ from fmpy.fmi1 import FMICallException, calloc, free
 
 from hdtc_physics.tomlfile import file_version
 
-from ..core.errors import FmuFileError, SimulationError
+from ..core.errors import FmuFileError, OutputError, SimulationError
 
 DISCARD_STATUS = 2
 FATAL_STATUS = 4
@@ -64,7 +65,19 @@ def extracted_folder(path: Path) -> str:
     its instances in this process."""
     key = file_version(path)
     if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path), include=_needed_here)
+        temporary = tempfile.gettempdir()
+        try:
+            folder = tempfile.mkdtemp(prefix=f"hdtc-{Path(path).stem}-")
+        except OSError as error:
+            raise _unpack_error(path, temporary, error) from None
+        try:
+            extract(str(path), unzipdir=folder, include=_needed_here)
+        except BaseException as error:  # a full temporary folder, a broken archive, a signal: nothing half-unpacked stays
+            shutil.rmtree(folder, ignore_errors=True)
+            if isinstance(error, OSError):  # the archive was read once already: writing its files failed
+                raise _unpack_error(path, temporary, error) from None
+            raise
+        _EXTRACTED[key] = folder
         if len(_EXTRACTED) == 1:
             atexit.register(remove_extracted)
     return _EXTRACTED[key]
@@ -155,6 +168,13 @@ def finalize_at_exit(library) -> None:
         atexit.register(finalize)
 
 
+def _unpack_error(path: Path, temporary: str, error: OSError) -> OutputError:
+    """The temporary folder cannot take an FMU's unpacked files (full, read-only, not writable):
+    the machine's fault (exit 2), not the FMU's."""
+    return OutputError(f"{path}: cannot unpack the FMU into the temporary folder {temporary} "
+                       f"({error.strerror or error}); free some space there or set TMPDIR to another folder")
+
+
 def _not_usable(path: Path, error: Exception) -> FmuFileError:
     reason = str(error).splitlines()[0] if str(error) else type(error).__name__
     return FmuFileError(f"{path}: not a usable FMU ({type(error).__name__}: {reason})")
@@ -191,6 +211,8 @@ def _load(path: Path, instance_name: str):
             slave = FMU2Slave(guid=description.guid, unzipDirectory=folder,
                               modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
             finalize_at_exit(slave.dll)
+    except OutputError:
+        raise
     except Exception as error:  # fmpy raises bare Exceptions, zipfile and lxml their own
         raise _not_usable(path, error) from None
     return key, description, folder, slave

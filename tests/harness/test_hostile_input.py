@@ -400,6 +400,23 @@ def test_a_full_or_read_only_file_system(fmus, tmp_path, read_only):
         subprocess.run(["umount", str(mount)], check=False)
 
 
+@pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tiny tmpfs needs root")
+def test_a_full_temporary_folder_is_named_not_blamed_on_the_fmu(fmus, tmp_path):
+    """TMPDIR with no room for the unpacked FMUs: exit 2 naming the temporary folder (the FMU file
+    is fine), and no half-unpacked folder left there."""
+    mount = mounted_tmpfs(tmp_path / "temp", "256k")
+    try:
+        completed = subprocess.run([sys.executable, "-m", "hdtc", "run", ROOT / "scenarios" / "tip_in.toml", "--out",
+                                    tmp_path / "out"], capture_output=True, text=True, timeout=300,
+                                   env={**os.environ, "TMPDIR": str(mount)})
+        assert completed.returncode == 2, completed.stderr
+        assert f"cannot unpack the FMU into the temporary folder {mount} (No space left on device)" in \
+            completed.stderr and completed.stderr.count("\n") == 1, completed.stderr
+        assert list(mount.iterdir()) == [], "nothing half-unpacked left"
+    finally:
+        subprocess.run(["umount", str(mount)], check=False)
+
+
 def test_a_changed_sweep_is_not_resumed(fmus, tmp_path):
     path = sweep_with(tmp_path, '[parameters.reducer_ratio]\nvalues = [0.35, 0.40]\n')
     code, _, stderr = hdtc_in_process(["sweep", path, "--out", tmp_path / "o", "--workers", "1", "--no-plots"], tmp_path)
