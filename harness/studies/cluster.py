@@ -178,14 +178,15 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
     from distributed import Client
 
     with contextlib.ExitStack() as stack:
+        # a lost connection or an interrupted study is reported by the study as one line;
+        # distributed's own log of it ("Couldn't gather keys", a traceback from its reconnect
+        # task) would come before that line
+        quiet = logging.getLogger("distributed")
+        stack.callback(quiet.setLevel, quiet.level)
+        quiet.setLevel(logging.CRITICAL)
         if scheduler:
             address = check_address(scheduler)
             check_scheduler(address, timeout)
-            # a lost connection is reported by the study as one line; distributed's own log of it
-            # (a traceback from its reconnect task) would come before that line
-            quiet = logging.getLogger("distributed.client")
-            stack.callback(quiet.setLevel, quiet.level)
-            quiet.setLevel(logging.CRITICAL)
             try:
                 client = Client(address, timeout=f"{timeout}s")
             except (OSError, TimeoutError) as error:

@@ -55,7 +55,7 @@ CASES = [
     ("communication_step = 0.05", "communication_step = -0.01", "[coupling] communication_step = -0.01: must be >= 1e-05 s"),
     ("communication_step = 0.05", "communication_step = nan", "[coupling] communication_step = nan: must be finite"),
     ("communication_step = 0.05", "communication_step = 1e-4",
-     "a run of max_time = 900 s at communication step 0.0001 s takes 9e+06 steps, more than the 2,000,000 allowed"),
+     "a run of max_time = 900 s at communication step 0.0001 s takes 9,000,000 steps, more than the 2,000,000 allowed"),
     ('name = "probe"', 'name = "../escape"', "[scenario] name = '../escape': must not be \".\" or contain \"..\""),
     ('name = "probe"', 'name = "a/b"', "[scenario] name = 'a/b': may contain only letters, digits"),
     ('name = "probe"', 'name = ""', "[scenario] name = '': must not be empty"),
