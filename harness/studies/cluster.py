@@ -175,15 +175,16 @@ def local_cluster(workers: int, timeout: float = START_TIMEOUT) -> Iterator[str]
 def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
                 timeout: float = DEFAULT_TIMEOUT) -> Iterator[object]:
     """A connected `distributed.Client`, closed (and its local cluster shut down) on exit."""
-    from distributed import Client
+    from distributed import Client  # imported first: it sets its loggers' levels from its config
 
     with contextlib.ExitStack() as stack:
         # a lost connection or an interrupted study is reported by the study as one line;
         # distributed's own log of it ("Couldn't gather keys", a traceback from its reconnect
         # task) would come before that line
-        quiet = logging.getLogger("distributed")
-        stack.callback(quiet.setLevel, quiet.level)
-        quiet.setLevel(logging.CRITICAL)
+        for name in ("distributed", "distributed.client"):  # distributed's config gives both a level
+            quiet = logging.getLogger(name)
+            stack.callback(quiet.setLevel, quiet.level)
+            quiet.setLevel(logging.CRITICAL)
         if scheduler:
             address = check_address(scheduler)
             check_scheduler(address, timeout)
