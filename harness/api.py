@@ -91,15 +91,14 @@ def optimize(optimization_file: PathLike, out: PathLike = "out/optimize", *, tri
              timeout: Optional[float] = None, progress: bool = False, plots: bool = True, evaluate=None) -> dict:
     """Optimise a design with Optuna on Dask (docs/optimize.md). Returns the summary `hdtc optimize
     --json` prints: best (parameters, objective, figures, scenario file), base, evaluations,
-    failed, and the files written. `evaluate` replaces the point runner (a stand-in, for tests)."""
+    failed, failures (trial and error), and the files written. `evaluate` replaces the point runner (a stand-in, for tests)."""
     from .studies.cluster import DEFAULT_TIMEOUT
-    from .studies.optimize import load_optimization, run_optimization, summarise
+    from .studies.optimize import load_optimization, run_optimization
 
     definition = load_optimization(optimization_file)
-    options = {} if evaluate is None else {"evaluate": evaluate}
-    result = run_optimization(definition, Path(out), trials=trials, scheduler=scheduler, workers=workers,
-                              resume=resume, progress=progress, timeout=timeout or DEFAULT_TIMEOUT, **options)
-    return summarise(result, Path(out), plots=plots, stand_in=evaluate is not None)
+    return run_optimization(definition, Path(out), trials=trials, scheduler=scheduler, workers=workers, resume=resume,
+                            progress=progress, timeout=timeout or DEFAULT_TIMEOUT, plots=plots,
+                            evaluate=evaluate).summary
 
 
 def scenario_files(paths: Optional[Sequence[PathLike]] = None) -> List[Path]:

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import List
 
@@ -345,9 +346,20 @@ def command_sweep(args) -> int:
         for path in attrs["files"].get("plots", []):
             print(f"plot {path}")
     if attrs["points"] and attrs["failed"] == attrs["points"]:
-        _log(f"hdtc sweep: error: every one of the {attrs['points']} point(s) failed (first: {failed.iloc[0]['error']})")
+        _log(f"hdtc sweep: error: every one of the {attrs['points']} point(s) failed: "
+             f"{failure_reasons(list(failed['error']))}")
         return EXIT_SIMULATION
     return EXIT_OK
+
+
+def failure_reasons(errors: List[str], shown: int = 3) -> str:
+    """The distinct errors of failed points with their counts, the first failure's first:
+    '2 × engine stalled; 1 × no solution' (beyond `shown` errors, how many others)."""
+    counts = Counter(errors)  # in the order each error first occurs
+    reasons = [f"{count} × {error}" for error, count in list(counts.items())[:shown]]
+    if len(counts) > shown:
+        reasons.append(f"{len(counts) - shown} other error(s)")
+    return "; ".join(reasons)
 
 
 def command_optimize(args) -> int:
@@ -363,7 +375,8 @@ def command_optimize(args) -> int:
     else:
         print(optimize_report(summary))
     if summary["evaluations"] and summary["failed"] == summary["evaluations"]:
-        _log(f"hdtc optimize: error: every one of the {summary['evaluations']} trial(s) failed")
+        _log(f"hdtc optimize: error: every one of the {summary['evaluations']} trial(s) failed: "
+             f"{failure_reasons([failure['error'] for failure in summary['failures']])}")
         return EXIT_SIMULATION
     if summary["best"] is None:
         _log(f"hdtc optimize: error: none of the {summary['evaluations']} trial(s) meets the constraints "

@@ -5,6 +5,8 @@
   while it is written) and exchanged with the target in one step when it is complete, so a
   crash, a full disk or a signal leaves the previous results or a folder that says it is
   incomplete, never a mix of old and new files;
+* `StagedFiles`: several files written under hidden names beside their targets and put in
+  place together;
 * `safe_name`: the names that become file or folder names.
 
 Files and folders get the permissions the user's umask gives (tempfile's 0600/0700 are widened
@@ -51,6 +53,8 @@ def safe_name_problem(name: str) -> str:
         return f"is {len(name)} characters long: at most {MAX_NAME_LENGTH}"
     if ".." in name or name == ".":
         return 'must not be "." or contain ".."'
+    if name.startswith("."):
+        return 'must not begin with "." (hidden names are the results\' working files: journals, locks)'
     if not SAFE_NAME.fullmatch(name):
         return "may contain only letters, digits, '.', '_' and '-' (no spaces or path separators)"
     return ""
@@ -154,6 +158,38 @@ def atomic_write(path: Path, data: bytes, check: Optional[Callable[[Path], objec
         if temporary is not None and os.path.exists(temporary):
             os.unlink(temporary)
     return path
+
+
+class StagedFiles:
+    """Files written under hidden names beside their targets (`stage`), then put in place
+    together (`publish`, a rename each) or removed (`discard`): results that take a while to make
+    replace the previous ones only once they are all written."""
+
+    def __init__(self):
+        self._targets = {}
+
+    def stage(self, target: Path) -> Path:
+        """Where to write `target` for now: `.<name>.staged` beside it (its writer holds the lock
+        of the results it belongs to, so the name is its alone)."""
+        target = Path(target)
+        staged = target.with_name(f".{target.name}.staged")
+        self._targets[staged] = target
+        return staged
+
+    def publish(self) -> None:
+        try:
+            for staged, target in self._targets.items():
+                if target.is_file():  # a file replaced keeps its permissions, as with atomic_write
+                    os.chmod(staged, stat.S_IMODE(target.stat().st_mode))
+                os.replace(staged, target)
+        except OSError as error:
+            raise OutputError(f"cannot write results {describe_os_error(error)}") from None
+        self._targets.clear()
+
+    def discard(self) -> None:
+        for staged in self._targets:
+            staged.unlink(missing_ok=True)
+        self._targets.clear()
 
 
 _RENAME_EXCHANGE = 2  # renameat2 flag (Linux ≥ 3.15, glibc ≥ 2.28)

@@ -1,12 +1,14 @@
 """The journal of a study (sweep or optimisation): one CSV row per finished point, resumable.
 
-While a study runs its rows go to ``<name>.partial.csv``, each appended and flushed as it
-arrives, beside ``<name>.partial.json`` (the digest of what the study is: its definition and
-base scenario). When the study ends, the partial journal becomes ``<name>.csv`` (replacing the
-previous study's, which stays untouched until then). `--resume` continues the partial journal
-(or, if there is none, starts from the complete one), but only if its digest matches: rows of
-another definition are never mixed in. A corrupt journal is an error naming its line; only a
-last line cut off by an interruption (no newline at its end) is dropped.
+While a study runs its rows go to the hidden ``.<name>.journal.csv``, each appended and flushed
+as it arrives, beside ``.<name>.journal.json`` (the digest of what the study is: its definition
+and base scenario) and the lock ``.<name>.lock``. Study names do not begin with "." (`safe_name`),
+so these names are never another study's results. When the study ends, the journal becomes
+``<name>.csv`` (replacing the previous study's, which stays untouched until then). `--resume`
+continues the journal (or, if there is none, starts from the complete table), but only if its
+digest matches: rows of another definition are never mixed in. A journal that does not parse, or
+that was changed (a point twice, a row the study's `check` refuses), is an error naming its line;
+only a last line cut off by an interruption (no newline at its end) is dropped.
 """
 import csv
 import fcntl
@@ -14,23 +16,30 @@ import io
 import json
 import os
 from pathlib import Path
-from typing import Dict, List, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
-from ..core.errors import ScenarioError
-from ..core.files import atomic_write, file_mode, make_folder
+from ..core import interrupts
+from ..core.errors import ScenarioError, one_line
+from ..core.files import StagedFiles, atomic_write, file_mode, make_folder
 
-PARTIAL = ".partial"
+CORRUPT = "(the journal is corrupt: run without --resume to start again)"
+
+
+def journal_names(name: str) -> List[str]:
+    """The hidden files of a study named `name` while it runs: its journal, digest and lock."""
+    return [f".{name}.journal.csv", f".{name}.journal.json", f".{name}.lock"]
 
 
 class Journal:
-    """Rows of one study in `folder`, named `name`, whose definition has digest `digest`."""
+    """Rows of one study in `folder`, named `name`, whose definition has digest `digest`; `check`
+    raises ValueError for a row that does not belong to the study (its values, its key)."""
 
-    def __init__(self, folder: Path, name: str, fields: Sequence[str], digest: str):
-        self.folder, self.name, self.fields, self.digest = Path(folder), name, list(fields), digest
+    def __init__(self, folder: Path, name: str, fields: Sequence[str], digest: str,
+                 check: Optional[Callable[[dict], None]] = None):
+        self.folder, self.name, self.fields, self.digest, self.check = Path(folder), name, list(fields), digest, check
         self.complete = self.folder / f"{name}.csv"
-        self.partial = self.folder / f"{name}{PARTIAL}.csv"
-        self.partial_meta = self.folder / f"{name}{PARTIAL}.json"
         self.complete_meta = self.folder / f"{name}.json"
+        self.partial, self.partial_meta, self.lock_path = (self.folder / n for n in journal_names(name))
         self._handle = None
         self._writer = None
         self._lock = None
@@ -40,7 +49,7 @@ class Journal:
         """Claim the journal for this process: a second study with the same name and folder is refused
         (two writers would interleave their rows and rename each other's journal away)."""
         make_folder(self.folder)
-        path = self.folder / f".{self.name}.lock"
+        path = self.lock_path
         try:  # never through a link: a planted link would have the lock truncate a file elsewhere
             descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW, 0o644)
         except OSError as error:
@@ -57,7 +66,7 @@ class Journal:
 
     def unlock(self) -> None:
         if self._lock is not None:
-            (self.folder / f".{self.name}.lock").unlink(missing_ok=True)
+            self.lock_path.unlink(missing_ok=True)
             self._lock.close()
             self._lock = None
 
@@ -75,12 +84,12 @@ class Journal:
                         f"{'another definition or base scenario' if stored else unknown}"
                         f"; the study changed since it was written. Run without --resume to start again, "
                         f"or use another --out")
-                return read_journal(journal, self.fields)
+                return read_journal(journal, self.fields, self.check)
         return []
 
     # -- writing -------------------------------------------------------------------------------------
     def start(self, rows: Sequence[dict]) -> None:
-        """Open the partial journal holding `rows` (those resumed) for appending."""
+        """Open the journal holding `rows` (those resumed) for appending."""
         make_folder(self.folder)
         atomic_write(self.partial_meta, (json.dumps({"digest": self.digest, "name": self.name}) + "\n").encode())
         buffer = io.StringIO()
@@ -104,14 +113,20 @@ class Journal:
             self._handle.close()
             self._handle = None
 
-    def finish(self, summary: Dict[str, object]) -> Path:
-        """The study is done: its journal becomes the complete one, with `summary` beside it."""
+    def finish(self, summary: Dict[str, object], staged: StagedFiles, stale: Sequence[str] = ()) -> Path:
+        """The study is done: its journal becomes the complete table, with `summary` beside it, its
+        `staged` files put in place and the previous study's `stale` files (names in the folder)
+        removed, all at once: a signal meanwhile waits until they are."""
         self.close()
-        os.chmod(self.partial, file_mode())
-        kept = {key: value for key, value in read_meta(self.complete_meta).items() if key in CARRIED}
-        write_meta(self.complete_meta, {"digest": self.digest, "name": self.name, **kept, **summary})
-        os.replace(self.partial, self.complete)
-        self.partial_meta.unlink(missing_ok=True)
+        with interrupts.deferred():
+            for name in stale:
+                (self.folder / name).unlink(missing_ok=True)
+            staged.publish()
+            os.chmod(self.partial, file_mode())
+            kept = {key: value for key, value in read_meta(self.complete_meta).items() if key in CARRIED}
+            write_meta(self.complete_meta, {"digest": self.digest, "name": self.name, **kept, **summary})
+            os.replace(self.partial, self.complete)
+            self.partial_meta.unlink(missing_ok=True)
         return self.complete
 
 
@@ -131,9 +146,10 @@ def write_meta(path: Path, meta: dict) -> None:
     atomic_write(path, (json.dumps(meta, indent=2) + "\n").encode())
 
 
-def read_journal(path: Path, fields: Sequence[str]) -> List[dict]:
+def read_journal(path: Path, fields: Sequence[str], check: Optional[Callable[[dict], None]] = None) -> List[dict]:
     """The rows of a journal. A last line without its newline (cut off by an interruption) is
-    dropped; anything else that does not parse is an error naming the line."""
+    dropped; anything else that does not parse, a point number twice, or a row `check` refuses
+    (ValueError) is an error naming the line."""
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as error:
@@ -147,16 +163,27 @@ def read_journal(path: Path, fields: Sequence[str]) -> List[dict]:
     if header != list(fields):
         raise ScenarioError(f"{path}: line 1: the columns {', '.join(header)} are not this study's "
                             f"({', '.join(fields)})")
-    rows = []
+    rows, lines_of = [], {}  # point number → the line it is on
     for number, values in enumerate(csv.reader(lines[1:]), start=2):
         if len(values) != len(fields):
             raise ScenarioError(f"{path}: line {number}: {len(values)} fields, the journal has {len(fields)} "
-                                "columns (the journal is corrupt: run without --resume to start again)")
+                                f"columns {CORRUPT}")
         row = dict(zip(fields, values))
         try:
-            int(row["point"])
+            point = int(row["point"])
+            if point < 0:
+                raise ValueError
         except ValueError:
             raise ScenarioError(f"{path}: line {number}: point = {row['point']!r} is not a point number "
-                                "(the journal is corrupt)") from None
+                                f"{CORRUPT}") from None
+        if point in lines_of:
+            raise ScenarioError(f"{path}: line {number}: point {point} again (first on line {lines_of[point]}) "
+                                f"{CORRUPT}")
+        lines_of[point] = number
+        try:
+            if check is not None:
+                check(row)
+        except ValueError as error:
+            raise ScenarioError(f"{path}: line {number}: {one_line(error)} {CORRUPT}") from None
         rows.append(row)
     return rows

@@ -22,7 +22,9 @@ values as overrides, its figures or its failure), on the local Dask cluster or a
 many at a time as there are workers (Optuna's ask-and-tell; TPE's constant liar spreads the
 points asked before the others are told). Every finished trial goes to the journal at once
 (`journal.Journal`, as sweeps do); `--resume` tells Optuna the journaled trials again, in their
-order, and asks only for the rest. A failed point (the model has no solution there, an FMU
+order, and asks only for the rest. The results (tables, the optimum's scenario, the plots) are
+staged and put in place together with the table at the end (`write_results`): an interrupted
+study leaves its journal and the previous results as they were. A failed point (the model has no solution there, an FMU
 error) is told as failed and recorded; a point that breaks a constraint is told with its
 violations (`Trial.set_constraint`: TPE's constrained optimisation prefers feasible points, then
 the least violation). CMA-ES in Optuna has no constraint support: there an infeasible point is told as failed.
@@ -33,6 +35,7 @@ import os
 import re
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -42,13 +45,13 @@ from hdtc_physics.parameters import PARAMETERS_BY_NAME
 from hdtc_physics.tomlfile import StrictTable, read_toml
 
 from ..core import interrupts
-from ..core.errors import ClusterError, ScenarioError, one_line
-from ..core.files import atomic_write
+from ..core.errors import ClusterError, ScenarioError
+from ..core.files import StagedFiles, atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
-from .journal import Journal
-from .sweep import (FIGURES, SOLVERS, bounds, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
-                    study_digest, sweepable, typed)
+from .journal import Journal, journal_names, read_meta
+from .sweep import (FIGURES, SOLVERS, bounds, check_row, open_study_file, parquet_bytes, point_key, progress_bar,
+                    run_point, study_digest, sweepable, typed)
 
 SAMPLERS = ("tpe", "cmaes")
 STRUCTURAL = ("gear_count",)  # parameters that cannot vary alone
@@ -57,8 +60,8 @@ MAX_TRIALS = 100_000
 CONSTRAINT = re.compile(r"^\s*(?P<figure>[a-z_0-9]+)\s*(?P<op>>=|<=)\s*(?P<bound>[-+0-9.eE]+)\s*$")
 TRIAL_FIELDS = ("objective", "feasible", "violation")
 # the files of a study besides its journal: tables, the optimum's scenario (and schedule), the plots
-OUTPUT_SUFFIXES = (".csv", ".partial.csv", ".json", ".partial.json", ".parquet", "_best.toml", "_best_schedule.toml",
-                   "_history.png", "_variables.png", "_dynamic_factor.png")
+OUTPUT_SUFFIXES = (".csv", ".json", ".parquet", "_best.toml", "_best_schedule.toml", "_history.png",
+                   "_variables.png", "_dynamic_factor.png")
 
 
 @dataclass(frozen=True)
@@ -329,35 +332,42 @@ def _tell(study, optimization: Optimization, trial, row: dict) -> None:
     study.tell(trial, float(row["_told"]))
 
 
-def _replay(study, optimization: Optimization, rows: Sequence[dict], journal: Path) -> None:
-    """The journaled trials, told again in their order, so that the sampler continues the study; a
-    value that is not a number, or outside its variable's bounds, is an error naming the line."""
-    for line, row in enumerate(rows, start=2):
-        try:
-            _replay_one(study, optimization, row)
-        except ValueError as error:
-            raise ScenarioError(f"{journal}: line {line}: {one_line(error)} (the journal is corrupt: run without "
-                                "--resume to start again)") from None
+def check_trial(optimization: Optimization, row: dict) -> None:
+    """The journal's check of a resumed trial (ValueError): its values numbers within their
+    variables' bounds, its key theirs, and its objective, feasibility and violation those its
+    figures give (a journal's point numbers may have gaps: trials unfinished at an interruption)."""
+    values = typed_trial(row)
+    params = {name: values[name] for name in optimization.variables}
+    for name, value in params.items():
+        lower, upper = optimization.variables[name]
+        if not lower <= value <= upper:
+            raise ValueError(f"{name} = {value!r} is outside the bounds {optimization.variables[name]}")
+    check_row(row, params)
+    judged = _judged(optimization, {**values, "status": row["status"]})
+    for key in TRIAL_FIELDS:
+        if str(judged[key]) != row[key]:
+            raise ValueError(f"{key} = {row[key]!r}, but the trial's figures give {judged[key]!r}")
 
 
-def _replay_one(study, optimization: Optimization, row: dict) -> None:
+def _replay(study, optimization: Optimization, rows: Sequence[dict]) -> None:
+    """The journaled trials (checked: `check_trial`), told again in their order, so that the
+    sampler continues the study."""
     import optuna
     from optuna.trial import TrialState
 
     distributions = _distributions(optimization)
-    values = typed_trial(row)
-    params = {name: values[name] for name in optimization.variables}
-    for name, value in params.items():
-        if not distributions[name].low <= value <= distributions[name].high:
-            raise ValueError(f"{name} = {value!r} is outside the bounds {optimization.variables[name]}")
-    judged = _judged(optimization, {**values, "status": row["status"]})
-    if row["status"] != "ok" or (optimization.sampler == "cmaes" and not judged["feasible"]):
-        trial = optuna.trial.create_trial(state=TrialState.FAIL, params=params, distributions=distributions)
-    else:
-        trial = optuna.trial.create_trial(value=float(judged["_told"]), params=params, distributions=distributions,
-                                          constraints=_constraint_map(optimization, judged["_violations"])
-                                          if optimization.sampler == "tpe" else None)
-    study.add_trial(trial)
+    for row in rows:
+        values = typed_trial(row)
+        params = {name: values[name] for name in optimization.variables}
+        judged = _judged(optimization, {**values, "status": row["status"]})
+        if row["status"] != "ok" or (optimization.sampler == "cmaes" and not judged["feasible"]):
+            trial = optuna.trial.create_trial(state=TrialState.FAIL, params=params, distributions=distributions)
+        else:
+            trial = optuna.trial.create_trial(value=float(judged["_told"]), params=params,
+                                              distributions=distributions,
+                                              constraints=_constraint_map(optimization, judged["_violations"])
+                                              if optimization.sampler == "tpe" else None)
+        study.add_trial(trial)
 
 
 # -- running ----------------------------------------------------------------------------------------
@@ -373,6 +383,7 @@ class OptimizationResult:
     table: Path
     parquet: Path
     evaluate: Callable = None  # what ran each point (`run_design_point`, or a test's stand-in)
+    summary: dict = None       # what `hdtc optimize --json` prints (`write_results`)
 
     @property
     def failed(self) -> List[dict]:
@@ -387,9 +398,10 @@ class OptimizationResult:
 
 def run_optimization(optimization: Optimization, out: Path, *, trials: Optional[int] = None,
                      scheduler: Optional[str] = None, workers: Optional[int] = None, resume: bool = False,
-                     progress: bool = True, timeout: float = DEFAULT_TIMEOUT,
+                     progress: bool = True, timeout: float = DEFAULT_TIMEOUT, plots: bool = True,
                      evaluate: Callable[[str, int, dict, str], dict] = None) -> OptimizationResult:
-    """Run the study to `trials` evaluations in all (the file's budget by default); returns every trial.
+    """Run the study to `trials` evaluations in all (the file's budget by default) and write its
+    results (`write_results`); returns every trial and the summary.
 
     `evaluate(scenario_path, index, point, solver)` runs one point on a worker (a sweep point by
     default) and returns its row: status, error and the figures."""
@@ -400,24 +412,29 @@ def run_optimization(optimization: Optimization, out: Path, *, trials: Optional[
     check_outputs(optimization, out)
     budget = trials or optimization.trials
     names = fieldnames(optimization)
-    journal = Journal(out, optimization.name, names, optimization.digest())
+    journal = Journal(out, optimization.name, names, optimization.digest(), partial(check_trial, optimization))
     if resume:
-        journal.rows_to_resume()  # a journal of another study is refused before anything starts
+        journal.rows_to_resume()  # a journal of another study, or a changed one, is refused before anything starts
     with dask_client(scheduler, workers, timeout) as client:
         journal.lock()
         try:
             rows = journal.rows_to_resume() if resume else []
             budget = max(budget, len(rows))  # a smaller budget keeps every journaled trial and asks for none
             study = _study(optimization)
-            _replay(study, optimization, rows, journal.partial if journal.partial.is_file() else journal.complete)
+            _replay(study, optimization, rows)
             parallel = max(1, len(client.scheduler_info().get("workers", {})) or workers or 1)
-            return _run_trials(optimization, journal, client, study, rows, budget, parallel, progress, out, names,
-                               evaluate)
+            rows = _run_trials(optimization, journal, client, study, rows, budget, parallel, progress, evaluate)
+            result = OptimizationResult(optimization, rows, journal.complete, out / f"{optimization.name}.parquet",
+                                        evaluate)
+            result.summary = write_results(result, journal, plots, stand_in=evaluate is not run_design_point)
+            return result
         finally:
             journal.unlock()
 
 
-def _run_trials(optimization, journal, client, study, rows, budget, parallel, progress, out, names, evaluate):
+def _run_trials(optimization, journal, client, study, rows, budget, parallel, progress, evaluate) -> List[dict]:
+    """Ask, run and tell trials until `budget` are done in all, journaling each; every trial, in
+    trial order. New trials are numbered on from the journal's highest."""
     from concurrent.futures import CancelledError
 
     from distributed import as_completed
@@ -427,22 +444,22 @@ def _run_trials(optimization, journal, client, study, rows, budget, parallel, pr
     bar = progress_bar(progress, budget, len(rows), "trial", "optimize")
     distributions = _distributions(optimization)
     pending: Dict[object, Tuple[object, int, dict]] = {}
-    asked = len(rows)
+    next_point = max((r["point"] for r in rows), default=-1) + 1
     queue = as_completed()
 
-    def ask():
-        nonlocal asked
-        trial = study.ask(distributions)
-        point = {name: trial.params[name] for name in optimization.variables}
-        future = client.submit(evaluate, str(optimization.scenario_path), asked, point, optimization.solver,
-                               pure=False)
-        pending[future] = (trial, asked, point)
-        queue.add(future)
-        asked += 1
+    def ask_more():
+        nonlocal next_point
+        while len(rows) + len(pending) < budget and len(pending) < parallel:
+            trial = study.ask(distributions)
+            point = {name: trial.params[name] for name in optimization.variables}
+            future = client.submit(evaluate, str(optimization.scenario_path), next_point, point,
+                                   optimization.solver, pure=False)
+            pending[future] = (trial, next_point, point)
+            queue.add(future)
+            next_point += 1
 
     try:
-        while asked < budget and len(pending) < parallel:
-            ask()
+        ask_more()
         for future in queue:
             trial, index, point = pending.pop(future)
             try:
@@ -450,7 +467,8 @@ def _run_trials(optimization, journal, client, study, rows, budget, parallel, pr
             except (CancelledError, OSError) as error:  # the scheduler or its connection went away
                 raise ClusterError(f"lost the Dask cluster during trial {index} ({type(error).__name__}); the "
                                    f"journal {journal.partial} keeps the finished trials: --resume continues") from None
-            row = _judged(optimization, {**result, "point": index, "finished_at": time.time()})
+            row = _judged(optimization, {**result, **point, "point": index, "key": point_key(point),
+                                         "finished_at": time.time()})
             _tell(study, optimization, trial, row)
             journal.append(row)
             rows.append(row)
@@ -458,30 +476,20 @@ def _run_trials(optimization, journal, client, study, rows, budget, parallel, pr
                 bar.set_postfix(best=_best_text(rows))
                 bar.update(1)
             interrupts.check()
-            while asked < budget and len(pending) < parallel:
-                ask()
+            ask_more()
     finally:
         if bar is not None:
             bar.close()
         journal.close()
         for future in pending:
             future.cancel()
-    rows = sorted((typed_trial({k: v for k, v in r.items() if not k.startswith("_")}) for r in rows),
+    return sorted((typed_trial({k: v for k, v in r.items() if not k.startswith("_")}) for r in rows),
                   key=lambda r: r["point"])
-    parquet = out / f"{optimization.name}.parquet"
-    atomic_write(parquet, parquet_bytes(rows, names))
-    result = OptimizationResult(optimization, rows, Path(), parquet, evaluate)
-    remove_previous_outputs(journal)
-    best = result.best
-    result.table = journal.finish({"trials": len(rows), "failed": len(result.failed), "solver": optimization.solver,
-                                   "optimization_file": str(optimization.path),
-                                   "best_point": None if best is None else int(best["point"])})
-    return result
 
 
 def output_names(optimization: Optimization) -> List[str]:
-    """Every file a study writes in its folder (the journal's, the tables, the optimum, the plots)."""
-    return [f"{optimization.name}{suffix}" for suffix in OUTPUT_SUFFIXES] + [f".{optimization.name}.lock"]
+    """Every file a study writes in its folder (the tables, the optimum, the plots, the journal's)."""
+    return [f"{optimization.name}{suffix}" for suffix in OUTPUT_SUFFIXES] + journal_names(optimization.name)
 
 
 def check_outputs(optimization: Optimization, out: Path) -> None:
@@ -497,15 +505,12 @@ def check_outputs(optimization: Optimization, out: Path) -> None:
         check_output_file(out / name, inputs=inputs, what="--out")
 
 
-def remove_previous_outputs(journal: Journal) -> None:
-    """Delete the optimum and plots the previous study of this name wrote (listed in its summary),
-    before the new table becomes final: the folder never holds one study's table beside another's
-    optimum. Files the summary does not list (the user's) are left alone."""
-    from .journal import read_meta
-
-    for name in read_meta(journal.complete_meta).get("outputs", []):
-        if isinstance(name, str) and "/" not in name and name.startswith(journal.name):
-            (journal.folder / name).unlink(missing_ok=True)
+def stale_outputs(journal: Journal, written: Sequence[str]) -> List[str]:
+    """The optimum and plots the previous study of this name wrote (listed in its summary) that
+    this one does not replace: removed as the new table becomes final, so the folder never holds
+    one study's table beside another's optimum. Files the summary does not list (the user's) stay."""
+    return [name for name in read_meta(journal.complete_meta).get("outputs", [])
+            if isinstance(name, str) and "/" not in name and name.startswith(journal.name) and name not in written]
 
 
 def typed_trial(row: dict) -> dict:
@@ -623,23 +628,43 @@ def figure_unit(key: str) -> str:
     return QUANTITIES[key].unit
 
 
-# -- the summary --------------------------------------------------------------------------------------
-def _run(optimization: Optimization, scenario_path: Path):
+# -- the results ----------------------------------------------------------------------------------------
+def _run(optimization: Optimization, scenario_path: Path, **overrides):
     from ..results.runs import cosimulate, solve
 
-    scenario = load_scenario(scenario_path)
+    scenario = load_scenario(scenario_path, **overrides)
     return cosimulate(scenario) if optimization.solver == "cosimulation" else solve(scenario)
 
 
-def summarise(result: OptimizationResult, out: Path, plots: bool = True, stand_in: bool = False) -> dict:
-    """The best design and its scenario file, the base scenario's figures, the plots: what `hdtc
-    optimize --json` prints. The base and the optimum are run again here (the plots need their
-    series; the optimum's rerun is its scenario file's check). With a stand-in evaluation the
-    base is evaluated by it too, and no runs or D(v) plot are made."""
+def write_results(result: OptimizationResult, journal: Journal, plots: bool = True, stand_in: bool = False) -> dict:
+    """The tables, the best design's scenario file, the plots, and what `hdtc optimize --json`
+    prints (the best design, the base scenario's figures, the failures). Each file is staged and
+    all are put in place with the table (`Journal.finish`): until then the previous study's results
+    stay as they were. The base and the optimum are run again here (the plots need their series;
+    the optimum's rerun is its staged scenario file's check). With a stand-in evaluation the base
+    is evaluated by it too, and no runs or D(v) plot are made."""
+    staged = StagedFiles()
+    try:
+        summary = _stage_results(result, journal.folder, staged, plots, stand_in)
+        written = [Path(summary["files"][key]).name for key in ("scenario", "schedule") if key in summary["files"]]
+        written += [Path(plot).name for plot in summary["files"].get("plots", [])]
+        best = summary["best"]
+        journal.finish({"trials": len(result.rows), "failed": len(result.failed),
+                        "solver": result.optimization.solver, "optimization_file": str(result.optimization.path),
+                        "best_point": None if best is None else best["trial"], "outputs": written},
+                       staged, stale_outputs(journal, written))
+    finally:
+        staged.discard()
+    return summary
+
+
+def _stage_results(result: OptimizationResult, out: Path, staged: StagedFiles, plots: bool, stand_in: bool) -> dict:
+    """`write_results`' files written to their `staged` places; the summary, naming where they go."""
     from . import optimize_plots
 
     optimization = result.optimization
     files = {"table": str(result.table), "parquet": str(result.parquet)}
+    atomic_write(staged.stage(result.parquet), parquet_bytes(result.rows, fieldnames(optimization)))
     if stand_in:
         base_run = None
         base_figures = figure_values(run_point_stand_in(result, optimization))
@@ -650,34 +675,34 @@ def summarise(result: OptimizationResult, out: Path, plots: bool = True, stand_i
     best_row = result.best
     best = None
     if best_row is not None:
+        rerun = {}  # the optimum's rerun reads the staged schedule
         speeds = {shift_pair(n): float(best_row[n]) for n in optimization.variables if shift_pair(n) is not None}
         if speeds:
             base_schedule = load_scenario(optimization.scenario_path, require_fmus=False).transmission.schedule_file
             schedule_file = out / best_schedule_name(optimization)
-            atomic_write(schedule_file, scaled_schedule_text(base_schedule, speeds).encode())
+            staged_schedule = staged.stage(schedule_file)
+            atomic_write(staged_schedule, scaled_schedule_text(base_schedule, speeds).encode())
+            rerun["shift_schedule"] = str(staged_schedule)
             files["schedule"] = str(schedule_file)
         scenario_file = out / f"{optimization.name}_best.toml"
-        atomic_write(scenario_file, best_scenario_text(optimization, best_row, out).encode())
+        staged_scenario = staged.stage(scenario_file)
+        atomic_write(staged_scenario, best_scenario_text(optimization, best_row, out).encode())
         best = {"parameters": {name: float(best_row[name]) for name in optimization.variables},
                 "objective": float(best_row["objective"]), "figures": figure_values(best_row),
                 "scenario": str(scenario_file), "trial": int(best_row["point"])}
         files["scenario"] = str(scenario_file)
     if plots and result.rows:
         design = {name: base_value(optimization, name) for name in optimization.variables}
-        drawn = [optimize_plots.history_plot(optimization, result.rows, out / f"{optimization.name}_history.png"),
-                 optimize_plots.variables_plot(optimization, result.rows, best_row, design,
-                                               out / f"{optimization.name}_variables.png")]
+        drawn = [out / f"{optimization.name}_{what}.png" for what in ("history", "variables")]
+        optimize_plots.history_plot(optimization, result.rows, staged.stage(drawn[0]))
+        optimize_plots.variables_plot(optimization, result.rows, best_row, design, staged.stage(drawn[1]))
         if best is not None and base_run is not None:
-            best_run = _run(optimization, Path(best["scenario"]))
-            drawn.append(optimize_plots.dynamic_factor_plot(optimization, base_run, best_run,
-                                                            out / f"{optimization.name}_dynamic_factor.png"))
-        files["plots"] = [str(p) for p in drawn]
-    from .journal import read_meta, write_meta
-
-    written = [Path(files[k]).name for k in ("scenario", "schedule") if k in files] + [
-        Path(p).name for p in files.get("plots", [])]
-    write_meta(result.table.with_suffix(".json"), {**read_meta(result.table.with_suffix(".json")), "outputs": written})
+            best_run = _run(optimization, staged_scenario, **rerun)
+            drawn.append(out / f"{optimization.name}_dynamic_factor.png")
+            optimize_plots.dynamic_factor_plot(optimization, base_run, best_run, staged.stage(drawn[-1]))
+        files["plots"] = [str(path) for path in drawn]
     return {"best": best, "base": base, "evaluations": len(result.rows), "failed": len(result.failed),
+            "failures": [{"trial": int(row["point"]), "error": row["error"]} for row in result.failed],
             "objective": optimization.objective_text, "constraints": [str(c) for c in optimization.constraints],
             "files": files}
 

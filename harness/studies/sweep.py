@@ -27,6 +27,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -36,7 +37,7 @@ from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 
 from ..core import interrupts
 from ..core.errors import HdtcError, ScenarioError
-from ..core.files import atomic_write, resolved, safe_name_problem
+from ..core.files import StagedFiles, atomic_write, resolved, safe_name_problem
 from ..scenarios.scenario import Scenario, kind_hint, load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal
@@ -114,8 +115,28 @@ def latin_hypercube(bounds: Dict[str, tuple], samples: int, seed: int) -> List[D
 
 
 def point_key(point: Dict[str, float]) -> str:
-    """A short digest of a point's values: a resumed sweep only reuses rows of the same points."""
+    """A short digest of a point's values: a resumed study only reuses rows of its own points."""
     return hashlib.sha256(json.dumps(point, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def check_row(row: dict, point: Dict[str, float]) -> None:
+    """Refuse (ValueError) a journal row that is not a result of `point`: its status, key or values."""
+    if row["status"] not in ("ok", "failed"):
+        raise ValueError(f"status = {row['status']!r}: must be ok or failed")
+    if any(float(row[name]) != float(value) for name, value in point.items()):
+        given = ", ".join(f"{name} = {row[name]}" for name in point)
+        raise ValueError(f"{given} is not the study's point {row['point']} "
+                         f"({', '.join(f'{name} = {value!r}' for name, value in point.items())})")
+    if row["key"] != point_key(point):
+        raise ValueError(f"key = {row['key']!r} is not that of the point's values ({point_key(point)!r})")
+
+
+def check_sweep_row(points: Sequence[Dict[str, float]], row: dict) -> None:
+    """The journal's check of a resumed sweep's row: one of the sweep's points, with its values."""
+    index = int(row["point"])
+    if index >= len(points):
+        raise ValueError(f"point {index}: the sweep has points 0 to {len(points) - 1}")
+    check_row(row, points[index])
 
 
 def _table(path, name, table) -> StrictTable:
@@ -270,8 +291,8 @@ def run_sweep(sweep: Sweep, out: Path, *, solver: str = "cosimulation", schedule
         check_address(scheduler)
     out = Path(out)
     names = fieldnames(sweep)
-    journal = Journal(out, sweep.name, names, sweep.digest(solver))
     points = sweep.points()
+    journal = Journal(out, sweep.name, names, sweep.digest(solver), partial(check_sweep_row, points))
     if resume:
         journal.rows_to_resume()  # a journal of another sweep is refused before anything starts
     with dask_client(scheduler, workers, timeout) as client:
@@ -285,10 +306,9 @@ def run_sweep(sweep: Sweep, out: Path, *, solver: str = "cosimulation", schedule
 
 def _to_run(journal: Journal, points, resume: bool):
     """(rows kept from the journal, (index, point) still to run)."""
-    keys = {(k, point_key(p)) for k, p in enumerate(points)}
-    done = [r for r in (journal.rows_to_resume() if resume else []) if (int(r["point"]), r["key"]) in keys]
-    finished = {(int(r["point"]), r["key"]) for r in done}
-    return done, [(k, p) for k, p in enumerate(points) if (k, point_key(p)) not in finished]
+    done = journal.rows_to_resume() if resume else []
+    finished = {int(r["point"]) for r in done}
+    return done, [(k, p) for k, p in enumerate(points) if k not in finished]
 
 
 def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, progress, out, names) -> SweepResult:
@@ -319,9 +339,13 @@ def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, p
             future.cancel()
     rows.sort(key=lambda r: int(r["point"]))
     parquet = out / f"{sweep.name}.parquet"
-    atomic_write(parquet, parquet_bytes(rows, names))
-    table = journal.finish({"points": len(rows), "failed": sum(r["status"] != "ok" for r in rows),
-                            "solver": solver, "sweep_file": str(sweep.path)})
+    staged = StagedFiles()
+    try:
+        atomic_write(staged.stage(parquet), parquet_bytes(rows, names))
+        table = journal.finish({"points": len(rows), "failed": sum(r["status"] != "ok" for r in rows),
+                                "solver": solver, "sweep_file": str(sweep.path)}, staged)
+    finally:
+        staged.discard()
     return SweepResult(sweep, rows, table, parquet)
 
 

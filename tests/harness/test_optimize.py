@@ -58,7 +58,8 @@ def test_the_optimiser_finds_a_known_optimum(tmp_path, sampler):
     """40 trials on 2 workers find the stand-in's minimum (30 s at 0.5, 0.115) to within 10 % of each
     range and 0.5 s; the failing region's trials are recorded with their message, not fatal."""
     optimization = load_optimization(optimization_file(tmp_path, sampler=sampler))
-    result = run_optimization(optimization, tmp_path / "out", workers=2, progress=False, evaluate=stand_in)
+    result = run_optimization(optimization, tmp_path / "out", workers=2, progress=False, plots=False,
+                              evaluate=stand_in)
     assert len(result.rows) == 40 and [r["point"] for r in result.rows] == list(range(40))
     best = result.best
     assert abs(best["reducer_ratio"] - 0.5) < 0.04 and abs(best["active_diameter"] - 0.115) < 0.003, best
@@ -98,7 +99,7 @@ def test_the_example_beats_a_five_by_five_grid_and_keeps_its_constraint(fmus, tm
 def test_resume_after_a_kill_continues_the_study(fmus, tmp_path):
     path = optimization_file(tmp_path, trials=8)
     out = tmp_path / "out"
-    journal = out / "probe.partial.csv"
+    journal = out / ".probe.journal.csv"
     fields = fieldnames(load_optimization(path))
     kill_when_journaled([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers", "1",
                          "--quiet"], journal, fields)

@@ -54,7 +54,7 @@ def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp
 def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_path):
     path = sweep_file(tmp_path, 'method = "grid"\n[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.44\ncount = 8\n')
     out = tmp_path / "out"
-    journal = out / "probe.partial.csv"  # the journal of a sweep still running
+    journal = out / ".probe.journal.csv"  # the journal of a sweep still running
     fields = fieldnames(load_sweep(path))
     kill_when_journaled([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--workers", "1",
                          "--quiet"], journal, fields)
@@ -68,7 +68,7 @@ def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_p
     assert after[:len(before)] == before, "the rows of the first run are kept as they were"
     resumed = {int(r["point"]) for r in after[len(before):]}
     assert resumed == set(range(8)) - {int(r["point"]) for r in before}, "only the missing points ran"
-    assert not journal.exists(), "the partial journal became the complete one"
+    assert not journal.exists(), "the journal became the complete table"
 
 
 def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
