@@ -75,3 +75,36 @@ def kill_when_journaled(command, journal, fields, rows: int = 3, timeout: float 
         time.sleep(0.2)
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
+
+
+def hdtc_in_process(argv, cwd: Path):
+    """(exit code, stdout, stderr) of `hdtc argv` run in this process from `cwd` (`hdtc.cli.main`,
+    the error boundary of the `hdtc` script)."""
+    import io
+    import os
+    from contextlib import redirect_stderr, redirect_stdout
+
+    from hdtc.cli import main
+
+    stdout, stderr = io.StringIO(), io.StringIO()
+    previous = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with redirect_stdout(stdout), redirect_stderr(stderr):
+            code = main([str(a) for a in argv])
+    finally:
+        os.chdir(previous)
+    return code, stdout.getvalue(), stderr.getvalue()
+
+
+def rewrite_journal(path: Path, change) -> None:
+    """Rewrite a study's journal or table (CSV) with its rows `change(rows)`: a user's edit."""
+    import csv
+
+    with open(path, newline="") as stream:
+        reader = csv.DictReader(stream)
+        fields, rows = reader.fieldnames, list(reader)
+    with open(path, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=fields, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(change(rows))

@@ -6,7 +6,6 @@ one line with no traceback, and nothing may appear outside the folder the comman
 The faults that need a real process (signals, a closed pipe) or a real file system (full, read-only)
 follow the table.
 """
-import io
 import json
 import os
 import shutil
@@ -15,14 +14,11 @@ import subprocess
 import sys
 import time
 import zipfile
-from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import pytest
 
-from hdtc.cli import main
-
-from support import DATA, ROOT
+from support import DATA, ROOT, hdtc_in_process
 
 PAPER = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 SHORT = f"""[scenario]
@@ -34,18 +30,6 @@ fuel_supply = 1.0
 max_time = 2.0
 steady_state = false
 """
-
-
-def hdtc_in_process(argv, cwd: Path):
-    stdout, stderr = io.StringIO(), io.StringIO()
-    previous = os.getcwd()
-    os.chdir(cwd)
-    try:
-        with redirect_stdout(stdout), redirect_stderr(stderr):
-            code = main([str(a) for a in argv])
-    finally:
-        os.chdir(previous)
-    return code, stdout.getvalue(), stderr.getvalue()
 
 
 def broken_fmu(kind: str, folder: Path, fmus) -> Path:

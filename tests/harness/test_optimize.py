@@ -1,9 +1,12 @@
 """`hdtc optimize` (docs/optimize.md): Optuna finds a known optimum, beats a grid on the example,
-resumes after a kill, records failed points, and refuses bad files naming the field."""
+resumes after a kill, records failed points, refuses bad files naming the field and changed
+journals naming the line, and keeps the previous results whole when interrupted."""
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -11,11 +14,12 @@ from hdtc import api
 from hdtc.core.errors import ScenarioError
 from hdtc.results.runs import solve
 from hdtc.scenarios.scenario import load_scenario
-from hdtc.studies.journal import read_journal
-from hdtc.studies.optimize import fieldnames, load_optimization, run_optimization
-from hdtc.studies.sweep import load_sweep, run_sweep
+from hdtc.studies import optimize
+from hdtc.studies.journal import journal_names, read_journal
+from hdtc.studies.optimize import OUTPUT_SUFFIXES, fieldnames, load_optimization, run_optimization
+from hdtc.studies.sweep import load_sweep, run_sweep, sweepable
 
-from support import ROOT, kill_when_journaled, relative_error
+from support import ROOT, hdtc_in_process, kill_when_journaled, relative_error, rewrite_journal
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 EXAMPLE = ROOT / "scenarios" / "optimize" / "quickest_0_100.toml"
@@ -31,6 +35,12 @@ def stand_in(scenario_path, index, point, solver):
         return {**row, "status": "failed", "error": "the stand-in has no solution there"}
     return {**row, "status": "ok", "error": "", "time_0_100_kmh": 30.0 + 100.0 * (ratio - 0.5) ** 2
             + 1e4 * (diameter - 0.115) ** 2, "max_speed": 40.0 + 100.0 * (0.55 - ratio)}
+
+
+def failing(scenario_path, index, point, solver):
+    """A stand-in whose every trial fails: trial 1 for one reason, the others for another."""
+    return {"point": index, **point, "status": "failed",
+            "error": "the FMU stopped" if index == 1 else "the stand-in has no solution there"}
 
 
 @pytest.fixture(autouse=True)
@@ -233,3 +243,121 @@ def test_the_optimum_of_gear_ratios_is_written_into_the_transmission_table(tmp_p
     scenario_file.write_text(best_scenario_text(optimization, best, tmp_path))
     parameters = load_scenario(scenario_file, require_fmus=False).model_parameters
     assert (parameters.planetary_ratio, parameters.gear_ratio_2) == (1.7, 0.9)
+
+
+def test_no_two_studies_write_a_file_of_one_name(tmp_path):
+    """A study writes its name followed by a suffix (tables, optimum, plots), and hidden files, "."
+    and its name followed by a suffix (journal, digest, lock, staged results); names do not begin
+    with ".". So two studies of different names in one --out never write one file (a study named
+    "s.partial" once lost its results to the journal of one named "s") as long as no suffix ends
+    with another one, which this checks for every sweep and optimisation output."""
+    visible = {".csv", ".json", ".parquet", "_map.png", *(f"_{p}.png" for p in sweepable()), *OUTPUT_SUFFIXES}
+    hidden = {name.removeprefix(".s") for name in journal_names("s")} | {f"{suffix}.staged" for suffix in visible}
+    for suffixes in (visible, hidden):
+        clashes = [(a, b) for a in suffixes for b in suffixes if a != b and a.endswith(b)]
+        assert not clashes, clashes
+    path = optimization_file(tmp_path, name=".s")
+    with pytest.raises(ScenarioError) as failure:
+        load_optimization(path)
+    assert 'name = \'.s\': must not begin with "."' in str(failure.value)
+
+
+def test_an_optimisation_named_a_keeps_the_results_of_one_named_a_partial(tmp_path):
+    """A running study's journal is hidden (.a.journal.csv): a study named "a" in the same --out
+    leaves the table and summary of one named "a.partial" as they were."""
+    out = tmp_path / "out"
+    for name in ("a.partial", "a"):
+        api.optimize(optimization_file(tmp_path, name=name, trials=2), out, workers=1, plots=False, evaluate=stand_in)
+    fields = fieldnames(load_optimization(tmp_path / "a.partial.toml"))
+    assert [r["point"] for r in read_journal(out / "a.partial.csv", fields)] == ["0", "1"]
+    assert json.loads((out / "a.partial.json").read_text())["name"] == "a.partial"
+
+
+def test_a_changed_journal_is_refused_naming_its_line_and_a_gap_is_not_a_change(tmp_path):
+    """--resume refuses (exit 2, one line naming the file and line) a table with a trial twice, a
+    trial whose values are not those of its key, whose objective is not its figures', or whose
+    status is neither ok nor failed. Trials unfinished at an interruption leave gaps: a journal
+    without trial 0 resumes, its new trials numbered on from the highest."""
+    path = optimization_file(tmp_path, trials=2)
+    out = tmp_path / "out"
+    api.optimize(path, out, workers=1, plots=False, evaluate=stand_in)
+    table = out / "probe.csv"
+    original = table.read_text()
+
+    def changed(key, value):
+        def change(rows):
+            rows[1][key] = value
+            return rows
+        return change
+
+    for change, message in ((lambda rows: rows + rows[:1], "line 4: point 0 again (first on line 2)"),
+                            (changed("reducer_ratio", "0.5"), "line 3: key = "),
+                            (changed("objective", "1.0"), "line 3: objective = '1.0', but the trial's figures give"),
+                            (changed("status", "done"), "line 3: status = 'done': must be ok or failed")):
+        table.write_text(original)
+        rewrite_journal(table, change)
+        code, _, stderr = hdtc_in_process(["optimize", path, "--out", out, "--resume", "--trials", "3", "--workers",
+                                           "1", "--no-plots"], tmp_path)
+        assert code == 2 and f"{table}: {message}" in stderr and stderr.count("\n") == 1, stderr
+    table.write_text(original)
+    rewrite_journal(table, lambda rows: rows[1:])
+    api.optimize(path, out, workers=1, resume=True, plots=False, evaluate=stand_in)
+    assert [r["point"] for r in read_journal(table, fieldnames(load_optimization(path)))] == ["1", "2"]
+
+
+def test_every_trial_failed_says_why(fmus, tmp_path, monkeypatch):
+    """Exit 3 and one line with each distinct error and its count, the first trial's first."""
+    monkeypatch.setattr(optimize, "run_design_point", failing)
+    code, _, stderr = hdtc_in_process(["optimize", optimization_file(tmp_path, trials=3), "--out", tmp_path / "out",
+                                       "--workers", "1", "--quiet", "--no-plots"], tmp_path)
+    assert code == 3 and stderr == ("hdtc optimize: error: every one of the 3 trial(s) failed: 2 × the stand-in has "
+                                    "no solution there; 1 × the FMU stopped\n"), stderr
+
+
+@pytest.mark.parametrize("moment", ["trials", "results"])
+def test_an_interrupted_study_leaves_its_journal_and_the_previous_results(fmus, tmp_path, moment):
+    """SIGTERM while the trials run (once one is journaled) or while the results are made (once
+    they are staged: the base and the optimum run again, the plots): exit 143, the previous
+    study's table, summary and optimum as they were, its journal resumable; --resume then puts
+    the table and its optimum in place together."""
+    path = optimization_file(tmp_path, trials=3)
+    out = tmp_path / "out"
+    api.optimize(path, out, trials=8, workers=1, plots=False, evaluate=stand_in)
+
+    def visible():
+        return {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
+
+    previous = visible()
+    assert "probe_best.toml" in previous
+    journal = out / ".probe.journal.csv"
+    fields = fieldnames(load_optimization(path))
+    reached = {"trials": lambda: journal.is_file() and len(read_journal(journal, fields)) >= 1,
+               "results": (out / ".probe.parquet.staged").is_file}[moment]
+    process = subprocess.Popen([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers",
+                                "1", "--quiet"], cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while process.poll() is None and not reached() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert reached(), f"the study ended (exit {process.poll()}) before its {moment} were journaled or staged"
+        process.send_signal(signal.SIGTERM)
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 143 and stderr == "hdtc optimize: terminated\n", stderr
+    assert visible() == previous, "the previous results are untouched"
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [".probe.journal.csv",
+                                                                              ".probe.journal.json"]
+    done = len(read_journal(journal, fields))
+    assert done == 3 if moment == "results" else 1 <= done < 3, done
+    summary = api.optimize(path, out, workers=1, resume=True, plots=False)
+    table = read_journal(out / "probe.csv", fields)
+    assert sorted(int(r["point"]) for r in table) == [0, 1, 2] and summary["evaluations"] == 3
+    best = summary["best"]
+    assert (out / "probe_best.toml").is_file() == (best is not None)
+    if best is not None:
+        assert f"(trial {best['trial']})" in (out / "probe_best.toml").read_text()
+        assert json.loads((out / "probe.json").read_text())["best_point"] == best["trial"]

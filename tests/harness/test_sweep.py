@@ -9,7 +9,7 @@ from hdtc.studies.journal import read_journal
 from hdtc.studies.sweep import fieldnames, load_sweep, point_key, run_point, run_sweep
 from hdtc.core.errors import ScenarioError
 
-from support import ROOT, kill_when_journaled
+from support import ROOT, hdtc_in_process, kill_when_journaled, rewrite_journal
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 
@@ -69,6 +69,50 @@ def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_p
     resumed = {int(r["point"]) for r in after[len(before):]}
     assert resumed == set(range(8)) - {int(r["point"]) for r in before}, "only the missing points ran"
     assert not journal.exists(), "the journal became the complete table"
+
+
+ONE_POINT = 'method = "list"\n[parameters.reducer_ratio]\nvalues = [0.35]\n'
+
+
+def test_a_sweep_named_s_keeps_the_results_of_one_named_s_partial(fmus, tmp_path):
+    """A running sweep's journal is hidden (.s.journal.csv): a sweep named "s" in the same --out
+    leaves the table and summary of one named "s.partial" as they were."""
+    out = tmp_path / "out"
+    for name in ("s.partial", "s"):
+        run_sweep(load_sweep(sweep_file(tmp_path, ONE_POINT, name=name)), out, solver="reference", workers=1,
+                  progress=False)
+    fields = fieldnames(load_sweep(tmp_path / "s.partial.toml"))
+    assert [r["status"] for r in read_journal(out / "s.partial.csv", fields)] == ["ok"]
+    assert json.loads((out / "s.partial.json").read_text())["name"] == "s.partial"
+    assert sorted(p.name for p in out.iterdir()) == ["s.csv", "s.json", "s.parquet", "s.partial.csv",
+                                                     "s.partial.json", "s.partial.parquet"]
+
+
+def test_a_changed_journal_is_refused_naming_its_line(fmus, tmp_path):
+    """--resume refuses (exit 2, one line naming the file and line) a table with a point twice, a
+    point whose values are not the sweep's, or a point the sweep does not have."""
+    path = sweep_file(tmp_path, 'method = "list"\n[parameters.reducer_ratio]\nvalues = [0.35, 0.40]\n')
+    out = tmp_path / "out"
+    run_sweep(load_sweep(path), out, solver="reference", workers=1, progress=False)
+    table = out / "probe.csv"
+    original = table.read_text()
+
+    def moved(rows):
+        rows[1]["point"] = "2"
+        return rows
+
+    def changed(rows):
+        rows[1]["reducer_ratio"] = "0.45"
+        return rows
+
+    for change, message in ((lambda rows: rows + rows[:1], "line 4: point 0 again (first on line 2)"),
+                            (changed, "line 3: reducer_ratio = 0.45 is not the study's point 1 (reducer_ratio = 0.4)"),
+                            (moved, "line 3: point 2: the sweep has points 0 to 1")):
+        table.write_text(original)
+        rewrite_journal(table, change)
+        code, _, stderr = hdtc_in_process(["sweep", path, "--out", out, "--resume", "--solver", "reference",
+                                           "--workers", "1", "--no-plots"], tmp_path)
+        assert code == 2 and f"{table}: {message}" in stderr and stderr.count("\n") == 1, stderr
 
 
 def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
