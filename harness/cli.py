@@ -3,7 +3,8 @@ the Python API (`hdtc.api`) and prints; `main` is the one error boundary.
 
 Exit codes: 0 success; 1 problems found (`check`, `regress`: the count is printed); 2 bad input
 (a file, value, argument, path or address that cannot be used); 3 a simulation stopped on an
-FMU error (its results are written, marked incomplete), or every point of a sweep failed; 4 an
+FMU error (its results are written, marked incomplete), every point of a sweep or trial of an
+optimisation failed, or no trial is feasible; 4 an
 FMU file could not be built, validated or loaded; 5 an internal error (a bug: rerun with
 --debug and report the traceback); 130 interrupted (SIGINT), 143 terminated (SIGTERM); 141 the
 reader of stdout went away. Every failure is one line on stderr; `--debug` (or HDTC_DEBUG=1)
