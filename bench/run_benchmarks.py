@@ -295,7 +295,7 @@ from pathlib import Path
 from hdtc.studies.sweep import load_sweep, run_sweep
 sweep = load_sweep(sys.argv[1])
 started = time.perf_counter()
-rows = run_sweep(sweep, Path(sys.argv[2]), workers=int(sys.argv[3]), progress=False).rows
+rows = run_sweep(sweep, Path(sys.argv[2]), workers=int(sys.argv[3]), progress=False, plots=False).rows
 finished = sorted(float(r["finished_at"]) for r in rows)
 print(json.dumps({"wall": time.perf_counter() - started, "points": len(rows),
                   "run_time": sum(float(r["wall_time"]) for r in rows),

@@ -74,13 +74,10 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
 
     definition = load_sweep(sweep_file, max_points=max_points or DEFAULT_MAX_POINTS)
     result = run_sweep(definition, Path(out), solver=solver, scheduler=scheduler, workers=workers,
-                       resume=resume, progress=progress, timeout=timeout or DEFAULT_TIMEOUT)
+                       resume=resume, progress=progress, timeout=timeout or DEFAULT_TIMEOUT, plots=plots)
     files = {"table": str(result.table), "parquet": str(result.parquet)}
-    from .studies.sweep_plots import refresh_sweep_plots
-
-    drawn = refresh_sweep_plots(definition, result.rows, Path(out), draw=plots)
     if plots:
-        files["plots"] = [str(p) for p in drawn]
+        files["plots"] = [str(p) for p in result.plots]
     frame = pandas.DataFrame([typed(r) for r in result.rows])
     frame.attrs.update(name=definition.name, files=files, failed=len(result.failed), points=len(result.rows))
     return frame
@@ -91,7 +88,8 @@ def optimize(optimization_file: PathLike, out: PathLike = "out/optimize", *, tri
              timeout: Optional[float] = None, progress: bool = False, plots: bool = True, evaluate=None) -> dict:
     """Optimise a design with Optuna on Dask (docs/optimize.md). Returns the summary `hdtc optimize
     --json` prints: best (parameters, objective, figures, scenario file), base, evaluations,
-    failed, failures (trial and error), and the files written. `evaluate` replaces the point runner (a stand-in, for tests)."""
+    failed, failures (trial and error), and the files written. `evaluate` replaces the point
+    runner (a stand-in, for tests)."""
     from .studies.cluster import DEFAULT_TIMEOUT
     from .studies.optimize import load_optimization, run_optimization
 

@@ -108,3 +108,33 @@ def rewrite_journal(path: Path, change) -> None:
         writer = csv.DictWriter(stream, fieldnames=fields, lineterminator="\n")
         writer.writeheader()
         writer.writerows(change(rows))
+
+
+def signal_when(command, reached, signum, timeout: float = 300.0):
+    """Run `command` (an hdtc process) in a session of its own, send it `signum` once `reached()`
+    is true, and return (exit code, stderr); AssertionError if it ended first. The process and its
+    workers are killed if anything goes wrong."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    process = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + timeout
+        while process.poll() is None and not reached() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert reached(), f"{command[3]} ended (exit {process.poll()}) before the moment to signal it"
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    return process.returncode, stderr
+
+
+def visible_files(folder: Path) -> dict:
+    """{name: content} of the files in `folder` that are not hidden (a study's results)."""
+    return {path.name: path.read_bytes() for path in folder.iterdir() if not path.name.startswith(".")}

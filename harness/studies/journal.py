@@ -113,24 +113,28 @@ class Journal:
             self._handle.close()
             self._handle = None
 
-    def finish(self, summary: Dict[str, object], staged: StagedFiles, stale: Sequence[str] = ()) -> Path:
-        """The study is done: its journal becomes the complete table, with `summary` beside it, its
-        `staged` files put in place and the previous study's `stale` files (names in the folder)
-        removed, all at once: a signal meanwhile waits until they are."""
+    def finish(self, summary: Dict[str, object], staged: StagedFiles, outputs: Sequence[str] = ()) -> Path:
+        """The study is done: its journal becomes the complete table, with `summary` beside it
+        listing the study's `outputs` (names of its other files, `staged`), which are put in place,
+        and the outputs of the previous study of this name that these do not replace removed (so no
+        file of other results stays beside the table; files it does not list, the user's, stay):
+        all at once, a signal meanwhile waits until they are."""
         self.close()
         with interrupts.deferred():
-            for name in stale:
+            for name in self._stale(outputs):
                 (self.folder / name).unlink(missing_ok=True)
             staged.publish()
             os.chmod(self.partial, file_mode())
-            kept = {key: value for key, value in read_meta(self.complete_meta).items() if key in CARRIED}
-            write_meta(self.complete_meta, {"digest": self.digest, "name": self.name, **kept, **summary})
+            write_meta(self.complete_meta, {"digest": self.digest, "name": self.name, **summary,
+                                            "outputs": list(outputs)})
             os.replace(self.partial, self.complete)
             self.partial_meta.unlink(missing_ok=True)
         return self.complete
 
-
-CARRIED = ("plots",)  # what the summary keeps from the previous study's: the files drawn from it
+    def _stale(self, outputs: Sequence[str]) -> List[str]:
+        listed = read_meta(self.complete_meta).get("outputs")
+        return [name for name in listed if isinstance(name, str) and "/" not in name
+                and name.startswith(f"{self.name}_") and name not in outputs] if isinstance(listed, list) else []
 
 
 def read_meta(path: Path) -> dict:

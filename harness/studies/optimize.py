@@ -49,7 +49,7 @@ from ..core.errors import ClusterError, ScenarioError
 from ..core.files import StagedFiles, atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
-from .journal import Journal, journal_names, read_meta
+from .journal import Journal, journal_names
 from .sweep import (FIGURES, SOLVERS, bounds, check_row, open_study_file, parquet_bytes, point_key, progress_bar,
                     run_point, study_digest, sweepable, typed)
 
@@ -505,14 +505,6 @@ def check_outputs(optimization: Optimization, out: Path) -> None:
         check_output_file(out / name, inputs=inputs, what="--out")
 
 
-def stale_outputs(journal: Journal, written: Sequence[str]) -> List[str]:
-    """The optimum and plots the previous study of this name wrote (listed in its summary) that
-    this one does not replace: removed as the new table becomes final, so the folder never holds
-    one study's table beside another's optimum. Files the summary does not list (the user's) stay."""
-    return [name for name in read_meta(journal.complete_meta).get("outputs", [])
-            if isinstance(name, str) and "/" not in name and name.startswith(journal.name) and name not in written]
-
-
 def typed_trial(row: dict) -> dict:
     """A journal row (strings) with numbers as floats and `feasible` as a boolean (None if failed)."""
     feasible = row.get("feasible")
@@ -639,10 +631,11 @@ def _run(optimization: Optimization, scenario_path: Path, **overrides):
 def write_results(result: OptimizationResult, journal: Journal, plots: bool = True, stand_in: bool = False) -> dict:
     """The tables, the best design's scenario file, the plots, and what `hdtc optimize --json`
     prints (the best design, the base scenario's figures, the failures). Each file is staged and
-    all are put in place with the table (`Journal.finish`): until then the previous study's results
-    stay as they were. The base and the optimum are run again here (the plots need their series;
-    the optimum's rerun is its staged scenario file's check). With a stand-in evaluation the base
-    is evaluated by it too, and no runs or D(v) plot are made."""
+    all are put in place with the table (`Journal.finish`, which also removes the previous study's
+    optimum and plots this one does not replace): until then the previous results stay as they
+    were. The base and the optimum are run again here (the plots need their series; the optimum's
+    rerun is its staged scenario file's check). With a stand-in evaluation the base is evaluated
+    by it too, and no runs or D(v) plot are made."""
     staged = StagedFiles()
     try:
         summary = _stage_results(result, journal.folder, staged, plots, stand_in)
@@ -651,8 +644,7 @@ def write_results(result: OptimizationResult, journal: Journal, plots: bool = Tr
         best = summary["best"]
         journal.finish({"trials": len(result.rows), "failed": len(result.failed),
                         "solver": result.optimization.solver, "optimization_file": str(result.optimization.path),
-                        "best_point": None if best is None else best["trial"], "outputs": written},
-                       staged, stale_outputs(journal, written))
+                        "best_point": None if best is None else best["trial"]}, staged, written)
     finally:
         staged.discard()
     return summary

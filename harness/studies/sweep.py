@@ -272,8 +272,9 @@ def fieldnames(sweep: Sweep) -> List[str]:
 class SweepResult:
     sweep: Sweep
     rows: List[dict]
-    table: Path      # the complete journal (CSV)
+    table: Path          # the complete journal (CSV)
     parquet: Path
+    plots: List[Path]    # the plots drawn (none with plots=False)
 
     @property
     def failed(self) -> List[dict]:
@@ -282,24 +283,23 @@ class SweepResult:
 
 def run_sweep(sweep: Sweep, out: Path, *, solver: str = "cosimulation", scheduler: Optional[str] = None,
               workers: Optional[int] = None, resume: bool = False, progress: bool = True,
-              timeout: float = DEFAULT_TIMEOUT) -> SweepResult:
-    """Run the sweep's missing points on Dask; returns all result rows (done before and now).
+              timeout: float = DEFAULT_TIMEOUT, plots: bool = True) -> SweepResult:
+    """Run the sweep's missing points on Dask and write its tables and plots; returns all result
+    rows (done before and now).
 
     Nothing in `out` changes before the cluster is reached; the previous results are replaced
-    only when this sweep has finished."""
+    only when this sweep has finished, all at once (`Journal.finish`)."""
     if scheduler:
         check_address(scheduler)
-    out = Path(out)
-    names = fieldnames(sweep)
     points = sweep.points()
-    journal = Journal(out, sweep.name, names, sweep.digest(solver), partial(check_sweep_row, points))
+    journal = Journal(Path(out), sweep.name, fieldnames(sweep), sweep.digest(solver), partial(check_sweep_row, points))
     if resume:
         journal.rows_to_resume()  # a journal of another sweep is refused before anything starts
     with dask_client(scheduler, workers, timeout) as client:
         journal.lock()
         try:
             rows, missing = _to_run(journal, points, resume)
-            return _run_points(sweep, journal, client, rows, missing, solver, progress, out, names)
+            return _run_points(sweep, journal, client, rows, missing, solver, progress, plots)
         finally:
             journal.unlock()
 
@@ -311,9 +311,11 @@ def _to_run(journal: Journal, points, resume: bool):
     return done, [(k, p) for k, p in enumerate(points) if k not in finished]
 
 
-def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, progress, out, names) -> SweepResult:
-    """Submit the missing points, journal each result as it comes, then write the tables."""
+def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, progress, plots) -> SweepResult:
+    """Submit the missing points, journal each result as it comes, then write the tables and plots."""
     from distributed import as_completed
+
+    from .sweep_plots import write_sweep_plots
 
     total = len(rows) + len(missing)
     journal.start(rows)
@@ -338,15 +340,16 @@ def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, p
         for future in futures:
             future.cancel()
     rows.sort(key=lambda r: int(r["point"]))
-    parquet = out / f"{sweep.name}.parquet"
+    parquet = journal.folder / f"{sweep.name}.parquet"
     staged = StagedFiles()
     try:
-        atomic_write(staged.stage(parquet), parquet_bytes(rows, names))
+        atomic_write(staged.stage(parquet), parquet_bytes(rows, journal.fields))
+        drawn = write_sweep_plots(sweep, rows, journal.folder, staged) if plots else []
         table = journal.finish({"points": len(rows), "failed": sum(r["status"] != "ok" for r in rows),
-                                "solver": solver, "sweep_file": str(sweep.path)}, staged)
+                                "solver": solver, "sweep_file": str(sweep.path)}, staged, [p.name for p in drawn])
     finally:
         staged.discard()
-    return SweepResult(sweep, rows, table, parquet)
+    return SweepResult(sweep, rows, table, parquet, drawn)
 
 
 def progress_bar(enabled: bool, total: int, initial: int, unit: str = "point", desc: str = "sweep"):

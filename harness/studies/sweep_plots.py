@@ -9,8 +9,8 @@ from typing import List
 from hdtc_physics.outputs import QUANTITIES
 from hdtc_physics.parameters import PARAMETERS_BY_NAME
 
+from ..core.files import StagedFiles
 from ..scenarios.scenario import load_scenario
-from .journal import read_meta, write_meta
 from .sweep import Sweep, typed
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -52,7 +52,7 @@ def _half_cell(values, value) -> float:
     return (neighbours[-1] - neighbours[0]) / (len(neighbours) - 1) / 2
 
 
-def heat_maps(sweep: Sweep, rows, design, out: Path) -> Path:
+def heat_maps(sweep: Sweep, rows, design, path: Path) -> Path:
     import numpy as np
     from matplotlib.patches import Rectangle
 
@@ -86,10 +86,10 @@ def heat_maps(sweep: Sweep, rows, design, out: Path) -> Path:
         _ticks(axis, xs, "x")
         _ticks(axis, ys, "y")
         axis.legend(loc="upper left", fontsize=7, framealpha=0.8)
-    return save_figure(figure, out / f"{sweep.name}_map.png", dpi=100)
+    return save_figure(figure, path, dpi=100)
 
 
-def line_plots(sweep: Sweep, rows, design, x_name: str, out: Path) -> Path:
+def line_plots(sweep: Sweep, rows, design, x_name: str, path: Path) -> Path:
     from ..results.plots import new_figure, save_figure
 
     others = [n for n in sweep.parameters if n != x_name]
@@ -113,33 +113,20 @@ def line_plots(sweep: Sweep, rows, design, x_name: str, out: Path) -> Path:
         axis.grid(True, alpha=0.3)
     if len(groups) <= 8:
         axes[0][0].legend(fontsize=7, title=None if not others else "each line:", title_fontsize=7)
-    return save_figure(figure, out / f"{sweep.name}_{x_name}.png", dpi=100)
+    return save_figure(figure, path, dpi=100)
 
 
-def refresh_sweep_plots(sweep: Sweep, rows: List[dict], out: Path, draw: bool = True) -> List[Path]:
-    """Draw the sweep's plots (unless not `draw`), then remove those an earlier run of this sweep
-    drew that this one did not (another parameter set, or --no-plots): the folder never shows a
-    plot of other results. The plots drawn are listed in the sweep's summary `<name>.json`."""
-    meta_path = out / f"{sweep.name}.json"
-    meta = read_meta(meta_path)
-    written = write_sweep_plots(sweep, rows, out) if draw else []
-    names = [path.name for path in written]
-    for stale in set(meta.get("plots", [])) - set(names):
-        if isinstance(stale, str) and Path(stale).name == stale and stale.endswith(".png"):
-            (out / stale).unlink(missing_ok=True)
-    if meta or names:
-        write_meta(meta_path, {**meta, "plots": names})
-    return written
-
-
-def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path) -> List[Path]:
+def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path, staged: StagedFiles) -> List[Path]:
+    """Draw the sweep's plots to their `staged` places; the files in `out` they become."""
     rows = [typed(r) for r in rows if r["status"] == "ok"]
     if not rows:
         return []
     design = design_point(sweep)
     written = []
     if len(sweep.parameters) == 2 and sweep.method == "grid":
-        written.append(heat_maps(sweep, rows, design, out))
+        written.append(out / f"{sweep.name}_map.png")
+        heat_maps(sweep, rows, design, staged.stage(written[-1]))
     for x_name in sweep.parameters:
-        written.append(line_plots(sweep, rows, design, x_name, out))
+        written.append(out / f"{sweep.name}_{x_name}.png")
+        line_plots(sweep, rows, design, x_name, staged.stage(written[-1]))
     return written

@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -19,7 +18,8 @@ from hdtc.studies.journal import journal_names, read_journal
 from hdtc.studies.optimize import OUTPUT_SUFFIXES, fieldnames, load_optimization, run_optimization
 from hdtc.studies.sweep import load_sweep, run_sweep, sweepable
 
-from support import ROOT, hdtc_in_process, kill_when_journaled, relative_error, rewrite_journal
+from support import (ROOT, hdtc_in_process, kill_when_journaled, relative_error, rewrite_journal, signal_when,
+                     visible_files)
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 EXAMPLE = ROOT / "scenarios" / "optimize" / "quickest_0_100.toml"
@@ -95,7 +95,8 @@ def test_the_example_beats_a_five_by_five_grid_and_keeps_its_constraint(fmus, tm
     grid.write_text(f'[sweep]\nname = "grid"\nscenario = "{BASE}"\nmethod = "grid"\n'
                     '[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.70\ncount = 5\n'
                     '[parameters.active_diameter]\nstart = 0.10\nstop = 0.13\ncount = 5\n')
-    rows = run_sweep(load_sweep(grid), tmp_path / "grid", solver="reference", workers=2, progress=False).rows
+    rows = run_sweep(load_sweep(grid), tmp_path / "grid", solver="reference", workers=2, progress=False,
+                     plots=False).rows
     feasible = [float(r["time_0_100_kmh"]) for r in rows
                 if r["status"] == "ok" and r["time_0_100_kmh"] != "" and float(r["max_speed"]) >= 40.0]
     assert feasible, "no grid point keeps the constraint"
@@ -323,36 +324,20 @@ def test_an_interrupted_study_leaves_its_journal_and_the_previous_results(fmus, 
     path = optimization_file(tmp_path, trials=3)
     out = tmp_path / "out"
     api.optimize(path, out, trials=8, workers=1, plots=False, evaluate=stand_in)
-
-    def visible():
-        return {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
-
-    previous = visible()
+    previous = visible_files(out)
     assert "probe_best.toml" in previous
     journal = out / ".probe.journal.csv"
     fields = fieldnames(load_optimization(path))
     reached = {"trials": lambda: journal.is_file() and len(read_journal(journal, fields)) >= 1,
                "results": (out / ".probe.parquet.staged").is_file}[moment]
-    process = subprocess.Popen([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers",
-                                "1", "--quiet"], cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 300
-        while process.poll() is None and not reached() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert reached(), f"the study ended (exit {process.poll()}) before its {moment} were journaled or staged"
-        process.send_signal(signal.SIGTERM)
-        _, stderr = process.communicate(timeout=120)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
-    assert process.returncode == 143 and stderr == "hdtc optimize: terminated\n", stderr
-    assert visible() == previous, "the previous results are untouched"
+    code, stderr = signal_when([sys.executable, "-m", "hdtc", "optimize", str(path), "--out", str(out), "--workers",
+                                "1", "--quiet"], reached, signal.SIGTERM)
+    assert code == 143 and stderr == "hdtc optimize: terminated\n", stderr
+    assert visible_files(out) == previous, "the previous results are untouched"
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [".probe.journal.csv",
                                                                               ".probe.journal.json"]
     done = len(read_journal(journal, fields))
-    assert done == 3 if moment == "results" else 1 <= done < 3, done
+    assert (done == 3) if moment == "results" else (1 <= done < 3), done
     summary = api.optimize(path, out, workers=1, resume=True, plots=False)
     table = read_journal(out / "probe.csv", fields)
     assert sorted(int(r["point"]) for r in table) == [0, 1, 2] and summary["evaluations"] == 3

@@ -1,5 +1,6 @@
 """Design sweeps on Dask: same numbers as point by point, resume, failed points, file errors."""
 import json
+import signal
 import subprocess
 import sys
 
@@ -9,7 +10,7 @@ from hdtc.studies.journal import read_journal
 from hdtc.studies.sweep import fieldnames, load_sweep, point_key, run_point, run_sweep
 from hdtc.core.errors import ScenarioError
 
-from support import ROOT, hdtc_in_process, kill_when_journaled, rewrite_journal
+from support import ROOT, hdtc_in_process, kill_when_journaled, rewrite_journal, signal_when, visible_files
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 
@@ -30,7 +31,7 @@ values = [0.75, 1.0]
 
 def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, GRID))
-    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False).rows
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False, plots=False).rows
     assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
     assert len({r["worker"] for r in rows}) == 2, "both workers took points"
     for row, (index, point) in zip(rows, enumerate(sweep.points())):
@@ -46,7 +47,7 @@ def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
 
 def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, 'method = "list"\n[parameters.planetary_efficiency]\nvalues = [0.98, 1.2, 0.95]\n'))
-    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False).rows
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False, plots=False).rows
     assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
     assert "planetary_efficiency = 1.2: must be in (0, 1]" in rows[1]["error"]
 
@@ -62,7 +63,7 @@ def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_p
     assert 3 <= len(before) < 8, f"{len(before)} points were done when the sweep was killed"
     assert not (out / "probe.csv").exists(), "no complete table before the sweep is complete"
     sweep = load_sweep(path)
-    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False).rows
+    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False, plots=False).rows
     assert sorted(int(r["point"]) for r in rows) == list(range(8)), "every point exactly once"
     after = read_journal(out / "probe.csv", fields)
     assert after[:len(before)] == before, "the rows of the first run are kept as they were"
@@ -80,7 +81,7 @@ def test_a_sweep_named_s_keeps_the_results_of_one_named_s_partial(fmus, tmp_path
     out = tmp_path / "out"
     for name in ("s.partial", "s"):
         run_sweep(load_sweep(sweep_file(tmp_path, ONE_POINT, name=name)), out, solver="reference", workers=1,
-                  progress=False)
+                  progress=False, plots=False)
     fields = fieldnames(load_sweep(tmp_path / "s.partial.toml"))
     assert [r["status"] for r in read_journal(out / "s.partial.csv", fields)] == ["ok"]
     assert json.loads((out / "s.partial.json").read_text())["name"] == "s.partial"
@@ -93,7 +94,7 @@ def test_a_changed_journal_is_refused_naming_its_line(fmus, tmp_path):
     point whose values are not the sweep's, or a point the sweep does not have."""
     path = sweep_file(tmp_path, 'method = "list"\n[parameters.reducer_ratio]\nvalues = [0.35, 0.40]\n')
     out = tmp_path / "out"
-    run_sweep(load_sweep(path), out, solver="reference", workers=1, progress=False)
+    run_sweep(load_sweep(path), out, solver="reference", workers=1, progress=False, plots=False)
     table = out / "probe.csv"
     original = table.read_text()
 
@@ -113,6 +114,27 @@ def test_a_changed_journal_is_refused_naming_its_line(fmus, tmp_path):
         code, _, stderr = hdtc_in_process(["sweep", path, "--out", out, "--resume", "--solver", "reference",
                                            "--workers", "1", "--no-plots"], tmp_path)
         assert code == 2 and f"{table}: {message}" in stderr and stderr.count("\n") == 1, stderr
+
+
+def test_a_sweep_terminated_while_its_plots_are_drawn_leaves_the_previous_results(fmus, tmp_path):
+    """SIGTERM once the table is staged (the plots being drawn): exit 143, the previous sweep's
+    table, summary and plots as they were, its journal complete; --resume puts the new ones in place."""
+    path = sweep_file(tmp_path, ONE_POINT)
+    out = tmp_path / "out"
+    run_sweep(load_sweep(path), out, solver="reference", workers=1, progress=False)
+    previous = visible_files(out)
+    assert "probe_reducer_ratio.png" in previous
+    code, stderr = signal_when([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--solver",
+                                "reference", "--workers", "1", "--quiet"], (out / ".probe.parquet.staged").is_file,
+                               signal.SIGTERM)
+    assert code == 143 and stderr == "hdtc sweep: terminated\n", stderr
+    assert visible_files(out) == previous, "the previous results are untouched"
+    fields = fieldnames(load_sweep(path))
+    assert len(read_journal(out / ".probe.journal.csv", fields)) == 1
+    again = run_sweep(load_sweep(path), out, solver="reference", workers=1, resume=True, progress=False)
+    assert [p.name for p in again.plots] == ["probe_reducer_ratio.png"]
+    assert json.loads((out / "probe.json").read_text())["outputs"] == ["probe_reducer_ratio.png"]
+    assert not (out / ".probe.journal.csv").exists()
 
 
 def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
