@@ -24,10 +24,11 @@ points asked before the others are told). Every finished trial goes to the journ
 (`journal.Journal`, as sweeps do); `--resume` tells Optuna the journaled trials again, in their
 order, and asks only for the rest. The results (tables, the optimum's scenario, the plots) are
 staged and put in place together with the table at the end (`write_results`): an interrupted
-study leaves its journal and the previous results as they were. A failed point (the model has no solution there, an FMU
-error) is told as failed and recorded; a point that breaks a constraint is told with its
-violations (`Trial.set_constraint`: TPE's constrained optimisation prefers feasible points, then
-the least violation). CMA-ES in Optuna has no constraint support: there an infeasible point is told as failed.
+study leaves its journal and the previous results as they were. A failed point (the model has
+no solution there, an FMU error) is told as failed and recorded; a point that breaks a
+constraint is told with its violations (`Trial.set_constraint`: TPE's constrained optimisation
+prefers feasible points, then the least violation). CMA-ES in Optuna has no constraint support:
+there an infeasible point is told as failed.
 """
 import json
 import math
@@ -352,22 +353,25 @@ def check_trial(optimization: Optimization, row: dict) -> None:
 def _replay(study, optimization: Optimization, rows: Sequence[dict]) -> None:
     """The journaled trials (checked: `check_trial`), told again in their order, so that the
     sampler continues the study."""
+    for row in rows:
+        _replay_one(study, optimization, row)
+
+
+def _replay_one(study, optimization: Optimization, row: dict) -> None:
     import optuna
     from optuna.trial import TrialState
 
     distributions = _distributions(optimization)
-    for row in rows:
-        values = typed_trial(row)
-        params = {name: values[name] for name in optimization.variables}
-        judged = _judged(optimization, {**values, "status": row["status"]})
-        if row["status"] != "ok" or (optimization.sampler == "cmaes" and not judged["feasible"]):
-            trial = optuna.trial.create_trial(state=TrialState.FAIL, params=params, distributions=distributions)
-        else:
-            trial = optuna.trial.create_trial(value=float(judged["_told"]), params=params,
-                                              distributions=distributions,
-                                              constraints=_constraint_map(optimization, judged["_violations"])
-                                              if optimization.sampler == "tpe" else None)
-        study.add_trial(trial)
+    values = typed_trial(row)
+    params = {name: values[name] for name in optimization.variables}
+    judged = _judged(optimization, {**values, "status": row["status"]})
+    if row["status"] != "ok" or (optimization.sampler == "cmaes" and not judged["feasible"]):
+        trial = optuna.trial.create_trial(state=TrialState.FAIL, params=params, distributions=distributions)
+    else:
+        trial = optuna.trial.create_trial(value=float(judged["_told"]), params=params, distributions=distributions,
+                                          constraints=_constraint_map(optimization, judged["_violations"])
+                                          if optimization.sampler == "tpe" else None)
+    study.add_trial(trial)
 
 
 # -- running ----------------------------------------------------------------------------------------

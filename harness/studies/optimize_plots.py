@@ -32,12 +32,13 @@ def history_plot(optimization: Optimization, rows: List[dict], path: Path) -> Pa
             ax.plot([r["point"] for r in chosen], [r["objective"] for r in chosen], style, label=label,
                     color="tab:blue" if flag else "tab:red", markersize=4)
     best, trace = np.inf, []
-    for row in sorted(rows, key=lambda r: r["point"]):
+    ordered = sorted(rows, key=lambda r: r["point"])  # trial numbers may have gaps (an interrupted study)
+    for row in ordered:
         if row["status"] == "ok" and row["feasible"] is True:
             best = min(best, row["objective"])
         trace.append(best)
     if np.isfinite(trace).any():
-        ax.step(range(len(trace)), trace, where="post", color="tab:green", label="best feasible so far")
+        ax.step([r["point"] for r in ordered], trace, where="post", color="tab:green", label="best feasible so far")
     failed = sum(r["status"] != "ok" for r in rows)
     ax.set_xlabel("trial")
     ax.set_ylabel(objective_label(optimization))
