@@ -116,13 +116,10 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
     max_points = arguments.MAX_POINTS.check("max_points", max_points, optional=True)
     options, plots = _cluster_options(scheduler, workers, timeout, resume, progress), arguments.flag("plots", plots)
     definition = load_sweep(sweep_file, max_points=max_points or DEFAULT_MAX_POINTS)
-    result = run_sweep(definition, out, solver=solver, **options)
+    result = run_sweep(definition, out, solver=solver, plots=plots, **options)
     files = {"table": str(result.table), "parquet": str(result.parquet)}
-    from .studies.sweep_plots import refresh_sweep_plots
-
-    drawn = refresh_sweep_plots(definition, result.rows, out, draw=plots)
     if plots:
-        files["plots"] = [str(p) for p in drawn]
+        files["plots"] = [str(p) for p in result.plots]
     frame = pandas.DataFrame([typed(r) for r in result.rows])
     frame.attrs.update(name=definition.name, files=files, failed=len(result.failed), points=len(result.rows))
     return frame
@@ -133,18 +130,16 @@ def optimize(optimization_file: PathLike, out: PathLike = "out/optimize", *, tri
              timeout: Optional[float] = None, progress: bool = False, plots: bool = True, evaluate=None) -> dict:
     """Optimise a design with Optuna on Dask (docs/optimize.md). Returns the summary `hdtc optimize
     --json` prints: best (parameters, objective, figures, scenario file), base, evaluations,
-    failed, and the files written. `evaluate` replaces the point runner (a stand-in, for tests)."""
-    from .studies.optimize import load_optimization, run_optimization, summarise
+    failed, failures (trial and error), and the files written. `evaluate` replaces the point
+    runner (a stand-in, for tests)."""
+    from .studies.optimize import load_optimization, run_optimization
 
     optimization_file, out = arguments.path("optimization_file", optimization_file), arguments.path("out", out)
     trials = arguments.TRIALS.check("trials", trials, optional=True)
     evaluate = arguments.function("evaluate", evaluate, optional=True)
     options, plots = _cluster_options(scheduler, workers, timeout, resume, progress), arguments.flag("plots", plots)
     definition = load_optimization(optimization_file)
-    if evaluate is not None:
-        options["evaluate"] = evaluate
-    result = run_optimization(definition, out, trials=trials, **options)
-    return summarise(result, out, plots=plots, stand_in=evaluate is not None)
+    return run_optimization(definition, out, trials=trials, plots=plots, evaluate=evaluate, **options).summary
 
 
 def scenario_files(paths: Optional[Union[PathLike, Sequence[PathLike]]] = None) -> List[Path]:

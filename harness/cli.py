@@ -3,7 +3,8 @@ the Python API (`hdtc.api`) and prints; `main` is the one error boundary.
 
 Exit codes: 0 success; 1 problems found (`check`, `regress`: the count is printed); 2 bad input
 (a file, value, argument, path or address that cannot be used); 3 a simulation stopped on an
-FMU error (its results are written, marked incomplete), or every point of a sweep failed; 4 an
+FMU error (its results are written, marked incomplete), every point of a sweep or trial of an
+optimisation failed, or no trial is feasible; 4 an
 FMU file could not be built, validated or loaded; 5 an internal error (a bug: rerun with
 --debug and report the traceback); 130 interrupted (SIGINT), 143 terminated (SIGTERM); 141 the
 reader of stdout went away. Every failure is one line on stderr; `--debug` (or HDTC_DEBUG=1)
@@ -13,8 +14,9 @@ import argparse
 import json
 import math
 import os
-import sys
 import re
+import sys
+from collections import Counter
 from pathlib import Path
 from typing import List
 
@@ -313,9 +315,20 @@ def command_sweep(args) -> int:
         for path in attrs["files"].get("plots", []):
             print(f"plot {path}")
     if attrs["points"] and attrs["failed"] == attrs["points"]:
-        _log(f"hdtc sweep: error: every one of the {attrs['points']} point(s) failed (first: {failed.iloc[0]['error']})")
+        _log(f"hdtc sweep: error: every one of the {attrs['points']} point(s) failed: "
+             f"{failure_reasons(list(failed['error']))}")
         return EXIT_SIMULATION
     return EXIT_OK
+
+
+def failure_reasons(errors: List[str], shown: int = 3) -> str:
+    """The distinct errors of failed points with their counts, the first failure's first:
+    '2 × engine stalled; 1 × no solution' (beyond `shown` errors, how many others)."""
+    counts = Counter(errors)  # in the order each error first occurs
+    reasons = [f"{count} × {error}" for error, count in list(counts.items())[:shown]]
+    if len(counts) > shown:
+        reasons.append(f"{len(counts) - shown} other error(s)")
+    return "; ".join(reasons)
 
 
 def command_optimize(args) -> int:
@@ -331,7 +344,8 @@ def command_optimize(args) -> int:
     else:
         print(optimize_report(summary))
     if summary["evaluations"] and summary["failed"] == summary["evaluations"]:
-        _log(f"hdtc optimize: error: every one of the {summary['evaluations']} trial(s) failed")
+        _log(f"hdtc optimize: error: every one of the {summary['evaluations']} trial(s) failed: "
+             f"{failure_reasons([failure['error'] for failure in summary['failures']])}")
         return EXIT_SIMULATION
     if summary["best"] is None:
         _log(f"hdtc optimize: error: none of the {summary['evaluations']} trial(s) meets the constraints "

@@ -119,3 +119,33 @@ def kill_when_journaled(command, journal, fields, rows: int = 3, timeout: float 
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and (not journal.is_file() or len(read_journal(journal, fields)) < rows):
             time.sleep(0.2)
+
+
+def rewrite_journal(path: Path, change) -> None:
+    """Rewrite a study's journal or table (CSV) with its rows `change(rows)`: a user's edit."""
+    import csv
+
+    with open(path, newline="") as stream:
+        reader = csv.DictReader(stream)
+        fields, rows = reader.fieldnames, list(reader)
+    with open(path, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=fields, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(change(rows))
+
+
+def signal_when(command, reached, signum, timeout: float = 300.0):
+    """Run `command` (an hdtc process) in a session of its own, send it `signum` once `reached()`
+    is true, and return (exit code, stderr); AssertionError if it ended first. The process and all
+    it started are killed on the way out."""
+    with session(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as process:
+        wait_until(lambda: process.poll() is not None or reached(), timeout, "the moment to signal")
+        assert reached(), f"{command[3]} ended (exit {process.poll()}) before the moment to signal it"
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=120)
+    return process.returncode, stderr
+
+
+def visible_files(folder: Path) -> dict:
+    """{name: content} of the files in `folder` that are not hidden (a study's results)."""
+    return {path.name: path.read_bytes() for path in folder.iterdir() if not path.name.startswith(".")}

@@ -1,5 +1,6 @@
 """Design sweeps on Dask: same numbers as point by point, resume, failed points, file errors."""
 import json
+import signal
 import subprocess
 import sys
 
@@ -9,7 +10,7 @@ from hdtc.studies.journal import read_journal
 from hdtc.studies.sweep import fieldnames, load_sweep, point_key, run_point, run_sweep
 from hdtc.core.errors import ScenarioError
 
-from support import ROOT, kill_when_journaled
+from support import ROOT, hdtc_in_process, kill_when_journaled, rewrite_journal, signal_when, visible_files
 
 BASE = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 
@@ -30,7 +31,7 @@ values = [0.75, 1.0]
 
 def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, GRID))
-    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False).rows
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False, plots=False).rows
     assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
     assert len({r["worker"] for r in rows}) == 2, "both workers took points"
     for row, (index, point) in zip(rows, enumerate(sweep.points())):
@@ -46,7 +47,7 @@ def test_two_workers_give_the_numbers_of_one_by_one(fmus, tmp_path):
 
 def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, 'method = "list"\n[parameters.planetary_efficiency]\nvalues = [0.98, 1.2, 0.95]\n'))
-    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False).rows
+    rows = run_sweep(sweep, tmp_path / "out", workers=2, progress=False, plots=False).rows
     assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
     assert "planetary_efficiency = 1.2: must be in (0, 1]" in rows[1]["error"]
 
@@ -54,7 +55,7 @@ def test_an_invalid_point_fails_with_its_message_and_the_rest_complete(fmus, tmp
 def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_path):
     path = sweep_file(tmp_path, 'method = "grid"\n[parameters.reducer_ratio]\nstart = 0.30\nstop = 0.44\ncount = 8\n')
     out = tmp_path / "out"
-    journal = out / "probe.partial.csv"  # the journal of a sweep still running
+    journal = out / ".probe.journal.csv"  # the journal of a sweep still running
     fields = fieldnames(load_sweep(path))
     kill_when_journaled([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--workers", "1",
                          "--quiet"], journal, fields)
@@ -62,13 +63,78 @@ def test_resume_after_a_killed_sweep_runs_exactly_the_missing_points(fmus, tmp_p
     assert 3 <= len(before) < 8, f"{len(before)} points were done when the sweep was killed"
     assert not (out / "probe.csv").exists(), "no complete table before the sweep is complete"
     sweep = load_sweep(path)
-    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False).rows
+    rows = run_sweep(sweep, out, workers=1, resume=True, progress=False, plots=False).rows
     assert sorted(int(r["point"]) for r in rows) == list(range(8)), "every point exactly once"
     after = read_journal(out / "probe.csv", fields)
     assert after[:len(before)] == before, "the rows of the first run are kept as they were"
     resumed = {int(r["point"]) for r in after[len(before):]}
     assert resumed == set(range(8)) - {int(r["point"]) for r in before}, "only the missing points ran"
-    assert not journal.exists(), "the partial journal became the complete one"
+    assert not journal.exists(), "the journal became the complete table"
+
+
+ONE_POINT = 'method = "list"\n[parameters.reducer_ratio]\nvalues = [0.35]\n'
+
+
+def test_a_sweep_named_s_keeps_the_results_of_one_named_s_partial(fmus, tmp_path):
+    """A running sweep's journal is hidden (.s.journal.csv): a sweep named "s" in the same --out
+    leaves the table and summary of one named "s.partial" as they were."""
+    out = tmp_path / "out"
+    for name in ("s.partial", "s"):
+        run_sweep(load_sweep(sweep_file(tmp_path, ONE_POINT, name=name)), out, solver="reference", workers=1,
+                  progress=False, plots=False)
+    fields = fieldnames(load_sweep(tmp_path / "s.partial.toml"))
+    assert [r["status"] for r in read_journal(out / "s.partial.csv", fields)] == ["ok"]
+    assert json.loads((out / "s.partial.json").read_text())["name"] == "s.partial"
+    assert sorted(p.name for p in out.iterdir()) == ["s.csv", "s.json", "s.parquet", "s.partial.csv",
+                                                     "s.partial.json", "s.partial.parquet"]
+
+
+def test_a_changed_journal_is_refused_naming_its_line(fmus, tmp_path):
+    """--resume refuses (exit 2, one line naming the file and line) a table with a point twice, a
+    point whose values are not the sweep's, or a point the sweep does not have."""
+    path = sweep_file(tmp_path, 'method = "list"\n[parameters.reducer_ratio]\nvalues = [0.35, 0.40]\n')
+    out = tmp_path / "out"
+    run_sweep(load_sweep(path), out, solver="reference", workers=1, progress=False, plots=False)
+    table = out / "probe.csv"
+    original = table.read_text()
+
+    def moved(rows):
+        rows[1]["point"] = "2"
+        return rows
+
+    def changed(rows):
+        rows[1]["reducer_ratio"] = "0.45"
+        return rows
+
+    for change, message in ((lambda rows: rows + rows[:1], "line 4: point 0 again (first on line 2)"),
+                            (changed, "line 3: reducer_ratio = 0.45 is not the study's point 1 (reducer_ratio = 0.4)"),
+                            (moved, "line 3: point 2: the sweep has points 0 to 1")):
+        table.write_text(original)
+        rewrite_journal(table, change)
+        code, _, stderr = hdtc_in_process(["sweep", path, "--out", out, "--resume", "--solver", "reference",
+                                           "--workers", "1", "--no-plots"], tmp_path)
+        assert code == 2 and f"{table}: {message}" in stderr and stderr.count("\n") == 1, stderr
+
+
+def test_a_sweep_terminated_while_its_plots_are_drawn_leaves_the_previous_results(fmus, tmp_path):
+    """SIGTERM once the table is staged (the plots being drawn): exit 143, the previous sweep's
+    table, summary and plots as they were, its journal complete; --resume puts the new ones in place."""
+    path = sweep_file(tmp_path, ONE_POINT)
+    out = tmp_path / "out"
+    run_sweep(load_sweep(path), out, solver="reference", workers=1, progress=False)
+    previous = visible_files(out)
+    assert "probe_reducer_ratio.png" in previous
+    code, stderr = signal_when([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--solver",
+                                "reference", "--workers", "1", "--quiet"], (out / ".probe.parquet.staged").is_file,
+                               signal.SIGTERM)
+    assert code == 143 and stderr == "hdtc sweep: terminated\n", stderr
+    assert visible_files(out) == previous, "the previous results are untouched"
+    fields = fieldnames(load_sweep(path))
+    assert len(read_journal(out / ".probe.journal.csv", fields)) == 1
+    again = run_sweep(load_sweep(path), out, solver="reference", workers=1, resume=True, progress=False)
+    assert [p.name for p in again.plots] == ["probe_reducer_ratio.png"]
+    assert json.loads((out / "probe.json").read_text())["outputs"] == ["probe_reducer_ratio.png"]
+    assert not (out / ".probe.journal.csv").exists()
 
 
 def test_latin_hypercube_is_reproducible_and_within_bounds(tmp_path):
