@@ -109,7 +109,8 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
     """Run a design sweep on Dask; its table as a DataFrame (`.attrs`: files written, failed points)."""
     import pandas
 
-    from .studies.sweep import DEFAULT_MAX_POINTS, load_sweep, run_sweep, typed
+    from .studies.journal import typed
+    from .studies.sweep import DEFAULT_MAX_POINTS, load_sweep, run_sweep
 
     sweep_file, out = arguments.path("sweep_file", sweep_file), arguments.path("out", out)
     solver = arguments.choice("solver", solver, arguments.SOLVERS)

@@ -14,6 +14,7 @@ import csv
 import fcntl
 import io
 import json
+import math
 import os
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
@@ -191,3 +192,18 @@ def read_journal(path: Path, fields: Sequence[str], check: Optional[Callable[[di
             raise ScenarioError(f"{path}: line {number}: {one_line(error)} {CORRUPT}") from None
         rows.append(row)
     return rows
+
+
+def typed(row: dict) -> dict:
+    """A journal row (strings) with numbers as floats again."""
+    result = {}
+    for key, value in row.items():
+        if key in ("status", "error", "key"):
+            result[key] = value
+        elif key == "steady_state_reached":
+            result[key] = value in (True, "True")
+        elif value in ("", None):
+            result[key] = math.nan
+        else:
+            result[key] = float(value) if key != "point" else int(value)
+    return result

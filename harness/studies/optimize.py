@@ -51,9 +51,9 @@ from ..core.errors import ClusterError, ScenarioError
 from ..core.files import StagedFiles, atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
-from .journal import Journal, journal_names
+from .journal import Journal, journal_names, typed
 from .sweep import (FIGURES, bounds, check_row, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
-                    study_digest, sweepable, typed)
+                    study_digest, sweepable)
 
 SAMPLERS = ("tpe", "cmaes")
 STRUCTURAL = ("gear_count",)  # parameters that cannot vary alone

@@ -40,7 +40,7 @@ from ..core.errors import HdtcError, ScenarioError
 from ..core.files import StagedFiles, atomic_write, resolved, safe_name_problem
 from ..scenarios.scenario import Scenario, kind_hint, load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
-from .journal import Journal
+from .journal import Journal, typed
 
 METHODS = ("grid", "list", "latin-hypercube")
 INPUT_PARAMETERS = ("fuel_supply",)  # run inputs that can be swept besides the model parameters
@@ -360,21 +360,6 @@ def progress_bar(enabled: bool, total: int, initial: int, unit: str = "point", d
     from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, unit=unit, desc=desc)
-
-
-def typed(row: dict) -> dict:
-    """A journal row (strings) with numbers as floats again."""
-    result = {}
-    for key, value in row.items():
-        if key in ("status", "error", "key"):
-            result[key] = value
-        elif key == "steady_state_reached":
-            result[key] = value in (True, "True")
-        elif value in ("", None):
-            result[key] = math.nan
-        else:
-            result[key] = float(value) if key != "point" else int(value)
-    return result
 
 
 def parquet_bytes(rows: Sequence[dict], names: Sequence[str]) -> bytes:

@@ -11,12 +11,12 @@ from hdtc_physics.parameters import PARAMETERS_BY_NAME
 
 from ..core.files import StagedFiles
 from ..scenarios.scenario import load_scenario
-from .sweep import Sweep, typed
+from .journal import typed
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
-def design_point(sweep: Sweep) -> dict:
+def design_point(sweep: "Sweep") -> dict:
     scenario = load_scenario(sweep.scenario_path, require_fmus=False)
     parameters = scenario.model_parameters
     return {name: scenario.run.fuel_supply if name == "fuel_supply" else getattr(parameters, name)
@@ -52,7 +52,7 @@ def _half_cell(values, value) -> float:
     return (neighbours[-1] - neighbours[0]) / (len(neighbours) - 1) / 2
 
 
-def heat_maps(sweep: Sweep, rows, design, path: Path) -> Path:
+def heat_maps(sweep: "Sweep", rows, design, path: Path) -> Path:
     import numpy as np
     from matplotlib.patches import Rectangle
 
@@ -89,7 +89,7 @@ def heat_maps(sweep: Sweep, rows, design, path: Path) -> Path:
     return save_figure(figure, path, dpi=100)
 
 
-def line_plots(sweep: Sweep, rows, design, x_name: str, path: Path) -> Path:
+def line_plots(sweep: "Sweep", rows, design, x_name: str, path: Path) -> Path:
     from ..results.plots import new_figure, save_figure
 
     others = [n for n in sweep.parameters if n != x_name]
@@ -116,7 +116,7 @@ def line_plots(sweep: Sweep, rows, design, x_name: str, path: Path) -> Path:
     return save_figure(figure, path, dpi=100)
 
 
-def write_sweep_plots(sweep: Sweep, rows: List[dict], out: Path, staged: StagedFiles) -> List[Path]:
+def write_sweep_plots(sweep: "Sweep", rows: List[dict], out: Path, staged: StagedFiles) -> List[Path]:
     """Draw the sweep's plots to their `staged` places; the files in `out` they become."""
     rows = [typed(r) for r in rows if r["status"] == "ok"]
     if not rows:
