@@ -179,11 +179,12 @@ def regen(paths: Union[PathLike, Sequence[PathLike]], out=print) -> None:
         regenerate(scenario, out=out)
 
 
-def check(paths: Optional[Union[PathLike, Sequence[PathLike]]] = None):
-    """Validate scenarios (default: ./scenarios), their data and FMUs, without running."""
+def check(paths: Optional[Union[PathLike, Sequence[PathLike]]] = None, **overrides):
+    """Validate scenarios (default: ./scenarios), their data and FMUs, without running; with
+    `overrides` (the coupling of `hdtc check --step/--tolerance`) applied as `load_scenario` does."""
     from .studies.checks import check_files
 
-    return check_files(scenario_files(paths))
+    return check_files(scenario_files(paths), **overrides)
 
 
 def build(out: Optional[PathLike] = None, *, container: bool = False, validate: bool = True, log=print) -> List[Path]:

@@ -165,13 +165,18 @@ def _incomplete(args, failed) -> int:
     return EXIT_SIMULATION
 
 
+def _coupling_overrides(args) -> dict:
+    """The coupling the command line asks for (--scheme, --step, --tolerance), as scenario overrides."""
+    options = (("scheme", getattr(args, "scheme", None)), ("communication_step", args.step),
+               ("tolerance", args.tolerance))
+    return {key: value for key, value in options if value is not None}
+
+
 def command_run(args) -> int:
     from . import api
 
-    overrides = {k: v for k, v in (("scheme", args.scheme), ("communication_step", args.step),
-                                   ("tolerance", args.tolerance)) if v is not None}
     progress = not (args.quiet or args.json)
-    return _solve_all(args, lambda s: api.cosimulate(s, progress=progress), "cosimulation", **overrides)
+    return _solve_all(args, lambda s: api.cosimulate(s, progress=progress), "cosimulation", **_coupling_overrides(args))
 
 
 def command_reference(args) -> int:
@@ -190,8 +195,7 @@ def command_paper(args) -> int:
     if args.markdown:
         check_output_file(args.markdown, what="--markdown")
     quiet = args.quiet or args.json
-    overrides = {k: v for k, v in (("communication_step", args.step), ("tolerance", args.tolerance)) if v is not None}
-    results = api.paper_cases(progress=not quiet, out=None if quiet else _log, **overrides)
+    results = api.paper_cases(progress=not quiet, out=None if quiet else _log, **_coupling_overrides(args))
     for run in records(results):
         run.save(inside(Path(args.out), run.name, run.solver), plots=not args.no_plots)
     figures = []
@@ -215,7 +219,7 @@ def command_check(args) -> int:
     from . import api
     from .studies.checks import check_json, check_text
 
-    results = api.check(args.scenario)
+    results = api.check(args.scenario, **_coupling_overrides(args))
     if args.json:
         _print_json(check_json(results))
     else:
@@ -238,7 +242,8 @@ def command_regress(args) -> int:
         check_output_file(args.junit, inputs=files, what="--junit")
     if args.out:
         check_output_folder(args.out)
-    checks = api.regress(files, progress=not (args.quiet or args.json), results=args.out, plots=not args.no_plots)
+    checks = api.regress(files, progress=not (args.quiet or args.json), results=args.out, plots=not args.no_plots,
+                         **_coupling_overrides(args))
     if args.junit:
         atomic_write(Path(args.junit), junit_xml(checks))
     if args.json:
@@ -469,10 +474,11 @@ def parser() -> argparse.ArgumentParser:
         """--step (fixed communication steps) or --tolerance (adaptive ones) for the co-simulation."""
         steps = parser_.add_mutually_exclusive_group()
         steps.add_argument("--step", type=arguments.STEP.parse,
-                           help="fixed communication steps of this length [s] (checked as the scenario's own step is)")
+                           help="fixed communication steps of this length [s], for parity with a fixed-step host "
+                                "(checked as the scenario's own step is; default: error-controlled steps)")
         steps.add_argument("--tolerance", type=arguments.TOLERANCE.parse,
-                           help="adaptive communication steps under this relative error tolerance "
-                                "(interface-jacobian scheme; docs/coupling.md)")
+                           help="error-controlled communication steps under this relative tolerance (the default, "
+                                "at the scenario's tolerance, 1e-4 unless it gives one; docs/coupling.md)")
 
     def outputs(parser_, plots=True):
         parser_.add_argument("--out", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
@@ -507,6 +513,7 @@ def parser() -> argparse.ArgumentParser:
     check = command("check", command_check, "validate scenarios, data and FMUs without running")
     check.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
     check.add_argument("--json", action="store_true", help="print the problems as JSON")
+    step_options(check)
 
     regress = command("regress", command_regress, "co-simulate scenarios and compare with their expected metrics")
     regress.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
@@ -515,6 +522,8 @@ def parser() -> argparse.ArgumentParser:
     regress.add_argument("--quiet", action="store_true", help="no progress output")
     regress.add_argument("--out", help="also write each run's results folder under OUT (default: none)")
     regress.add_argument("--no-plots", action="store_true", help="with --out: do not draw the PNG plots")
+    regress.add_argument("--scheme", choices=SCHEMES, help="override the coupling scheme (choices: %(choices)s)")
+    step_options(regress)
 
     regen = command("regen", command_regen, "regenerate scenarios' expected metrics with the monolithic reference")
     regen.add_argument("scenario", nargs="+", help="scenario files to rewrite (only their [expected] tables change)")

@@ -38,7 +38,7 @@ from hdtc_physics.stepping import expanded_torque
 from ..core import interrupts
 from ..core.progress import RunProgress
 from ..core.errors import FmuFileError, SimulationError
-from ..scenarios.scenario import Scenario
+from ..scenarios.scenario import ADAPTIVE_SCHEMES, Scenario
 from .fmus import FmuInstance, PortGroup
 from .step_control import AdaptiveSteps, FixedSteps, on_time
 from .system import (BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS, DECISION_TIME, INPUT_DERIVATIVES,
@@ -72,6 +72,7 @@ class CosimResult:
     shifts: List[dict] = field(default_factory=list)
     lockups: List[dict] = field(default_factory=list)  # {time, event: "lock" or "release"}
     rejected_steps: int = 0  # adaptive: steps retaken shorter from saved FMU states
+    coupling_error: Optional[float] = None  # the largest step's error estimate (relative); None: no estimate
 
 
 def connection_problems(system: System, fmus: Dict[str, FmuInstance],
@@ -159,6 +160,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     steady = False
     iterations = 0
     rejected = 0
+    coupling_error = None
     recorded = RECORD + scenario.record_variables
     problems = connection_problems(system, fmus, recorded, scenario.coupling.adaptive)
     if problems:
@@ -172,6 +174,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
             master = Master(scenario, system, fmus, Recorder(fmus, recorded, rows), carry_inertia)
             steps, steady, iterations = master.run(bar, step_callback)
             rejected = master.control.rejected
+            coupling_error = master.coupling_error()
     except SimulationError as failure:
         error = str(failure)
     finally:
@@ -196,10 +199,16 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
         warnings.append(f"the lock-up clutch was stuck for {100.0 * metrics['locked_time_share']:.0f} % of the run "
                         f"with the {master.scheme} scheme, which passes the engine's inertia torque a step late: "
                         "D_max and j_max can be far off (docs/coupling.md, locked mode); use interface-jacobian")
+    if coupling_error is not None and not scenario.coupling.adaptive and coupling_error > scenario.coupling.tolerance:
+        warnings.append(f"the fixed {scenario.coupling.communication_step:g} s communication steps miss the turbine "
+                        f"torque by {coupling_error:.1e} (relative, the mean over the run), above the "
+                        f"{scenario.coupling.tolerance:g} an error-controlled run holds: its figures may be off by about as "
+                        "much; leave out communication_step (or --step) for error-controlled steps, or take shorter ones")
     end_time = float(series["time"][-1]) if rows else 0.0
     lockups = master.lockups.records if master is not None and master.lockups is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
-                       wallclock.perf_counter() - started, iterations, warnings, shifts, lockups, rejected)
+                       wallclock.perf_counter() - started, iterations, warnings, shifts, lockups, rejected,
+                       coupling_error)
 
 
 class Recorder:
@@ -398,6 +407,10 @@ class Master:
         self.shifts = ShiftLog(vehicle) if self.sampled else None
         self.lockups = LockupLog(engine) if self.sampled else None
         self.uses_jacobian = self.scheme in ("interface-jacobian", "iterative")
+        # the interface prediction's relative miss, each step's (the adaptive control's estimate, also
+        # for fixed steps), integrated over time: its mean is the run's coupling error estimate
+        self.estimates = self.scheme in ADAPTIVE_SCHEMES
+        self.missed = 0.0
         self.carry_inertia = carry_inertia
 
     # -- initialization -------------------------------------------------------------------------
@@ -479,12 +492,18 @@ class Master:
             bound = not self.dense or self._sample_bound()
             h = control.propose(t, bound)
             saved = self._save(() if bound else self.sampled) if control.adaptive else None
+            start = self._coupling_values() if self.estimates and saved is None else None
             starts = [sampled.ends() for sampled in self.sampled] if self.dense else None
             try:
                 iterations += take_step(t, h)
-                if saved is not None and not control.judge(self._error_ratio(saved, h), h):
-                    self._restore(saved)
-                    continue
+                if saved is not None:
+                    miss = self._miss(saved[2], h)
+                    if not control.judge(miss / self.tolerance, h):
+                        self._restore(saved)
+                        continue
+                    self.missed += miss * h
+                elif start is not None:
+                    self.missed += self._miss(start, h) * h
                 t_next = control.end_of(t, h, bound)
                 if starts is not None:
                     t_next, passes = self._sample_within(t, t_next, saved, starts, take_step)
@@ -556,10 +575,13 @@ class Master:
     def _save(self, sampled: Sequence[Sampled]) -> tuple:
         """The FMU states (and those of the `sampled` FMUs, with their last sample instants) and the
         master's coupling values at the start of a step."""
-        return (self.vehicle.get_state(), self.engine.get_state(),
-                (self.turbine_speed, self.torque, self.by_acceleration, self.pump_acceleration, self.sent,
-                 self.ramp, self.start_rate, self.along_cubic),
+        return (self.vehicle.get_state(), self.engine.get_state(), self._coupling_values(),
                 [(s, s.fmu.get_state(), s.last_sample) for s in sampled])
+
+    def _coupling_values(self) -> tuple:
+        """The master's coupling values at the start of a step (what `_restore` and `_miss` need)."""
+        return (self.turbine_speed, self.torque, self.by_acceleration, self.pump_acceleration, self.sent,
+                self.ramp, self.start_rate, self.along_cubic)
 
     def _restore(self, saved: tuple):
         vehicle_state, engine_state, values, sampled_states = saved
@@ -602,19 +624,27 @@ class Master:
             end = retake
             passes += take_step(t, end - t)
 
-    def _error_ratio(self, saved: tuple, h: float) -> float:
-        """The step's error estimate over the tolerance: how far the turbine torque the engine now
-        reports is from the torque the vehicle integrated with at the step's end (`expanded_torque`
-        of Δω_T and the vehicle's pump part τ, + ∂M_T/∂α_T·Δα_T), relative to the torque (at least a
-        tenth of the largest so far). The miss is O(h²) at least: the expansion is exact to first
-        order (to second in the speeds with the curvatures; the pump model is linear)."""
-        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _, *curvatures), ramp, _, _ = saved[2]
+    def coupling_error(self) -> Optional[float]:
+        """The run's coupling error estimate: the steps' relative misses (`_miss`), their mean over
+        the run's time (None for a scheme without the estimate). An adaptive run holds each step's
+        within the tolerance, so its mean too; the figures' errors are of that order or smaller."""
+        end = self.engine.time
+        return self.missed / end if self.estimates and end > 0.0 else None
+
+    def _miss(self, start: tuple, h: float) -> float:
+        """The step's error estimate: how far the turbine torque the engine now reports is from the
+        torque the vehicle integrated with at the step's end (`expanded_torque` of Δω_T and the
+        vehicle's pump part τ, + ∂M_T/∂α_T·Δα_T), relative to the torque (at least a tenth of the
+        largest so far); `start`: the coupling values at the step's start. The miss is O(h²) at
+        least: the expansion is exact to first order (to second in the speeds with the curvatures;
+        the pump model is linear)."""
+        turbine_speed, _, _, _, (torque, by_speed, _, by_acceleration, _, _, *curvatures), ramp, _, _ = start
         change = self.turbine_speed - turbine_speed
         pump_part = self.vehicle_pump_part.read()[0]
         predicted = expanded_torque(torque, by_speed, curvatures, change, pump_part) + by_acceleration * (
             change / h - ramp)
         self.torque_scale = max(self.torque_scale, abs(self.torque))
-        return abs(self.torque - predicted) / (self.tolerance * max(abs(self.torque), 0.1 * self.torque_scale))
+        return abs(self.torque - predicted) / max(abs(self.torque), 0.1 * self.torque_scale)
 
     def apply_inputs(self, new, old):
         if new != old:

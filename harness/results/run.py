@@ -108,6 +108,7 @@ class Run:
     shifts: list = field(default_factory=list)  # {time, from, to, vehicle_speed, duration, clutch_heat}
     lockups: list = field(default_factory=list)  # {time, event}: the lock-up clutch's sticks and releases
     rejected_steps: Optional[int] = None  # adaptive co-simulation: steps retaken shorter
+    coupling_error: Optional[float] = None  # co-simulation: the largest step's error estimate (relative)
     _frame: object = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -175,6 +176,7 @@ class Run:
             step_control=scenario.coupling.step_control if cosimulated else None,
             tolerance=scenario.coupling.tolerance if cosimulated and scenario.coupling.adaptive else None,
             rejected_steps=self.rejected_steps,
+            coupling_error_estimate=self.coupling_error,
             inputs=input_schedule(scenario),
             warnings=list(self.warnings),
             shifts=[{key: json_number(value) if isinstance(value, float) else value for key, value in shift.items()}

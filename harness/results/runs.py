@@ -82,7 +82,7 @@ def _cosimulate_one(scenario: Scenario, progress: bool = False) -> Run:
     return Run(scenario, "cosimulation", result.series, result.metrics, result.steady_state_reached,
                result.complete, result.error, result.end_time, result.communication_steps,
                result.wall_time, tuple(result.warnings), shifts=result.shifts, lockups=result.lockups,
-               rejected_steps=result.rejected_steps)
+               rejected_steps=result.rejected_steps, coupling_error=result.coupling_error)
 
 
 def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:

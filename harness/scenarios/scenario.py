@@ -55,7 +55,8 @@ ADAPTIVE_SCHEMES = ("interface-jacobian",)  # the schemes with an error estimate
 PUMP_MODEL_SCHEMES = ("interface-jacobian", "iterative")  # the schemes that pass the Engine's linear pump model
 # and the cubic turbine speed
 SPEED_INTERPOLATIONS = ("cubic", "linear")
-DEFAULT_TOLERANCE = 1e-5                # relative: the adaptive master's error per step
+DEFAULT_TOLERANCE = 1e-4                # relative: the adaptive master's error per step (docs/coupling.md,
+#                                         "The default"): the paper's figures within 1e-4 of the reference
 DEFAULT_MIN_STEP = 1e-3                 # s
 DEFAULT_MAX_STEP = 5.0                  # s
 INTEGRATION_SHARE = 0.1                 # the FMUs' integration tolerance as a share of the master's
@@ -78,7 +79,7 @@ class Coupling:
     iteration_tolerance: float = 1e-9  # iterative: relative change of the turbine torque that ends the iteration
     engine_max_substep: float = 0.025
     vehicle_max_substep: float = 0.05
-    step_control: str = "fixed"
+    step_control: str = "adaptive"
     tolerance: float = DEFAULT_TOLERANCE
     min_step: float = DEFAULT_MIN_STEP
     max_step: float = DEFAULT_MAX_STEP
@@ -510,7 +511,10 @@ def _coupling(path: Path, table, shifting: bool = False) -> Coupling:
     iterations = reader.get("max_iterations", Coupling.max_iterations)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or not 1 <= iterations <= 100:
         reader.fail("max_iterations", f"= {iterations!r}: must be an integer in [1, 100]")
-    control = reader.text("step_control", "fixed", choices=STEP_CONTROLS)
+    # adaptive unless the file asks for fixed steps (a communication_step without a tolerance, or
+    # a scheme without the error estimate)
+    fixed = scheme not in ADAPTIVE_SCHEMES or (reader.has("communication_step") and not reader.has("tolerance"))
+    control = reader.text("step_control", "fixed" if fixed else "adaptive", choices=STEP_CONTROLS)
     if control == "adaptive" and scheme not in ADAPTIVE_SCHEMES:
         reader.fail("step_control", f"= \"adaptive\" needs the scheme {' or '.join(ADAPTIVE_SCHEMES)} (its error "
                                     f"estimate); scheme = {scheme!r} steps with step_control = \"fixed\"")

@@ -33,15 +33,16 @@ def _fmu_problems(path: Path, model: str) -> List[str]:
         return [str(error)]
 
 
-def check_files(files: Sequence[Path]) -> List[FileCheck]:
-    """One `FileCheck` per scenario file."""
+def check_files(files: Sequence[Path], **overrides) -> List[FileCheck]:
+    """One `FileCheck` per scenario file, loaded with `overrides` (a coupling given on the command
+    line is checked as the file's own would be: its events on the step's grid, ...)."""
     results = []
     fmu_cache: Dict[tuple, List[str]] = {}
     for path in files:
         result = FileCheck(Path(path))
         results.append(result)
         try:
-            scenario = load_scenario(path)
+            scenario = load_scenario(path, **overrides)
         except ScenarioError as error:
             result.problems.append(str(error))
             continue
