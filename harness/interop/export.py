@@ -15,6 +15,7 @@ with timed events cannot be exported (these files hold start values only).
 """
 import os
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Dict, List
 from xml.dom import minidom
@@ -83,7 +84,7 @@ def _value_text(kind: str, value) -> str:
 def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`)."""
     ElementTree.register_namespace("", OSP_NAMESPACE)
-    system = scenario_system(scenario)
+    system = scenario_system(fixed_steps(scenario))
 
     def element(parent, tag, text=None, **attributes):
         node = ElementTree.SubElement(parent, f"{{{OSP_NAMESPACE}}}{tag}", attributes)
@@ -118,7 +119,7 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     """SystemStructure.ssd (SSP 1.0): components, connectors, parameter bindings, connections."""
     for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
         ElementTree.register_namespace(prefix, uri)
-    system = scenario_system(scenario)
+    system = scenario_system(fixed_steps(scenario))
 
     def element(parent, namespace, tag, **attributes):
         return ElementTree.SubElement(parent, f"{{{namespace}}}{tag}", attributes)
@@ -166,8 +167,15 @@ def relative_sources(scenario: Scenario, folder: Path) -> Dict[str, str]:
             for role, path in _fmu_files(scenario).items()}
 
 
+def fixed_steps(scenario: Scenario) -> Scenario:
+    """The scenario as a fixed-step host runs it: its communication step, the FMUs' own RK4
+    sub-steps (tolerance 0), whatever coupling the scenario has for the harness."""
+    return replace(scenario, coupling=replace(scenario.coupling, step_control="fixed"))
+
+
 def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
-    """Write the system structure of `scenario` in `folder`; returns the files written."""
+    """Write the system structure of `scenario` in `folder` (fixed steps of its communication step:
+    `fixed_steps`); returns the files written."""
     from ..core.files import atomic_write
 
     fmus = _fmu_files(scenario)

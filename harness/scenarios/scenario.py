@@ -86,6 +86,11 @@ class Coupling:
     pump_model: bool = True
     speed_interpolation: str = "cubic"
 
+    def __post_init__(self):
+        if self.step_control == "adaptive" and self.scheme not in ADAPTIVE_SCHEMES:
+            raise ValueError(f"step_control = 'adaptive' needs the scheme {' or '.join(ADAPTIVE_SCHEMES)}, not "
+                             f"{self.scheme!r} (it has no error estimate): give step_control = 'fixed'")
+
     @property
     def adaptive(self) -> bool:
         return self.step_control == "adaptive"

@@ -50,7 +50,7 @@ def test_steps_land_on_events_and_the_run_ends_on_its_stop_criterion(fmus):
     path = "scenarios/tip_in.toml"
     scenario = load_scenario(path, tolerance=1e-5)
     adaptive = run_cosimulation(scenario)
-    fixed = run_cosimulation(load_scenario(path))
+    fixed = run_cosimulation(load_scenario(path, communication_step=0.05))
     assert adaptive.steady_state_reached
     assert np.any(adaptive.series["time"] == 30.0), "no sample at the fuel event's time"
 

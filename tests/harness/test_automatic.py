@@ -219,7 +219,7 @@ def test_the_three_fmu_system_in_libcosim(fmus, tmp_path, kind):
     """Exported with the ShiftControl FMU (stepped at its sample period in OSP), libcosim's
     fixed-step Jacobi run equals the harness's Jacobi run to rounding, shift included."""
     scenario = load_scenario(ROOT / "scenarios" / "automatic" / "two_speed.toml")
-    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi"),
+    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", step_control="fixed"),
                        run=replace(scenario.run, max_time=70.0))
     record = cosimulate(scenario)
     assert len(record.shifts) == 1

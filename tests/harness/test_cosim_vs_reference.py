@@ -39,7 +39,8 @@ def test_plain_coupling_is_first_order_and_the_default_removes_it(fmus):
     reference = solve(scenario).metrics["dynamic_factor_max"]
 
     def error(scheme, step):
-        variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step))
+        variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step,
+                                                                 step_control="fixed"))
         return (cosimulate(variant).metrics["dynamic_factor_max"] - reference) / reference
 
     plain = error("gauss-seidel", 0.01)

@@ -77,7 +77,7 @@ PUMP_MODEL = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivati
 
 def run(scheme, fail_at=None, pump_model=True, speed_interpolation="linear"):
     scenario = load_scenario(ROOT / "scenarios" / "paper" / "fuel100_im1.toml")
-    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=H,
+    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=H, step_control="fixed",
                                                   pump_model=pump_model, speed_interpolation=speed_interpolation),
                        run=replace(scenario.run, max_time=STEPS * H))
     engine = StandIn(ENGINE_VARIABLES, ("turbine_speed", "turbine_acceleration", "turbine_jerk", "turbine_jerk_rate"),

@@ -7,7 +7,6 @@ factor at t_k+1 is the harness's at t_k up to the drag change over one step.
 """
 import subprocess
 import sys
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -32,8 +31,7 @@ STEP = 0.05
 
 @pytest.fixture(scope="module")
 def harness_jacobi(fmus):
-    scenario = load_scenario(CASE)
-    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", communication_step=STEP))
+    scenario = load_scenario(CASE, scheme="jacobi", communication_step=STEP)
     return scenario, cosimulate(scenario)
 
 
