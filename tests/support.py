@@ -14,6 +14,16 @@ from hdtc_physics.data import load_powertrain
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data" / "paper"
 PAPER_DATA = DATA / "powertrain.toml"
+# a 2 s full-fuel start of the paper's car: the smallest scenario a test can run or vary
+SHORT = f"""[scenario]
+name = "short"
+data = "{PAPER_DATA}"
+[inputs]
+fuel_supply = 1.0
+[stop]
+max_time = 2.0
+steady_state = false
+"""
 
 
 def build_paper_model(planetary_ratio: float = 1.0, **overrides):

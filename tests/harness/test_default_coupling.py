@@ -8,18 +8,9 @@ import pytest
 import hdtc
 from hdtc.scenarios.scenario import DEFAULT_TOLERANCE, load_scenario
 
-from support import DATA, ROOT, hdtc_in_process, relative_error
+from support import ROOT, SHORT, hdtc_in_process, relative_error
 
 PAPER = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
-SHORT = f"""[scenario]
-name = "short"
-data = "{DATA / 'powertrain.toml'}"
-[inputs]
-fuel_supply = 1.0
-[stop]
-max_time = 5.0
-steady_state = false
-"""
 
 
 def with_coupling(folder, table: str):

@@ -18,18 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from support import DATA, ROOT, hdtc_in_process, session, wait_until
+from support import DATA, ROOT, SHORT, hdtc_in_process, session, wait_until
 
 PAPER = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
-SHORT = f"""[scenario]
-name = "short"
-data = "{DATA / 'powertrain.toml'}"
-[inputs]
-fuel_supply = 1.0
-[stop]
-max_time = 2.0
-steady_state = false
-"""
 
 
 def broken_fmu(kind: str, folder: Path, fmus) -> Path:
