@@ -56,9 +56,18 @@ def _numbers(name: str, value) -> list:
     return [(name, value)]
 
 
+def _all_finite(value) -> bool:
+    if isinstance(value, tuple):
+        return all(not isinstance(number, float) or math.isfinite(number) for number in value)
+    return not isinstance(value, float) or math.isfinite(value)
+
+
 def non_finite(state: dict, before: dict) -> Optional[str]:
     """The first number of a `state` (name → value) that is NaN, or infinite where it was finite `before`
-    (a sentinel such as the shift control's "no shift yet", -inf, stays), as "name = value"; None if none."""
+    (a sentinel such as the shift control's "no shift yet", -inf, stays), as "name = value"; None if none.
+    (Every step asks: an all-finite state, the rule, is answered without naming its fields.)"""
+    if all(_all_finite(value) for value in state.values()):
+        return None
     for name, value in state.items():
         for (label, number), (_, earlier) in zip(_numbers(name, value), _numbers(name, before[name])):
             if isinstance(number, float) and (math.isnan(number) or math.isinf(number) and earlier != number):
