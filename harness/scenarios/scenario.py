@@ -59,7 +59,7 @@ DEFAULT_TOLERANCE = 1e-4                # relative: the adaptive master's error 
 #                                         "The default"): the paper's figures within 1e-4 of the reference
 DEFAULT_MIN_STEP = 1e-3                 # s
 DEFAULT_MAX_STEP = 5.0                  # s
-INTEGRATION_SHARE = 0.1                 # the FMUs' integration tolerance as a share of the master's
+INTEGRATION_SHARE = 1.0                 # the FMUs' integration tolerance as a share of the master's
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from support import relative_error
 
 CONVERGING = ("time_0_100_kmh", "time_0_400_m", "speed_at_400_m", "speed_at_dynamic_factor_max",
               "dynamic_factor_max", "max_acceleration")
+FLOOR = 1e-6  # relative: where the reference's own sampled figures (a crossing interpolated on 0.05 s) stop converging
 SETTLED = ("max_speed",)  # the steady state's speed: set by the stop criterion, not by the steps
 
 
@@ -22,9 +23,11 @@ def test_the_error_falls_with_the_tolerance(fmus):
     torque miss per step near tolerance × torque, an error per unit step, so the global error
     should fall about as the tolerance (tolerance proportionality, as scipy's rtol): a hundredfold
     tolerance should cut it about a hundred times. Asserted: by at least 50 times in the geometric
-    mean of the six figures and 20 in each (measured 2026-12-17 with the second-order expansion:
-    33 (v at 400 m, already 6.8e-6 at 1e-3) to 351, mean 133). Every figure is within 1e-5 at 1e-5
-    (measured at most 1.0e-6), and v_max within 1e-6 at both."""
+    mean of the figures and 20 in each, for the figures not already within `FLOOR` at 1e-3 (v at
+    400 m, 2.7e-7 at 1e-3 and 2.0e-7 at 1e-5 whatever the FMUs' share of the tolerance: the
+    reference's own interpolation of the 400 m crossing on its 0.05 s samples). Measured
+    2026-12-22, the FMUs at the master's tolerance: 41 (0-100 km/h) to 944 (D_max's speed), mean 205. Every
+    figure is within 1e-5 at 1e-5 (measured at most 1.0e-6), and v_max within 1e-6 at both."""
     scenario = PAPER_FOLDER / "fuel100_im1.5.toml"
     reference = solve(load_scenario(scenario)).metrics
     errors = {}
@@ -32,11 +35,12 @@ def test_the_error_falls_with_the_tolerance(fmus):
         run = run_cosimulation(load_scenario(scenario, tolerance=tolerance))
         assert run.complete and run.steady_state_reached, run.error
         errors[tolerance] = {key: relative_error(run.metrics[key], reference[key]) for key in CONVERGING + SETTLED}
-    falls = {key: errors[1e-3][key] / errors[1e-5][key] for key in CONVERGING}
+    falls = {key: errors[1e-3][key] / errors[1e-5][key] for key in CONVERGING if errors[1e-3][key] > FLOOR}
+    assert len(falls) >= len(CONVERGING) - 1, f"at the floor already at 1e-3: {errors[1e-3]}"
     for key in CONVERGING:
         loose, tight = errors[1e-3][key], errors[1e-5][key]
         assert tight < 1e-5, f"{key}: error {tight:.2e} at tolerance 1e-5"
-        assert falls[key] > 20.0, f"{key}: error {loose:.2e} at 1e-3, {tight:.2e} at 1e-5"
+        assert key not in falls or falls[key] > 20.0, f"{key}: error {loose:.2e} at 1e-3, {tight:.2e} at 1e-5"
     mean_fall = float(np.exp(np.mean(np.log(list(falls.values())))))
     assert mean_fall > 50.0, f"the errors fall {mean_fall:.0f} times on average: {falls}"
     for key in SETTLED:
