@@ -13,8 +13,11 @@ from hdtc_physics.lockup_stepping import LockupState, advance_engine_lockup, clu
 from hdtc_physics.numerics import InputPolynomial
 from hdtc_physics.powertrain import speed_ratio_rate
 
-from .slave import HdtcSlave
+from .slave import HdtcSlave, Outputs
 from .variables import ENGINE_VARIABLES
+
+PUMP_MODEL = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivative")
+CURVATURES = ("turbine_torque_pump_curvature", "turbine_torque_cross_curvature", "turbine_torque_speed_curvature")
 
 
 class EngineSlave(HdtcSlave):
@@ -84,9 +87,8 @@ class EngineSlave(HdtcSlave):
             turbine_torque = static_locked_torque(side, speed, fuel) - side.inertia * state.turbine_acceleration
             by_speed, rate, by_acceleration = locked_torque_by_speed(side, speed, fuel), 0.0, -side.inertia
             clutch_torque, pump_acceleration = turbine_torque - out.turbine_torque, state.turbine_acceleration
-            ratio_rate = 0.0  # i = 1 while stuck
-            decay = by_turbine = 0.0
-            curvatures = (0.0, 0.0, 0.0)
+            # stuck: no pump model, no curvatures, and i = 1 (its rate 0)
+            values, later = dict.fromkeys(PUMP_MODEL + CURVATURES + ("speed_ratio_rate",), 0.0), {}
         else:
             out = side.outputs(state.pump_speed, self.turbine_speed, fuel)
             capacity = clutch.capacity(state.engagement)
@@ -101,33 +103,43 @@ class EngineSlave(HdtcSlave):
             capacity_rate = clutch.capacity(ahead - state.engagement) / horizon
             by_speed, by_acceleration = out.turbine_torque_by_turbine_speed, 0.0
             rate = out.turbine_torque_by_pump_speed * pump_acceleration + capacity_rate * direction
-            decay, by_turbine = side.pump_model(state.pump_speed, self.turbine_speed, fuel,
-                                                out.turbine_torque_by_pump_speed)
-            curvatures = side.turbine_torque_curvatures(state.pump_speed, self.turbine_speed,
-                                                        out.turbine_torque_by_pump_speed)
-            # along the turbine speed's inputs, its rate at the end of the last step (the Hermite's: the vehicle's)
-            turbine_rate = InputPolynomial(self.turbine_speed, self.turbine_acceleration, self.turbine_jerk,
-                                           self.turbine_jerk_rate).derivative(self.last_step)
-            ratio_rate = speed_ratio_rate(state.pump_speed, self.turbine_speed, pump_acceleration, turbine_rate)
-        return {
+            values = {}
+            later = self._interface_terms(out, pump_acceleration)
+        return Outputs({
+            **values,
             "turbine_torque": turbine_torque,
             "turbine_torque_speed_derivative": by_speed,
             "turbine_torque_rate": rate,
             "turbine_torque_acceleration_derivative": by_acceleration,
-            "turbine_torque_rate_decay": decay,
-            "turbine_torque_rate_turbine_derivative": by_turbine,
-            "turbine_torque_pump_curvature": curvatures[0],
-            "turbine_torque_cross_curvature": curvatures[1],
-            "turbine_torque_speed_curvature": curvatures[2],
             "engine_torque": out.engine_torque,
             "reducer_torque": out.reducer_torque,
             "pump_torque": out.pump_torque,
             "speed_ratio": out.speed_ratio,
-            "speed_ratio_rate": ratio_rate,
             "torque_ratio": out.torque_ratio,
             "converter_efficiency": out.converter_efficiency,
             "pump_acceleration": pump_acceleration,
             "lockup_torque": clutch_torque,
             "lockup_slip": state.pump_speed - self.turbine_speed,
             **self._clutch_outputs(),
-        }
+        }, later)
+
+    def _interface_terms(self, out, pump_acceleration: float) -> dict:
+        """The open converter's interface terms as groups computed on their first read (`Outputs`):
+        the linear pump model, the turbine torque's curvatures, and the speed ratio's rate along
+        the turbine speed's inputs (its rate at the end of the last step: the Hermite's, the vehicle's)."""
+        side, pump_speed, turbine_speed, fuel = self.model, self.state.pump_speed, self.turbine_speed, self.fuel_supply
+
+        def pump_model():
+            return dict(zip(PUMP_MODEL, side.pump_model(pump_speed, turbine_speed, fuel, out.turbine_torque_by_pump_speed)))
+
+        def curvatures():
+            return dict(zip(CURVATURES, side.turbine_torque_curvatures(pump_speed, turbine_speed,
+                                                                       out.turbine_torque_by_pump_speed)))
+
+        def ratio_rate():
+            turbine_rate = InputPolynomial(turbine_speed, self.turbine_acceleration, self.turbine_jerk,
+                                           self.turbine_jerk_rate).derivative(self.last_step)
+            return {"speed_ratio_rate": speed_ratio_rate(pump_speed, turbine_speed, pump_acceleration, turbine_rate)}
+
+        return {**dict.fromkeys(PUMP_MODEL, pump_model), **dict.fromkeys(CURVATURES, curvatures),
+                "speed_ratio_rate": ratio_rate}

@@ -3,7 +3,9 @@
 Call order, as FMI 2.0 defines it: instantiate → set parameters and inputs → setup experiment →
 enter/exit initialization mode → repeatedly (set inputs → do_step → get outputs) → terminate.
 Outputs are computed from the state and the current inputs when first read after a change, so
-an output with direct feedthrough (turbine torque on turbine speed) follows a new input at once.
+an output with direct feedthrough (turbine torque on turbine speed) follows a new input at once;
+groups that only a co-simulation master reads (the Engine's interface terms) when first read
+themselves (`Outputs`).
 
 Errors, with what pythonfmu 0.7.0 makes of them (it can return only OK, Discard or Fatal, and an
 exception is always fmi2Fatal and leaves the instance unusable, see docs/fmus.md):
@@ -47,6 +49,21 @@ AFTER_TERMINATE = "after fmi2Terminate only gets, FMU states, fmi2Reset and fmi2
 
 class StepRejected(ValueError):
     """Raised inside a step to end it with fmi2Discard; the message is logged."""
+
+
+class Outputs(dict):
+    """Output values by name, with groups computed on their first read (`later`: name → a function
+    returning that name's group): the interface terms only a co-simulation master reads cost most
+    of an output evaluation, and a host that reads none of them (a container, `fmpy simulate`)
+    does not pay for them."""
+
+    def __init__(self, values: dict, later: dict):
+        super().__init__(values)
+        self._later = later
+
+    def __missing__(self, name: str):
+        self.update(self._later[name]())  # KeyError for a name of no group
+        return self[name]
 
 
 def _numbers(name: str, value) -> list:

@@ -360,6 +360,12 @@ CONTAINERS = {  # name: (embedded models in stepping order, inputs, links, input
     "AutomaticPowertrain": (("Vehicle", "Engine", "ShiftControl"), AUTOMATIC_INPUTS, AUTOMATIC_LINKS,
                             AUTOMATIC_UNLINKED, AUTOMATIC_START_VALUES),
 }
+# Outputs a container neither links nor exposes: the Engine's interface terms for a master's pump
+# model, second-order expansion and sampling within steps (docs/coupling.md); the Engine computes
+# them only when read, so a container that does not read them steps about a quarter faster.
+MASTER_ONLY_OUTPUTS = ("turbine_torque_rate_decay", "turbine_torque_rate_turbine_derivative",
+                       "turbine_torque_pump_curvature", "turbine_torque_cross_curvature",
+                       "turbine_torque_speed_curvature", "speed_ratio_rate")
 CONTAINER_STOP_TIME = 120.0  # s: the default experiment, past 0-100 km/h and the two-speed upshift
 
 
@@ -403,6 +409,8 @@ def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP,
             if (source_role, source) not in exposed:  # a linked output stays an output of the container
                 container.add_output(f"{source_role}.fmu", source, source)
                 exposed.add((source_role, source))
+        for output in MASTER_ONLY_OUTPUTS:
+            container.drop_port("Engine.fmu", output)
         container.add_implicit_rule(auto_input=False, auto_output=True, auto_link=False, auto_parameter=True)
         for model, parameter, value in start_values:
             container.add_start_value(f"{model}.fmu", parameter, value)
