@@ -72,7 +72,7 @@ class CosimResult:
     shifts: List[dict] = field(default_factory=list)
     lockups: List[dict] = field(default_factory=list)  # {time, event: "lock" or "release"}
     rejected_steps: int = 0  # adaptive: steps retaken shorter from saved FMU states
-    coupling_error: Optional[float] = None  # the largest step's error estimate (relative); None: no estimate
+    coupling_error: Optional[float] = None  # the steps' relative torque miss, its mean over the run; None: no estimate
 
 
 def connection_problems(system: System, fmus: Dict[str, FmuInstance],

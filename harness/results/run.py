@@ -108,7 +108,7 @@ class Run:
     shifts: list = field(default_factory=list)  # {time, from, to, vehicle_speed, duration, clutch_heat}
     lockups: list = field(default_factory=list)  # {time, event}: the lock-up clutch's sticks and releases
     rejected_steps: Optional[int] = None  # adaptive co-simulation: steps retaken shorter
-    coupling_error: Optional[float] = None  # co-simulation: the largest step's error estimate (relative)
+    coupling_error: Optional[float] = None  # co-simulation: the steps' relative torque miss, its mean over the run
     _frame: object = field(default=None, init=False, repr=False, compare=False)
 
     @property

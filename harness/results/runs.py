@@ -12,9 +12,9 @@ import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.equilibrium import NoEquilibriumError
+from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
 from hdtc_physics.shift_map import engine_speed_limit
 from hdtc_physics.units import rad_s_to_rpm
-from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
 
 from ..core.errors import ScenarioError
 from ..core.progress import RunProgress
@@ -104,6 +104,9 @@ def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
                True, None, result.end_time, None, result.wall_time, shifts=result.shifts, lockups=result.lockups)
 
 
+OVERSPEED_MARGIN = 1e-3  # the engine's speed limit passed by more than round-off
+
+
 def with_range_warnings(run: Run) -> Run:
     """`run` with a warning where it left the engine's data: the road drove the engine past its
     speed limit (the full-load torque's zero above its peak), where the model only extrapolates
@@ -123,9 +126,6 @@ def with_range_warnings(run: Run) -> Run:
                f"limit ({rad_s_to_rpm(limit):,.0f} rpm, where the full-load torque falls to zero): the road drove it "
                "beyond its data, and the model extrapolates the full-load curve there")
     return replace(run, warnings=tuple(run.warnings) + (warning,))
-
-
-OVERSPEED_MARGIN = 1e-3  # the speed limit passed by more than round-off
 
 
 def recorded(run: Run) -> Run:
