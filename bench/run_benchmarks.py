@@ -61,7 +61,8 @@ def worst_metric(metrics, reference):
 
 
 # -- 1. the paper table ------------------------------------------------------------------------------
-PAPER_TOLERANCE = 1e-4  # the adaptive co-simulation's tolerance in the paper table
+PAPER_TOLERANCE = 1e-4  # the default tolerance (hdtc.scenarios.scenario.DEFAULT_TOLERANCE)
+FIXED_STEP = 0.05  # s: the fixed-step co-simulation of the tables (the default until 2026-12-22)
 
 
 def paper_table(repeats: int, out=print):
@@ -70,10 +71,11 @@ def paper_table(repeats: int, out=print):
     for scenario in paper_scenarios():
         model, parameters = reference_model(scenario)
         start = dict(initial_mode=parameters.initial_mode, idle_speed=parameters.idle_speed)
-        adaptive_scenario = load_scenario(scenario.path, tolerance=PAPER_TOLERANCE)
+        adaptive_scenario = load_scenario(scenario.path)  # the default: error-controlled at PAPER_TOLERANCE
+        fixed_scenario = load_scenario(scenario.path, communication_step=FIXED_STEP)
 
         def cosim():
-            record = cosimulate(scenario)
+            record = cosimulate(fixed_scenario)
             return record.wall_time, record
 
         def adaptive():
@@ -112,9 +114,9 @@ def paper_table(repeats: int, out=print):
                  f"{totals['rk4']:.3f}", f"{totals['reference']:.3f}", f"**{totals['cosim'] / totals['rk4']:.2f}**",
                  f"{totals['cosim'] / totals['reference']:.2f}", f"**{totals['adaptive'] / totals['reference']:.2f}**",
                  "", "", f"**{worst:.1e}**", f"**{adaptive_worst:.1e}**", ""])
-    header = ["case", "simulated [s]", "co-sim [s]", f"adaptive {PAPER_TOLERANCE:g} [s]", "(a) RK4 1 ms [s]",
-              "(b) scipy [s]", "co-sim / (a)", "co-sim / (b)", "adaptive / (b)", "co-sim steps",
-              "adaptive steps (retaken)", "co-sim worst metric error", "adaptive worst metric error (metric)",
+    header = ["case", "simulated [s]", f"fixed {FIXED_STEP:g} s [s]", f"default (adaptive {PAPER_TOLERANCE:g}) [s]",
+              "(a) RK4 1 ms [s]", "(b) scipy [s]", "fixed / (a)", "fixed / (b)", "default / (b)", "fixed steps",
+              "default steps (retaken)", "fixed worst metric error", "default worst metric error (metric)",
               "(a) worst metric error"]
     totals["adaptive_worst"] = adaptive_worst
     return markdown_table(header, rows), totals, worst
@@ -169,16 +171,16 @@ OTHER_SCENARIOS = tuple(sorted((ROOT / "scenarios").glob("*.toml"))) + tuple(
 
 
 def other_scenarios(repeats: int, out=print) -> Tuple[str, dict]:
-    """Every scenario beyond the paper's (road tests, automatic transmissions): the reference, its
-    own fixed steps (0.05 s unless it says otherwise) and adaptive steps at PAPER_TOLERANCE, side by side; with a shift control,
+    """Every scenario beyond the paper's (road tests, automatic transmissions): the reference, fixed
+    steps of FIXED_STEP and the default (adaptive steps at PAPER_TOLERANCE), side by side; with a shift control,
     whether the adaptive run's shifts start at the reference's instants."""
     rows, totals = [], {"reference": 0.0, "fixed": 0.0, "adaptive": 0.0, "automatic reference": 0.0,
                         "automatic adaptive": 0.0}
     for path in OTHER_SCENARIOS:
-        scenario = load_scenario(path)
-        adaptive_scenario = load_scenario(path, tolerance=PAPER_TOLERANCE)
+        scenario = load_scenario(path)  # the default: error-controlled at PAPER_TOLERANCE
+        adaptive_scenario = scenario
         reference_time, reference = median_of(timed(solve, scenario), repeats)
-        fixed_time, fixed = median_of(timed(cosimulate, scenario), repeats)
+        fixed_time, fixed = median_of(timed(cosimulate, load_scenario(path, communication_step=FIXED_STEP)), repeats)
         adaptive_time, adaptive = median_of(timed(cosimulate, adaptive_scenario), repeats)
         shifting = scenario.transmission is not None
         same = ("yes" if len(adaptive.shifts) == len(reference.shifts) and all(
@@ -197,10 +199,91 @@ def other_scenarios(repeats: int, out=print) -> Tuple[str, dict]:
         out(f"  {path.stem}: reference {reference_time:.3f} s, fixed {fixed_time:.3f} s, adaptive {adaptive_time:.3f} s")
     rows.append(["**all**", f"{totals['reference']:.3f}", f"{totals['fixed']:.3f}", "", f"{totals['adaptive']:.3f}", "",
                  f"**{totals['adaptive'] / totals['reference']:.2f}**", ""])
-    header = ["scenario", "reference [s]", "fixed, its own step [s] (steps)", "fixed worst error",
+    header = ["scenario", "reference [s]", f"fixed {FIXED_STEP:g} s [s] (steps)", "fixed worst error",
               f"adaptive {PAPER_TOLERANCE:g} [s] (steps)", "adaptive worst error (metric)", "adaptive / reference",
               "shifts at the reference's instants"]
     return markdown_table(header, rows), totals
+
+
+# -- 9. a lean monolithic solve --------------------------------------------------------------------------
+LEAN_RTOL = 1e-5
+
+
+def lean_solve(scenario):
+    """A lean monolithic solve of a paper case (issue 25's yardstick): scipy's LSODA at LEAN_RTOL on
+    (pump speed, speed, distance) of the same physics functions, a terminal event at the steady
+    state, no recording beyond the solver's steps, no road tests; its figures from its dense
+    output on a 0.05 s grid. Returns (wall time, metrics)."""
+    import numpy as np
+    from scipy.integrate import solve_ivp
+
+    from hdtc_physics.assembly import initial_pump_speed
+    from hdtc_physics.metrics import compute_metrics
+
+    started = time.perf_counter()
+    model, parameters = reference_model(scenario)
+    engine, vehicle, settings = model.engine_side, model.vehicle_side, scenario.run
+    fuel, grade, brake = settings.inputs_at(0.0)
+    turbine = vehicle.driveline.turbine_speed
+
+    def rates(_t, y):
+        pump_acceleration, torque = engine.pump_acceleration_and_turbine_torque(y[0], turbine(y[1]), fuel)
+        return (pump_acceleration, vehicle.acceleration(y[1], torque, grade, brake), y[1])
+
+    def steady(t, y):
+        pump_acceleration, acceleration, _ = rates(t, y)
+        return settings.steadiness(acceleration, pump_acceleration) if t >= settings.earliest_stop else 1.0
+
+    steady.terminal = True
+    start = (initial_pump_speed(engine, parameters.initial_mode, parameters.idle_speed, fuel, turbine(0.0)), 0.0, 0.0)
+    solution = solve_ivp(rates, (0.0, settings.max_time), start, method="LSODA", rtol=LEAN_RTOL, atol=1e-8,
+                         events=steady, dense_output=True)
+    grid = np.append(np.arange(0.0, solution.t[-1], 0.05), solution.t[-1])
+    pump_speed, speed, distance = solution.sol(grid)
+    torque = np.array([engine.pump_acceleration_and_turbine_torque(w, turbine(v), fuel)[1]
+                       for w, v in zip(pump_speed, speed)])
+    outputs = [vehicle.outputs(v, m, grade, brake) for v, m in zip(speed, torque)]
+    series = {"time": grid, "vehicle_speed": speed, "distance": distance,
+              "acceleration": np.array([o.acceleration for o in outputs]),
+              "dynamic_factor": np.array([o.dynamic_factor for o in outputs])}
+    metrics = compute_metrics(series, rolling_resistance_coefficient=vehicle.rolling_resistance_coefficient,
+                              rotating_mass_coefficient=vehicle.rotating_mass_coefficient, gravity=vehicle.gravity)
+    return time.perf_counter() - started, metrics
+
+
+STANDING_FIGURES = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_speed", "max_acceleration",
+                    "time_0_100_kmh", "time_0_400_m", "time_0_1000_m")  # what a lean solve gives
+
+
+def lean_comparison(repeats: int, out=print) -> Tuple[str, dict]:
+    """The six paper cases: the default co-simulation (one run each, road tests aside, as `hdtc
+    paper` times it) beside `lean_solve`, in interleaved rounds; the worst of STANDING_FIGURES
+    against the reference for both."""
+    from hdtc.results.runs import _cosimulate_one
+
+    scenarios = paper_scenarios()
+    references = [solve(s).metrics for s in scenarios]
+    rounds = {"lean": [], "cosim": []}
+    worst = {"lean": (0.0, ""), "cosim": (0.0, "")}
+    for _ in range(max(repeats, 3)):
+        lean_total = cosim_total = 0.0
+        for scenario, reference in zip(scenarios, references):
+            wall, metrics = lean_solve(scenario)
+            lean_total += wall
+            run = _cosimulate_one(scenario)
+            cosim_total += run.wall_time
+            for key in STANDING_FIGURES:
+                for name, value in (("lean", metrics[key]), ("cosim", run.metrics[key])):
+                    worst[name] = max(worst[name], (abs(value - reference[key]) / abs(reference[key]),
+                                                    f"{key}, {scenario.name}"))
+        rounds["lean"].append(lean_total)
+        rounds["cosim"].append(cosim_total)
+    lean, cosim = statistics.median(rounds["lean"]), statistics.median(rounds["cosim"])
+    out(f"  lean LSODA {lean:.3f} s, default co-simulation {cosim:.3f} s")
+    rows = [[f"lean scipy LSODA, rtol {LEAN_RTOL:g}", f"{lean:.3f}", f"{worst['lean'][0]:.1e} ({worst['lean'][1]})"],
+            ["co-simulation, the default", f"{cosim:.3f}", f"{worst['cosim'][0]:.1e} ({worst['cosim'][1]})"]]
+    return markdown_table(["run", "wall time, six cases [s] (median of rounds)", "worst figure error (figure, case)"],
+                          rows), {"lean": lean, "cosim": cosim}
 
 
 # -- 2. cost per communication step -----------------------------------------------------------------
@@ -242,7 +325,8 @@ def bare_loop(scenario, steps: int, step: float, record: bool = True) -> float:
 
 def harness_loop(scenario, steps: int, step: float, scheme: str) -> float:
     """The harness's master (recording every step, testing the stop criterion): wall time per step."""
-    variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step),
+    variant = replace(scenario, coupling=replace(scenario.coupling, scheme=scheme, communication_step=step,
+                                                 step_control="fixed"),
                       run=replace(scenario.run, max_time=steps * step, stop_on_steady_state=False))
     from hdtc.cosim.master import run_cosimulation
 
@@ -304,17 +388,14 @@ print(json.dumps({"wall": time.perf_counter() - started, "points": len(rows),
 """
 
 
-SWEEP_TOLERANCE = 1e-4  # the adaptive variant of the sweep
-
-
-def adaptive_sweep(folder: Path) -> Path:
-    """The example sweep over a copy of its base case with adaptive steps at SWEEP_TOLERANCE."""
+def fixed_sweep(folder: Path) -> Path:
+    """The example sweep over a copy of its base case with fixed steps of FIXED_STEP."""
     base = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
     text = base.read_text().replace('data = "../../data/paper/powertrain.toml"',
                                     f'data = "{ROOT / "data" / "paper" / "powertrain.toml"}"')
-    scenario = folder / "adaptive_base.toml"
-    scenario.write_text(text.split("[paper]")[0] + f'\n[coupling]\nstep_control = "adaptive"\ntolerance = {SWEEP_TOLERANCE}\n')
-    sweep = folder / "adaptive_sweep.toml"
+    scenario = folder / "fixed_base.toml"
+    scenario.write_text(text.split("[paper]")[0] + f'\n[coupling]\ncommunication_step = {FIXED_STEP}\n')
+    sweep = folder / "fixed_sweep.toml"
     sweep.write_text(SWEEP.read_text().replace('scenario = "../paper/fuel100_im1.5.toml"', f'scenario = "{scenario}"'))
     return sweep
 
@@ -324,14 +405,14 @@ def sweep_scaling(repeats: int, out=print):
     import tempfile
 
     results = {}
-    for workers in (1, 2, "2, adaptive"):
+    for workers in (1, 2, "2, fixed"):
         walls = []
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as folder:
-                sweep = adaptive_sweep(Path(folder)) if workers == "2, adaptive" else SWEEP
+                sweep = fixed_sweep(Path(folder)) if workers == "2, fixed" else SWEEP
                 (Path(folder) / "out").mkdir()
                 completed = subprocess.run([sys.executable, "-c", SWEEP_PROBE, str(sweep), str(Path(folder) / "out"),
-                                            str(2 if workers == "2, adaptive" else workers)],
+                                            str(2 if workers == "2, fixed" else workers)],
                                            capture_output=True, text=True, cwd=ROOT, check=True)
                 walls.append(json.loads(completed.stdout.splitlines()[-1]))
         wall = statistics.median(w["wall"] for w in walls)
@@ -345,11 +426,11 @@ def sweep_scaling(repeats: int, out=print):
     for workers, result in results.items():
         rate = result["points"] / result["wall"]
         running = result["running_rate"]
-        per_point = (2 if workers == "2, adaptive" else workers) / running  # a worker's wall s per point, running
+        per_point = (2 if workers == "2, fixed" else workers) / running  # a worker's wall s per point, running
         rows.append([str(workers), f"{result['wall']:.2f}", f"{rate:.2f}",
                      f"{rate / (results[1]['points'] / results[1]['wall']):.2f}", f"{running:.2f}",
                      f"{running / results[1]['running_rate']:.2f}", f"{result['run_time'] / result['points']:.3f}",
-                     "-" if workers == "2, adaptive" else f"{per_point - single:+.3f}"])
+                     "-" if workers == "2, fixed" else f"{per_point - single:+.3f}"])
     table = markdown_table(["workers", "wall time [s], cluster start included", "points/s", "speed-up",
                             "points/s once running", "speed-up once running", "run time per point [s]",
                             "overhead per point against a single run [s]"], rows)
@@ -471,9 +552,11 @@ def main(argv=None) -> int:
     adaptive_table = adaptive_steps(repeats, say)
     say("8. the other scenarios")
     other_table, other_totals = other_scenarios(repeats, say)
+    say("9. a lean monolithic solve")
+    lean_table, lean_totals = lean_comparison(repeats, say)
     speedup = (sweep_results[2]["points"] / sweep_results[2]["wall"]) / (sweep_results[1]["points"] / sweep_results[1]["wall"])
     running_speedup = sweep_results[2]["running_rate"] / sweep_results[1]["running_rate"]
-    adaptive_sweep_ratio = sweep_results["2, adaptive"]["running_rate"] / sweep_results[2]["running_rate"]
+    fixed_sweep_ratio = sweep_results[2]["running_rate"] / sweep_results["2, fixed"]["running_rate"]
     command = " ".join(["python", "bench/run_benchmarks.py", *(argv if argv is not None else sys.argv[1:])])
     text = TEMPLATE.format(
         date=datetime.date.today().isoformat(), machine=machine(), command=command, repeats=repeats,
@@ -481,13 +564,15 @@ def main(argv=None) -> int:
         worst=worst, cost_table=cost, study_table=study_table, sweep_table=sweep_table, speedup=speedup,
         running_speedup=running_speedup,
         single=single, profile=profile_text, startup_table=startup_table, before=BEFORE, startup_case=STARTUP_CASE,
-        adaptive_table=adaptive_table, adaptive_sweep_ratio=adaptive_sweep_ratio, sweep_tolerance=SWEEP_TOLERANCE,
+        adaptive_table=adaptive_table, fixed_sweep_ratio=fixed_sweep_ratio, fixed_step=FIXED_STEP,
         paper_tolerance=PAPER_TOLERANCE, ratio_adaptive=totals["adaptive"] / totals["reference"],
         adaptive_worst=totals["adaptive_worst"],
         other_table=other_table, other_ratio=other_totals["adaptive"] / other_totals["reference"],
         automatic_ratio=other_totals["automatic adaptive"] / other_totals["automatic reference"],
         goal="met here" if totals["adaptive"] <= 0.5 * totals["reference"] and totals["adaptive_worst"] <= 1e-4
         else "not met here",
+        lean_table=lean_table, lean_ratio=lean_totals["cosim"] / lean_totals["lean"], lean_rtol=LEAN_RTOL,
+        lean_goal="met here" if lean_totals["cosim"] <= lean_totals["lean"] else "not met here",
         duration=time.perf_counter() - started,
         accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
     )
@@ -505,19 +590,20 @@ repeat(s), and the ratios compare runs made side by side in the same benchmark r
 ## 1. The paper table: co-simulation against monolithic solvers
 
 The six paper cases to steady state. Co-simulation: the Engine and Vehicle FMUs through the
-harness at its default settings (interface-Jacobian coupling, 0.05 s), FMU loading and
+harness, with fixed {fixed_step:g} s steps (the default until 2026-12-22) and at the default
+(interface-Jacobian coupling, error-controlled steps at {paper_tolerance:g}), FMU loading and
 instantiation included. (a): a monolithic fixed-step RK4 at 1 ms in pure Python over the same
 physics (`hdtc_physics/fixed_step.py`). (b): the scipy reference (LSODA, rtol 10⁻¹⁰). Errors are the
 largest relative deviation of any metric from (b).
 
 {paper_table}
 
-**Co-simulation takes {ratio_a:.2f} times the wall time of the 1 ms RK4 (target ≤ 2) and
-{ratio_b:.2f} times that of scipy's LSODA, with every metric within {worst:.1e} of the reference
-(target 10⁻³). With adaptive steps at tolerance {paper_tolerance:g} (`hdtc paper --tolerance
-{paper_tolerance:g}`): {ratio_adaptive:.2f} times LSODA's time, every metric within {adaptive_worst:.1e}** (issue 15
-asks for at most 0.5 within 10⁻⁴: {goal}; docs/coupling.md, "Adaptive steps"). The fixed-step baseline pays for its 1 ms step on the slow approach to top speed;
-the co-simulation's 0.05 s steps are second-order accurate in the coupling (docs/coupling.md).
+**At the default (`hdtc paper`): {ratio_adaptive:.2f} times the wall time of scipy's LSODA (the
+reference), every metric within {adaptive_worst:.1e}** (the goal is at most 0.5 within 10⁻⁴: {goal};
+docs/coupling.md, "The default"). With fixed {fixed_step:g} s steps: {ratio_a:.2f} times the 1 ms
+RK4 (a) and {ratio_b:.2f} times LSODA, every metric within {worst:.1e}. The fixed-step baseline
+pays for its 1 ms step on the slow approach to top speed; section 9 compares the default with a
+lean monolithic solve.
 
 ## 2. Cost per communication step
 
@@ -552,10 +638,9 @@ run of the base case alone takes {single:.3f} s (median).
 
 {sweep_table}
 
-The last row runs the same sweep with adaptive steps (a copy of its base case with
-`step_control = "adaptive"`, `tolerance = {sweep_tolerance:g}`) on 2 workers: **{adaptive_sweep_ratio:.2f} times the
-points per second of the fixed 0.05 s default once running** (its speed-up column is against 1
-worker at the default).
+The last row runs the same sweep with fixed steps (a copy of its base case with
+`communication_step = {fixed_step:g}`) on 2 workers: **the default gives {fixed_sweep_ratio:.2f} times its points
+per second once running** (its speed-up column is against 1 worker at the default).
 
 **Speed-up with 2 workers: {running_speedup:.2f} once the cluster runs, {speedup:.2f} including its
 start-up** (target ≥ 1.8 on 2 cores). "Once running" counts the points from the first result to the
@@ -609,8 +694,8 @@ and the second-order expansion, which go together).
 
 ## 8. The other scenarios: road tests and automatic transmissions
 
-Every scenario beyond the paper's, each by the reference, by the co-simulation with its own fixed
-steps (the 0.05 s default unless its `[coupling]` says otherwise) and with adaptive steps at tolerance {paper_tolerance:g}: wall times (communication steps),
+Every scenario beyond the paper's, each by the reference, by the co-simulation with fixed
+{fixed_step:g} s steps and at the default (adaptive steps at tolerance {paper_tolerance:g}): wall times (communication steps),
 the largest relative metric error against the reference (the road tests' included). With adaptive
 steps the master samples the ShiftControl FMU within a step on the step's dense output
 (docs/coupling.md, "Sampled FMUs within a step"); the last column says whether every shift then
@@ -618,6 +703,17 @@ starts at the reference's sample instant, to the gear. **Adaptive: {other_ratio:
 reference's time over all of them, {automatic_ratio:.2f} over the automatic-transmission ones.**
 
 {other_table}
+
+## 9. Against a lean monolithic solve
+
+The six paper cases by a lean monolithic solve (`lean_solve`: scipy's LSODA at rtol {lean_rtol:g} on
+pump speed, speed and distance of the same physics functions, a terminal event at the steady
+state, its figures from its dense output on a 0.05 s grid; no recording, no road tests) and by the
+default co-simulation (one run per case, road tests aside, as `hdtc paper` times it), in
+interleaved rounds; errors of the standing-start figures against the reference. **The default
+co-simulation takes {lean_ratio:.1f} times the lean solve's time** (the goal is at most 1: {lean_goal}).
+
+{lean_table}
 """
 
 if __name__ == "__main__":
