@@ -236,6 +236,13 @@ def _input_derivatives(name: str, derivatives: Tuple[str, ...], units: Tuple[str
                  for derivative, unit, order in zip(derivatives, units, orders))
 
 
+# The ShiftControl's inputs that a master may pass with their time derivatives (sampling within a step)
+SHIFT_CONTROL_INPUT_DERIVATIVES = {
+    "vehicle_speed": ("vehicle_acceleration", "vehicle_jerk", "vehicle_jerk_rate"),
+    "speed_ratio": ("speed_ratio_rate", "speed_ratio_second_derivative", "speed_ratio_third_derivative"),
+}
+
+
 # The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
 # outputs depend on its state alone (no direct feedthrough).
 SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
@@ -250,14 +257,12 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
               "initial_lockup_engagement)", 0.0, lower=0.0, upper=1.0),
     FmuVariable("vehicle_speed", "input", "m/s", "Vehicle speed v at the step's start, sampled at t = m T (within "
                 "a step along its derivative inputs)", start=0.0, display_unit=KMH),
-    *_input_derivatives("vehicle_speed", ("vehicle_acceleration", "vehicle_jerk", "vehicle_jerk_rate"),
-                        ("m/s2", "m/s3", "m/s4")),
+    *_input_derivatives("vehicle_speed", SHIFT_CONTROL_INPUT_DERIVATIVES["vehicle_speed"], ("m/s2", "m/s3", "m/s4")),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi (the throttle), sampled at t = m T", start=1.0,
                 min=0.0, max=1.0),
     FmuVariable("speed_ratio", "input", "1", "Converter speed ratio at the step's start (for the lock-up schedule; "
                 "within a step along its derivative inputs)", start=0.0),
-    *_input_derivatives("speed_ratio", ("speed_ratio_rate", "speed_ratio_second_derivative",
-                                        "speed_ratio_third_derivative"), ("1/s", "1/s2", "1/s3")),
+    *_input_derivatives("speed_ratio", SHIFT_CONTROL_INPUT_DERIVATIVES["speed_ratio"], ("1/s", "1/s2", "1/s3")),
     FmuVariable("shift_in_progress", "input", "", "From the Vehicle: true during a shift's inertia phase",
                 type="Boolean", start=False),
     FmuVariable("lockup_engagement", "input", "1",

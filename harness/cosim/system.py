@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
+from hdtc_fmi.variables import SHIFT_CONTROL_INPUT_DERIVATIVES
 from hdtc_physics.assembly import side_parameters
 
 from ..scenarios.scenario import Scenario
@@ -82,11 +83,7 @@ SHIFT_CONNECTIONS = (
 # inputs of the sampled FMU's input it feeds (no fmi2SetRealInputDerivatives either); the master
 # passes the cubic Hermite through the values and rates at the step's ends as those derivatives.
 OUTPUT_RATES = {("vehicle", "vehicle_speed"): "acceleration", ("engine", "speed_ratio"): "speed_ratio_rate"}
-INPUT_DERIVATIVES = {
-    (SHIFT_CONTROL, "vehicle_speed"): ("vehicle_acceleration", "vehicle_jerk", "vehicle_jerk_rate"),
-    (SHIFT_CONTROL, "speed_ratio"): ("speed_ratio_rate", "speed_ratio_second_derivative",
-                                     "speed_ratio_third_derivative"),
-}
+INPUT_DERIVATIVES = {(SHIFT_CONTROL, name): derivatives for name, derivatives in SHIFT_CONTROL_INPUT_DERIVATIVES.items()}
 DECISION_TIME = "decision_time"  # a sampled FMU's output: the first instant within a step whose decision changed a command
 # The run's inputs (RunSettings.inputs_at) and the FMU inputs they drive, with their units.
 DRIVEN = (("fuel_supply", "engine", "fuel_supply", "1"),

@@ -33,7 +33,8 @@ from typing import Dict, Iterable, List
 from xml.dom import minidom
 from xml.etree import ElementTree
 
-from hdtc_fmi.variables import BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES, UNITS
+from hdtc_fmi.variables import (BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES, SHIFT_CONTROL_INPUT_DERIVATIVES,
+                                UNITS)
 
 from ..core.errors import BuildError
 from ..core.project import BUILD_DIR, ROOT, version
@@ -347,7 +348,11 @@ AUTOMATIC_LINKS = CONTAINER_LINKS + (("Vehicle", "vehicle_speed", "ShiftControl"
                                      ("Engine", "lockup_engagement", "ShiftControl", "lockup_engagement"),
                                      ("ShiftControl", "gear_command", "Vehicle", "gear_command"),
                                      ("ShiftControl", "lockup_command", "Engine", "lockup_command"))
-AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + PUMP_MODEL_INPUTS + SPEED_CUBIC_INPUTS
+# the ShiftControl's input derivatives (for a master that samples it within a step) stay 0: it holds its
+# inputs over the container's 1 ms steps, whose ends are its sample instants
+SHIFT_CONTROL_DERIVATIVES = tuple(f"ShiftControl.fmu/{name}" for names in SHIFT_CONTROL_INPUT_DERIVATIVES.values()
+                                  for name in names)
+AUTOMATIC_UNLINKED = UNLINKED_INPUTS[:2] + PUMP_MODEL_INPUTS + SPEED_CUBIC_INPUTS + SHIFT_CONTROL_DERIVATIVES
 # The ShiftControl's bundled schedule is the paper's two-speed one (i_1 = 1.5, i_2 = 1.0): the
 # automatic container starts its Vehicle with those two gears, or its own default run would command
 # a gear the one-gear Vehicle lacks. The toolbox's runtime applies these start values inside
