@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from hdtc.studies.journal import journal_names
+
 from support import DATA, ROOT, SHORT, hdtc_in_process, session, wait_until
 
 PAPER = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
@@ -497,9 +499,9 @@ def test_a_scheduler_that_does_not_answer(fmus, tmp_path, peer):
 
 
 def journal_rows(out: Path) -> int:
-    """Rows in a study's journal in `out` (whatever its file is named; probe.csv is the user's)."""
-    journals = [p for p in out.glob("*.csv") if p.name != "probe.csv"] + list(out.glob(".*.csv"))
-    return max((p.read_text().count("\n") - 1 for p in journals), default=0)
+    """Rows in the running journal of the study `probe` in `out` (0 before it exists)."""
+    journal = out / journal_names("probe")[0]
+    return journal.read_text().count("\n") - 1 if journal.is_file() else 0
 
 
 @pytest.mark.parametrize("command, signum, moment", [("sweep", signal.SIGTERM, "a point journaled"),
