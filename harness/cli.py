@@ -91,14 +91,14 @@ def _log(message: str) -> None:
 
 
 def _metrics_lines(run, folder) -> List[str]:
-    from hdtc_physics.outputs import METRICS
+    from hdtc_physics.outputs import shown_metrics
 
     from .core.tables import format_value
 
     state = "complete" if run.complete else f"INCOMPLETE: {run.error}"
     lines = [f"{run.name} [{run.solver}] {state}; {run.simulated_time:.2f} s simulated in "
              f"{run.wall_time:.2f} s; results in {folder}"]
-    for quantity in METRICS:
+    for quantity in shown_metrics(bool(run.shifts)):
         lines.append(f"    {quantity.label:<20} {format_value(run.metrics.get(quantity.name), 6):>12} {quantity.unit}")
     for shift in run.shifts:
         lines.append(f"    shift {shift['from']}->{shift['to']} at {shift['time']:.2f} s, {shift['vehicle_speed'] * 3.6:.1f} "

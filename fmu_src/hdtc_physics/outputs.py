@@ -55,16 +55,27 @@ SHIFT_FIELDS: Tuple[Quantity, ...] = (
 )
 
 PAPER_METRICS: Tuple[Quantity, ...] = (
-    Quantity("dynamic_factor_max", "1", "Largest dynamic factor D_max along the run", "D_max"),
+    Quantity("dynamic_factor_max", "1", "Largest dynamic factor D_max along the run, in gear (the inertia "
+             "phases of shifts apart)", "D_max"),
     Quantity("speed_at_dynamic_factor_max", "m/s", "Vehicle speed where D_max occurs", "V_Dmax"),
     Quantity("max_speed", "m/s", "Largest speed of the run (the steady top speed of an acceleration run)", "v_max"),
-    Quantity("max_acceleration", "m/s2", "Largest acceleration dv/dt along the run", "j_max"),
+    Quantity("max_acceleration", "m/s2", "Largest acceleration dv/dt along the run, in gear", "j_max"),
     Quantity("max_acceleration_paper", "m/s2", "The paper's derived form (D_max - f) g / delta_m",
              "j_max (paper form)"),
     Quantity("max_grade_percent_paper", "%", "The paper's derived form u_max = 100 (D_max - f)",
              "u_max (paper form)"),
-    Quantity("max_grade_percent_exact", "%", "Grade 100 tan u held at D_max: sin u + f cos u = D_max",
-             "u_max (exact)"),
+    Quantity("max_grade_percent_exact", "%", "Grade 100 tan u held at D_max: sin u + f cos u = D_max (null "
+             "where D_max exceeds sqrt(1 + f^2): no grade takes it)", "u_max (exact)"),
+)
+# The peaks within the shifts' inertia phases, where the turbine's stored energy surges through the
+# shift clutch into the car; None in a run without shifts.
+SHIFT_METRICS: Tuple[Quantity, ...] = (
+    Quantity("dynamic_factor_max_in_shifts", "1", "Largest dynamic factor within the inertia phases of shifts",
+             "D_max in shifts"),
+    Quantity("speed_at_dynamic_factor_max_in_shifts", "m/s", "Vehicle speed where the largest D within shifts occurs",
+             "V_Dmax in shifts"),
+    Quantity("max_acceleration_in_shifts", "m/s2", "Largest acceleration dv/dt within the inertia phases of shifts",
+             "j_max in shifts"),
 )
 # The road-test figures (VEHICLE_TESTS.md); None where a run does not reach them.
 ROAD_TEST_FIGURES: Tuple[Quantity, ...] = (
@@ -80,7 +91,7 @@ ROAD_TEST_FIGURES: Tuple[Quantity, ...] = (
     Quantity("max_start_grade_percent", "%", "Steepest grade 100 tan u the car moves off on from rest at the "
              "scenario's fuel supply", "start grade"),
 )
-METRICS: Tuple[Quantity, ...] = PAPER_METRICS + ROAD_TEST_FIGURES
+METRICS: Tuple[Quantity, ...] = PAPER_METRICS + SHIFT_METRICS + ROAD_TEST_FIGURES
 METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in METRICS)
 PAPER_METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in PAPER_METRICS)
 # Diagnostics reported beside the metrics (not compared by regressions).
@@ -89,4 +100,12 @@ DIAGNOSTICS: Tuple[Quantity, ...] = (
     Quantity("final_speed", "m/s", "Vehicle speed at the end of the run", "v_end"),
     Quantity("locked_time_share", "1", "Share of the run's time with the lock-up clutch stuck", "locked"),
 )
+SHIFT_METRIC_KEYS: Tuple[str, ...] = tuple(q.name for q in SHIFT_METRICS)
+
+
+def shown_metrics(shifted: bool) -> Tuple[Quantity, ...]:
+    """The metrics a table of a run shows: the in-shift peaks only where the run shifted."""
+    return METRICS if shifted else tuple(q for q in METRICS if q.name not in SHIFT_METRIC_KEYS)
+
+
 QUANTITIES = {q.name: q for q in SERIES_COLUMNS + METRICS + DIAGNOSTICS}

@@ -15,6 +15,7 @@ clutch (§3) adds its modes to the tied segments: its engagement is piecewise li
 hold exceeds its capacity (release); stuck, ω_p = c v and the engine's inertia J1 rides on the
 turbine (`VehicleSide.acceleration` with added inertia).
 """
+import math
 import time as wallclock
 import warnings
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from scipy.integrate import solve_ivp
 
 from .assembly import initial_pump_speed
 from .lockup import LockupClutch, holding_torque, release_direction, slipping, static_locked_torque
-from .metrics import compute_metrics, synchronisation_times
+from .metrics import compute_metrics, segment_times
 from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
 from .run import RunSettings
@@ -35,6 +36,7 @@ PROGRESS_EVERY = 256
 MAX_EVALUATIONS = 5_000_000  # of the right-hand side per run: a plausible run takes < 100 000
 STOP_SPEED = 1e-12  # m/s: how far v must pass through zero for the stop event (then v is set to 0)
 SAMPLE_TOLERANCE = 1e-9  # s: a controller sample this close to a segment's end belongs to the next segment
+STEP_ROW_SPACING = 1e-3  # the solver's steps as rows at most this fraction of the output interval apart
 
 
 @dataclass
@@ -204,6 +206,23 @@ def solve_reference(
             rows.append(row(t_out, solution(t_out)))
             next_output += 1
 
+    def emit_steps(solution, end: float = math.inf):
+        """With a shift control, rows at the solver's own steps before `end` too (off the output
+        grid): a shift's inertia phase and the engine's settling after it last tens of milliseconds
+        in a car with a light turbine, and their peaks are figures the grid alone would miss."""
+        if controller is None:
+            return
+        spacing = interval * STEP_ROW_SPACING
+        last = float(solution.t[0])
+        for s in solution.t[1:-1]:
+            s = float(s)
+            grid = round(s / interval) * interval
+            if s >= end - spacing:
+                break
+            if s - last >= spacing and abs(s - grid) >= spacing:
+                rows.append(row(s, solution.sol(s)))
+                last = s
+
     def sample_controller(until: float, inclusive: bool, state_at) -> Optional[float]:
         """Run the controller's samples up to `until`; the time of one that commands a shift or a
         new lock-up command."""
@@ -263,6 +282,7 @@ def solve_reference(
             evaluations += solution.nfev
             t_end = float(solution.t[-1])
             emit_until(solution.sol, t_end, inclusive=False)
+            emit_steps(solution)
             if controller is not None:
                 sample_controller(t_end, False, solution.sol)
             state = solution.y[:, -1].copy()
@@ -274,6 +294,8 @@ def solve_reference(
                     model = model.in_gear(shift.target)
                     shift = None
                     state = state[:3]
+                    if not _on_grid(t_end, interval):  # the right limit at the synchronisation, in the new gear
+                        rows.append(row(t_end, state))
                 else:  # the stop speed
                     stopped = True
             t = t_end
@@ -317,9 +339,13 @@ def solve_reference(
         commanded = sample_controller(t_end, False, solution.sol) if controller is not None else None
         if commanded is not None:  # a shift starts at that sample: the rest of the segment is void
             emit_until(solution.sol, commanded, inclusive=False)
+            emit_steps(solution, commanded)
             state, t = solution.sol(commanded).copy(), commanded
             continue
         emit_until(solution.sol, t_end, inclusive=False)
+        emit_steps(solution)
+        if controller is not None and t_end < settings.max_time and not _on_grid(t_end, interval):
+            rows.append(row(t_end, solution.y[:, -1]))  # the left limit at an event or a clutch ramp's end
         state = solution.y[:, -1].copy()
         if solution.status == 1:  # an event ended the segment
             fired = next(event for event, times in zip(events, solution.t_events) if times.size)
@@ -341,6 +367,8 @@ def solve_reference(
             lock = lock.moved(t_end)  # the engagement has reached the command
         t = t_end
     rows.append(row(t, state))
+    rows.sort(key=lambda r: r[0])  # the solver's steps and the segments' ends among the grid's
+    rows = [r for k, r in enumerate(rows) if k == 0 or r[0] > rows[k - 1][0]]
     series = {name: np.array([r[k] for r in rows]) for k, name in enumerate(SERIES_NAMES)}
     first_gear = model.in_gear(1).vehicle_side if model.transmission is not None else model.vehicle_side
     metrics = compute_metrics(
@@ -348,10 +376,15 @@ def solve_reference(
         rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
         rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
         gravity=first_gear.gravity,
-        break_times=synchronisation_times(shifts),
+        break_times=segment_times(shifts),
     )
     return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations,
                            shifts, lockups)
+
+
+def _on_grid(t: float, interval: float) -> bool:
+    """Whether `t` is an output time k·interval (to round-off)."""
+    return abs(t / interval - round(t / interval)) <= 1e-9 * max(1.0, t / interval)
 
 
 def _shift_record(time: float, from_gear: int, to_gear: int, speed: float, duration: float, heat: float) -> dict:

@@ -30,7 +30,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
-from hdtc_physics.metrics import compute_metrics, synchronisation_times
+from hdtc_physics.metrics import compute_metrics, segment_times
 from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
 from hdtc_physics.numerics import InputPolynomial
 from hdtc_physics.stepping import expanded_torque
@@ -193,7 +193,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
             rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
             rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
             gravity=first_gear.gravity,
-            break_times=synchronisation_times(shifts),
+            break_times=segment_times(shifts),
         )
     if master is not None and metrics.get("locked_time_share") and not master.uses_jacobian:
         warnings.append(f"the lock-up clutch was stuck for {100.0 * metrics['locked_time_share']:.0f} % of the run "

@@ -3,7 +3,7 @@ import os
 from pathlib import Path
 from typing import Dict
 
-from hdtc_physics.outputs import METRICS
+from hdtc_physics.outputs import shown_metrics
 
 from ..core.tables import format_value, markdown_table
 
@@ -97,7 +97,7 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
     header = ["metric", "unit", "value"] + (["expected", "error"] if expected else []) + (
         ["paper"] if scenario.paper else [])
     rows = []
-    for quantity in METRICS:
+    for quantity in shown_metrics(bool(run.shifts)):
         value = run.metrics.get(quantity.name)
         row = [quantity.label, quantity.unit, format_value(value, 6)]
         if expected:

@@ -204,7 +204,8 @@ class Run:
             "gear_count": parameters.gear_count,
             "gear_ratios": [side.driveline.planetary_ratio for side in model.transmission.gears],
             "schedule": None if setup is None else str(setup.schedule_file),
-            "dynamic_factor_max_by_gear": {str(k): json_number(v) for k, v in dynamic_factor_by_gear(self.data).items()},
+            "dynamic_factor_max_by_gear": {str(k): json_number(v) for k, v in
+                                           dynamic_factor_by_gear(self.data, self.shifts).items()},
             "steady_dynamic_factor_envelope_max": json_number(envelope_maximum(model, self.scenario.run.fuel_supply)),
         }
 

@@ -5,6 +5,7 @@ the run's own series, the cruise fuel and the start grade from the model, and th
 from a second run of the same solver, from the steady state at 80 km/h with the fuel stepped to
 the scenario's (skipped, None, where the car cannot hold 80 km/h or reach 120 km/h).
 """
+import math
 from dataclasses import replace
 from typing import Callable, Optional
 
@@ -108,24 +109,39 @@ OVERSPEED_MARGIN = 1e-3  # the engine's speed limit passed by more than round-of
 
 
 def with_range_warnings(run: Run) -> Run:
-    """`run` with a warning where it left the engine's data: the road drove the engine past its
-    speed limit (the full-load torque's zero above its peak), where the model only extrapolates
-    the full-load curve (a steep coast downhill)."""
+    """`run` with a warning where it left the engine's data (`_overspeed`) and where a figure is
+    null because the formula cannot give it (`_ungradable`)."""
+    warnings = tuple(w for w in (_overspeed(run), _ungradable(run)) if w)
+    return replace(run, warnings=tuple(run.warnings) + warnings) if warnings else run
+
+
+def _overspeed(run: Run) -> Optional[str]:
+    """The road drove the engine past its speed limit (the full-load torque's zero above its
+    peak), where the model only extrapolates the full-load curve (a steep coast downhill)."""
     speeds = run.data.get("engine_speed")
     if speeds is None or len(speeds) == 0:
-        return run
+        return None
     try:
         limit = engine_speed_limit(reference_model(run.scenario)[0])
     except NoEquilibriumError:  # a curve that never falls to zero has no limit to pass
-        return run
+        return None
     top = float(np.max(speeds))
     if top <= limit * (1.0 + OVERSPEED_MARGIN):
-        return run
+        return None
     at = float(run.data["time"][int(np.argmax(speeds))])
-    warning = (f"the engine reached {rad_s_to_rpm(top):,.0f} rpm at {at:.1f} s, {top / limit:.2f} times its speed "
-               f"limit ({rad_s_to_rpm(limit):,.0f} rpm, where the full-load torque falls to zero): the road drove it "
-               "beyond its data, and the model extrapolates the full-load curve there")
-    return replace(run, warnings=tuple(run.warnings) + (warning,))
+    return (f"the engine reached {rad_s_to_rpm(top):,.0f} rpm at {at:.1f} s, {top / limit:.2f} times its speed "
+            f"limit ({rad_s_to_rpm(limit):,.0f} rpm, where the full-load torque falls to zero): the road drove it "
+            "beyond its data, and the model extrapolates the full-load curve there")
+
+
+def _ungradable(run: Run) -> Optional[str]:
+    """Why u_max (exact) is null: no grade takes a D_max above √(1 + f²)."""
+    d_max = run.metrics.get("dynamic_factor_max")
+    if d_max is None or run.metrics.get("max_grade_percent_exact") is not None:
+        return None
+    bound = math.hypot(1.0, run.scenario.model_parameters.rolling_resistance_coefficient)
+    return (f"u_max (exact) is null: D_max = {d_max:.4g} exceeds sqrt(1 + f^2) = {bound:.6g}, the most that "
+            "sin u + f cos u reaches on any grade, so no grade holds the car at D_max")
 
 
 def recorded(run: Run) -> Run:

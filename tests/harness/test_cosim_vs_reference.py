@@ -4,7 +4,7 @@ import pytest
 from hdtc.studies.paper import PAPER_CASES, PAPER_FOLDER
 from hdtc.results.runs import cosimulate, solve
 from hdtc.scenarios.scenario import load_scenario
-from hdtc_physics.outputs import METRIC_KEYS
+from hdtc_physics.outputs import METRIC_KEYS, SHIFT_METRIC_KEYS
 
 from support import relative_error
 
@@ -23,6 +23,9 @@ def test_default_cosimulation_matches_the_reference(fmus, case):
     assert cosim.complete and cosim.steady_state_reached
     for key in METRIC_KEYS:
         target = ROAD_TEST_TARGETS.get(key, TARGET)
+        if key in SHIFT_METRIC_KEYS:  # one gear: no shifts
+            assert cosim.metrics[key] is None and reference.metrics[key] is None, key
+            continue
         assert reference.metrics[key] is not None, f"{case}: the reference has no {key}"
         error = relative_error(cosim.metrics[key], reference.metrics[key])
         assert error < target, (f"{case} {key}: co-sim {cosim.metrics[key]:.6g}, reference {reference.metrics[key]:.6g}, "

@@ -7,6 +7,7 @@ import pytest
 
 import hdtc
 from hdtc.scenarios.scenario import DEFAULT_TOLERANCE, load_scenario
+from hdtc_physics.outputs import METRIC_KEYS, SHIFT_METRIC_KEYS
 
 from support import ROOT, SHORT, hdtc_in_process, relative_error
 
@@ -102,13 +103,31 @@ def test_a_fixed_step_run_warns_where_its_coupling_error_exceeds_the_tolerance(f
 
 def test_the_default_holds_the_tolerance_on_a_car_that_is_not_the_papers(fmus):
     """The five-speed sedan (examples/, realistic inertias, shifts, lock-up, tip-ins, a lift-off, a
-    6 % hill) at the defaults: every figure of the drive within 1e-4 of the reference (measured: at
-    most 2.6e-5, 0-100 km/h). D_max, j_max and the locked share are not compared: they are the
-    shift transients' and the lock-up samples' (docs/transmission.md)."""
+    6 % hill) at the defaults: every figure within 1e-4 of the reference but the inertia phases'
+    peaks, within 3e-4 (measured: D_max 2.0e-5, the 36 ms 1-2 upshift's peak 1.3e-4)."""
     path = ROOT / "examples" / "sedan_five_speed.toml"
     run, reference = hdtc.cosimulate(path), hdtc.reference(path)
     assert run.complete, run.error
-    for key in ("time_0_100_kmh", "time_0_400_m", "speed_at_400_m", "time_0_1000_m", "speed_at_1000_m",
-                "max_speed", "final_speed", "cruise_fuel_supply_80_kmh", "max_start_grade_percent"):
+    for key in METRIC_KEYS + ("final_speed", "locked_time_share"):
+        if reference.metrics[key] is None:
+            assert run.metrics[key] is None, key
+            continue
         error = relative_error(run.metrics[key], reference.metrics[key])
-        assert error < 1e-4, f"{key}: {run.metrics[key]!r} against the reference's {reference.metrics[key]!r} ({error:.1e})"
+        target = 3e-4 if key in SHIFT_METRIC_KEYS else 1e-4
+        assert error < target, f"{key}: {run.metrics[key]!r} against the reference's {reference.metrics[key]!r} ({error:.1e})"
+
+
+def test_regen_then_regress_passes_on_the_sedan_at_the_defaults(fmus, tmp_path):
+    """The round trip a user makes for a car of their own: `hdtc regen` writes the expected metrics
+    with the reference, `hdtc regress` then passes with the defaults (every figure within the
+    1e-3 that regen writes)."""
+    source = ROOT / "examples" / "sedan_five_speed.toml"
+    scenario = tmp_path / "sedan.toml"
+    text = source.read_text().split("[expected]")[0]
+    scenario.write_text(text.replace('"../data/sedan/', f'"{(ROOT / "data" / "sedan").as_posix()}/'))
+    code, _, stderr = hdtc_in_process(["regen", str(scenario)], tmp_path)
+    assert code == 0, stderr
+    assert "[expected.metrics]" in scenario.read_text()
+    code, stdout, stderr = hdtc_in_process(["regress", str(scenario), "--no-plots"], tmp_path)
+    assert code == 0, stdout + stderr
+    assert "FAIL" not in stdout, stdout

@@ -88,9 +88,10 @@ def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
     the paper's two-speed schedule): the shift of the hybrid reference of
     scenarios/automatic/two_speed.toml, begun within two samples of it (the container's first-order
     coupling puts the slowly rising speed across the line 0.1 s early: measured), the 0-100 km/h
-    time within 2e-3 (measured 1.1e-3, the container's first-order coupling error in gear 1), and
-    D_max, the peak of the clutch torque's rise at the end of the upshift and so sensitive to when
-    the shift began, within 5e-3 (measured 4.2e-3)."""
+    time within 2e-3 (measured 1.1e-3, the container's first-order coupling error in gear 1), the
+    inertia phase's D peak, the clutch torque's rise at the end of the upshift and so sensitive to
+    when the shift began, within 5e-3 (measured 3.1e-3), and D_max in gear, gear 2's limit at the
+    synchronisation, which the 0.05 s output samples up to 0.05 s late, within 1e-2 (6.6e-3)."""
     from hdtc.results.runs import solve
     from hdtc.scenarios.scenario import load_scenario
 
@@ -111,7 +112,11 @@ def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
     metrics = compute_metrics(series, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
                               rotating_mass_coefficient=side.rotating_mass_coefficient, gravity=side.gravity)
     assert relative_error(metrics["time_0_100_kmh"], reference.metrics["time_0_100_kmh"]) < 2e-3
-    assert relative_error(metrics["dynamic_factor_max"], reference.metrics["dynamic_factor_max"]) < 5e-3
+    # the inertia phase's peak within 5e-3; the figure in gear is gear 2's limit at the
+    # synchronisation, which the container's 0.05 s output grid samples up to 0.05 s after it
+    assert relative_error(metrics["dynamic_factor_max_in_shifts"],
+                          reference.metrics["dynamic_factor_max_in_shifts"]) < 5e-3
+    assert relative_error(metrics["dynamic_factor_max"], reference.metrics["dynamic_factor_max"]) < 1e-2
 
 
 def test_container_start_values_work_before_and_after_setup_experiment(fmus):

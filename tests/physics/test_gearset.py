@@ -162,7 +162,8 @@ def test_no_torque_impulse_at_a_shift():
     assert len(result.shifts) == 3
     dt = np.diff(s["time"])
     jumps = np.abs(np.diff(s["vehicle_speed"])) / np.maximum(dt, 1e-12)
-    largest = np.abs(s["acceleration"]).max()
+    # the sampled extremes, and the inertia phases' limits at their synchronisation (between rows)
+    largest = max(np.abs(s["acceleration"]).max(), result.metrics["max_acceleration_in_shifts"])
     assert largest < 5.0, f"largest acceleration {largest:.3g} m/s2"
     assert jumps.max() <= largest * (1.0 + 1e-6), (
         f"a speed step of {jumps.max():.3g} m/s2 between samples, more than any acceleration: an impulse")

@@ -130,7 +130,7 @@ def test_metrics_converge_across_solvers_and_tolerances(fuel, planetary_ratio):
     base = run(model, parameters, settings, method="LSODA", rtol=1e-10, atol=1e-9).metrics
     for method, rtol in [("LSODA", 1e-8), ("Radau", 1e-10)]:
         other = run(model, parameters, settings, method=method, rtol=rtol, atol=1e-9).metrics
-        for key in [k for k in METRIC_KEYS if k in base]:  # the figures of the series (no kick-down run)
+        for key in [k for k in METRIC_KEYS if base.get(k) is not None]:  # the series' figures (no kick-down run)
             tolerance = FLAT_MAXIMUM_TOLERANCE if key == "speed_at_dynamic_factor_max" else 2e-6
             assert relative_error(other[key], base[key]) < tolerance, (
                 f"{key}: LSODA 1e-10 {base[key]}, {method} {rtol:g} {other[key]}")
