@@ -26,19 +26,22 @@ SPEED_100_KMH = 100.0 * KMH
 SPEED_80_KMH = 80.0 * KMH
 SPEED_120_KMH = 120.0 * KMH
 DISTANCES = (400.0, 1000.0)  # m
+CROSSING_ROUND_OFF = 1e-12  # relative: a level reached to this is reached
 
 
 def first_crossing(time: Sequence[float], values: Sequence[float], rates: Sequence[float],
                    level: float) -> Optional[float]:
     """The first time [s] the sampled `values` (with time derivatives `rates`) reach `level` from
-    below; None if they never do. A series that starts at or above the level gives its first time."""
-    if values[0] >= level:
+    below, to round-off (a run stopped by an event at the level may end a few ulps short of it);
+    None if they never do. A series that starts at or above the level gives its first time."""
+    reached = level - CROSSING_ROUND_OFF * abs(level)
+    if values[0] >= reached:
         return float(time[0])
     for k in range(1, len(time)):
-        if values[k] >= level:
+        if values[k] >= reached:
             h = time[k] - time[k - 1]
             y0, y1, d0, d1 = values[k - 1], values[k], rates[k - 1] * h, rates[k] * h
-            if y1 == level:
+            if y1 <= level:
                 return float(time[k])
             try:
                 s = brent_root(lambda s: hermite(s, y0, y1, d0, d1) - level, 0.0, 1.0, absolute_tolerance=1e-14)
@@ -59,7 +62,11 @@ def value_at(time: Sequence[float], values: Sequence[float], rates: Sequence[flo
 
 def standing_start(time, speed, acceleration, distance) -> dict:
     """time_0_100_kmh, time_0_400_m, speed_at_400_m, time_0_1000_m, speed_at_1000_m (None where not
-    reached) from a run's samples."""
+    reached, and all None for a run that does not start at rest: they describe a standing start)
+    from a run's samples."""
+    names = ["time_0_100_kmh"] + [f"{kind}_{metres:.0f}_m" for metres in DISTANCES for kind in ("time_0", "speed_at")]
+    if speed[0] != 0.0:
+        return dict.fromkeys(names)
     figures = {"time_0_100_kmh": first_crossing(time, speed, acceleration, SPEED_100_KMH)}
     for metres in DISTANCES:
         at = first_crossing(time, distance, speed, metres)

@@ -124,5 +124,8 @@ def test_edge_clutches_agree_with_the_reference(fmus, overrides):
     assert [e["event"] for e in cosim.lockups] == [e["event"] for e in reference.lockups]
     for ours, theirs in zip(cosim.lockups, reference.lockups):
         assert ours["time"] == pytest.approx(theirs["time"], rel=1e-3, abs=1e-6)
-    for key in ("dynamic_factor_max", "max_speed", "time_0_100_kmh"):
+    for key in ("dynamic_factor_max", "max_speed", "time_0_100_kmh"):  # 0-100 km/h None from a cruise
+        if reference.metrics[key] is None:
+            assert cosim.metrics[key] is None, key
+            continue
         assert relative_error(cosim.metrics[key], reference.metrics[key]) < 1e-3, key

@@ -94,3 +94,22 @@ def test_gradeability_is_the_grade_of_the_steady_dynamic_factor(model_im15):
 
 def test_a_first_crossing_at_the_first_sample():
     assert first_crossing([0.0, 1.0], [5.0, 6.0], [1.0, 1.0], 4.0) == 0.0
+
+
+def test_standing_start_figures_need_a_standing_start():
+    """A run from a cruise at 80 km/h has no 0-100 km/h, 0-400 m or 0-1000 m: all None."""
+    time = np.linspace(0.0, 60.0, 601)
+    speed = 22.0 + 0.2 * time
+    figures = standing_start(time, speed, np.full_like(time, 0.2), 22.0 * time + 0.1 * time**2)
+    assert set(figures) == {"time_0_100_kmh", "time_0_400_m", "speed_at_400_m", "time_0_1000_m", "speed_at_1000_m"}
+    assert all(value is None for value in figures.values()), figures
+
+
+def test_a_level_reached_to_round_off_is_reached():
+    """A kick-down run stopped by its 120 km/h event may end a few ulps short of the level: that is
+    its crossing, the last sample's time (it was once None, the run 7e-15 m/s short)."""
+    level = 120.0 / 3.6
+    time = np.array([0.0, 1.0, 2.0])
+    speed = np.array([level - 1.0, level - 0.5, level - 7e-15])
+    assert first_crossing(time, speed, np.full(3, 0.5), level) == 2.0
+    assert first_crossing(time, speed - 1e-6, np.full(3, 0.5), level) is None
