@@ -326,6 +326,7 @@ def load_shift_schedule(path: Union[str, Path]) -> ShiftSchedule:
         fuel_supply=fuel, upshift=lines["upshift_kmh"], downshift=lines["downshift_kmh"],
         min_time_in_gear=section.number("min_time_in_gear_s", 1.0, lower=0.0, upper=60.0, unit="s"),
         kick_down_fuel_rise=section.number("kick_down_fuel_rise", 0.3, lower=0.0, lower_open=True, upper=1.0),
+        kick_down=section.boolean("kick_down", True),
         source=str(path), lockup=_lockup_schedule(sections["lockup"], gear_count) if "lockup" in document else None)
     section.finish()
     problems = schedule.problems()
@@ -368,6 +369,7 @@ def format_shift_schedule(schedule: ShiftSchedule, source: str) -> str:
         f"downshift_kmh = {rows(schedule.downshift)}\n"
         f"min_time_in_gear_s = {schedule.min_time_in_gear:g}\n"
         f"kick_down_fuel_rise = {schedule.kick_down_fuel_rise:g}\n"
+        f"kick_down = {'true' if schedule.kick_down else 'false'}\n"
         + (_format_lockup(schedule.lockup) if schedule.lockup is not None else "")
     )
 

@@ -8,7 +8,8 @@ lock-up engagement, and decides a gear; the decision reaches its output one samp
 s_m+1 (the computation delay of a real TCU, and what makes the output independent of the
 order in which a master steps the FMUs). The decision, from the gear last decided, k:
 
-* kick-down: φ rose by at least `kick_down_fuel_rise` since the previous sample, and v is below
+* kick-down (unless the schedule sets `kick_down = false`): φ rose by at least
+  `kick_down_fuel_rise` since the previous sample, and v is below
   the downshift line of gear k: shift down at once, past the minimum time in gear, to the
   highest gear j < k with v ≥ v_down,j−1(φ) (gear 1 at the bottom);
 * otherwise, once the last shift has ended (the first sample at which the vehicle no longer
@@ -58,6 +59,7 @@ class ShiftSchedule:
     downshift: Tuple[Tuple[float, ...], ...]    # [k − 1][p]: v_down,k at φ_p [m/s]
     min_time_in_gear: float = 1.0               # s, counted from the end of the last shift
     kick_down_fuel_rise: float = 0.3            # rise of φ within one sample that kicks down
+    kick_down: bool = True                      # False: no separate kick-down rule (the lines alone)
     source: str = ""
     lockup: Optional[LockupSchedule] = None     # None: the lock-up stays open
 
@@ -169,7 +171,8 @@ class ShiftController:
     def target_gear(self, gear: int, speed: float, fuel: float, time_in_gear: float,
                     previous_fuel: Optional[float]) -> int:
         schedule = self.schedule
-        kick = previous_fuel is not None and fuel - previous_fuel >= schedule.kick_down_fuel_rise - 1e-12
+        kick = (schedule.kick_down and previous_fuel is not None
+                and fuel - previous_fuel >= schedule.kick_down_fuel_rise - 1e-12)
         if kick and gear > 1 and speed < schedule.downshift_speed(gear - 1, fuel):
             target = gear - 1
             while target > 1 and speed < schedule.downshift_speed(target - 1, fuel):

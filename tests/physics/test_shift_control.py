@@ -216,3 +216,30 @@ def test_shift_map_speeds_are_where_the_d_curves_cross():
     schedule = shift_map(model, (0.5, 1.0))
     assert schedule.downshift[0][1] == pytest.approx(0.8 * schedule.upshift[0][1])
     assert not schedule.problems()
+
+
+def test_the_kick_down_rule_can_be_switched_off():
+    """With `kick_down = false` the same floored throttle at 17 m/s is a normal downshift of one gear
+    (the 2-3 down line at full fuel is 40 m/s), not the drop to 1st."""
+    from dataclasses import replace
+
+    controller = ShiftController(replace(KICK, kick_down=False), PERIOD)
+    state = initial_controller_state(3, 0.2)
+    gears = []
+    for fuel in [0.2, 1.0, 1.0]:
+        state = controller.sample(state, 17.0, fuel, False)
+        gears.append(state.output_gear)
+    assert gears == [3, 3, 2]
+
+
+def test_kick_down_false_is_read_and_written(tmp_path):
+    from hdtc_physics.data import format_shift_schedule, load_shift_schedule
+
+    from support import DATA
+
+    text = (DATA / "four_speed_comfort_schedule.toml").read_text().replace("[schedule]", "[schedule]\nkick_down = false")
+    (tmp_path / "s.toml").write_text(text)
+    schedule = load_shift_schedule(tmp_path / "s.toml")
+    assert schedule.kick_down is False
+    (tmp_path / "again.toml").write_text(format_shift_schedule(schedule, "test"))
+    assert load_shift_schedule(tmp_path / "again.toml").kick_down is False
