@@ -48,8 +48,9 @@ def input_breaks(series: Mapping[str, np.ndarray]) -> Tuple[int, ...]:
     if "lockup_slip" in series and len(series["lockup_slip"]) > 2:
         stuck = np.abs(np.asarray(series["lockup_slip"], dtype=float)) < STUCK_SLIP
         changed[1:] |= stuck[1:] != stuck[:-1]
-        rate = np.diff(np.asarray(series["lockup_engagement"], dtype=float)) / np.diff(
-            np.asarray(series["time"], dtype=float))
+        with np.errstate(divide="ignore", invalid="ignore"):  # two samples at one instant: no rate
+            rate = np.diff(np.asarray(series["lockup_engagement"], dtype=float)) / np.diff(
+                np.asarray(series["time"], dtype=float))
         changed[1:-1] |= np.abs(np.diff(rate)) > 1e-6 * max(1.0, float(np.max(np.abs(rate))))
     return tuple(int(k) for k in np.nonzero(changed)[0])
 
