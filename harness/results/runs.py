@@ -5,7 +5,6 @@ the run's own series, the cruise fuel and the start grade from the model, and th
 from a second run of the same solver, from the steady state at 80 km/h with the fuel stepped to
 the scenario's (skipped, None, where the car cannot hold 80 km/h or reach 120 km/h).
 """
-import math
 from dataclasses import replace
 from typing import Callable, Optional
 
@@ -13,6 +12,7 @@ import numpy as np
 
 from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.equilibrium import NoEquilibriumError
+from hdtc_physics.road import largest_gradable_dynamic_factor
 from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
 from hdtc_physics.shift_map import engine_speed_limit
 from hdtc_physics.units import rad_s_to_rpm
@@ -139,7 +139,7 @@ def _ungradable(run: Run) -> Optional[str]:
     d_max = run.metrics.get("dynamic_factor_max")
     if d_max is None or run.metrics.get("max_grade_percent_exact") is not None:
         return None
-    bound = math.hypot(1.0, run.scenario.model_parameters.rolling_resistance_coefficient)
+    bound = largest_gradable_dynamic_factor(run.scenario.model_parameters.rolling_resistance_coefficient)
     return (f"u_max (exact) is null: D_max = {d_max:.4g} exceeds sqrt(1 + f^2) = {bound:.6g}, the most that "
             "sin u + f cos u reaches on any grade, so no grade holds the car at D_max")
 
