@@ -45,6 +45,9 @@ from .system import (BOND_RAMP, BOND_RAMP_UNITS, BOND_TORQUE, BOND_VEHICLE_READS
                      OUTPUT_RATES, Connection, System, scenario_system)
 
 STOP_RETAKES = 8     # at most this many retakes of the step in which a stop criterion is met
+# s: an adaptive step in which a shift synchronises is retaken to end this long after it, so that the
+# run has a sample at the new gear's start (its figures' limit there), not one a step later
+SYNC_CUT = 1e-9
 STOP_SLACK = 1e-4    # ... until the criterion's measure is within this of its crossing
 VEHICLE_RECORD = ("vehicle_speed", "acceleration", "dynamic_factor", "tractive_force", "aero_drag",
                   "distance", "turbine_speed")
@@ -241,6 +244,14 @@ class ShiftLog:
         if self.pending is None and command not in (0, gear):
             speed, heat, _ = self.state.read()
             self.pending = {"time": time, "from": gear, "to": command, "vehicle_speed": speed, "heat": heat}
+
+    def synchronised_before(self, end: float) -> Optional[float]:
+        """After a step to `end`: the instant SYNC_CUT after the pending shift's synchronisation, where
+        it synchronised within the step and that instant lies before its end; else None."""
+        if self.pending is None or self.gear.read()[0] != self.pending["to"]:
+            return None
+        cut = self.pending["time"] + self.state.read()[2] + SYNC_CUT
+        return cut if cut < end - SYNC_CUT else None
 
     def stepped(self) -> bool:
         """After a step: a pending shift that has synchronised is complete (True)."""
@@ -509,6 +520,12 @@ class Master:
                     t_next, passes = self._sample_within(t, t_next, saved, starts, take_step)
                     iterations += passes
                     h = t_next - t
+                cut = self.shifts.synchronised_before(t_next) if saved is not None and self.shifts else None
+                if cut is not None:  # end the step at the synchronisation
+                    self._restore(saved)
+                    h = cut - t
+                    iterations += take_step(t, h)
+                    t_next = t + h
                 event = bool(events) and on_time(t_next, events[0].time)
                 if event:
                     events.pop(0)

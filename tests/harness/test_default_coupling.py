@@ -134,3 +134,19 @@ def test_regen_then_regress_passes_on_the_sedan_at_the_defaults(fmus, tmp_path):
     code, stdout, stderr = hdtc_in_process(["regress", str(scenario), "--no-plots"], tmp_path)
     assert code == 0, stdout + stderr
     assert "FAIL" not in stdout, stdout
+
+
+def test_an_adaptive_run_has_a_sample_at_each_synchronisation(fmus):
+    """The step in which a shift synchronises is retaken to end 1e-9 s after it: two_speed's D_max
+    in gear, gear 2's value at the synchronisation, then agrees with the reference within 5e-5
+    (measured 1.1e-5; it was 6.3e-5 when extrapolated from the samples after it)."""
+    path = ROOT / "scenarios" / "automatic" / "two_speed.toml"
+    run, reference = hdtc.cosimulate(path), hdtc.reference(path)
+    time, tied = run.series["time"].to_numpy(), run.series["shift_in_progress"].to_numpy() == 0.0
+    [shift] = run.shifts
+    sync = shift["time"] + shift["duration"]
+    after = time[(time > sync) & tied]
+    assert after[0] - sync == pytest.approx(1e-9, abs=1e-10), f"first tied sample {after[0] - sync:.3g} s after it"
+    error = relative_error(run.metrics["dynamic_factor_max"], reference.metrics["dynamic_factor_max"])
+    assert error < 5e-5, f"D_max in gear {run.metrics['dynamic_factor_max']!r} against {reference.metrics['dynamic_factor_max']!r}"
+    assert run.metrics["time_at_dynamic_factor_max"] == pytest.approx(sync, abs=1e-6)
