@@ -337,9 +337,7 @@ def load_shift_schedule(path: Union[str, Path]) -> ShiftSchedule:
 
 def _lockup_schedule(section: StrictTable, gear_count: int) -> LockupSchedule:
     """The [lockup] table of a shift schedule: where the lock-up clutch closes and opens."""
-    gear = section.get("lowest_gear", what=f"the lowest gear it closes in, 1 to {gear_count}")
-    if isinstance(gear, bool) or not isinstance(gear, int) or not 1 <= gear <= gear_count:
-        section.fail("lowest_gear", f"= {gear!r}: must be a whole number from 1 to {gear_count}")
+    gears = _lockup_gears(section, gear_count)
     close_speed = section.number("close_speed_kmh", lower=0.0, upper=MAX_SHIFT_SPEED_KMH, unit="km/h")
     open_speed = section.number("open_speed_kmh", lower=0.0, upper=MAX_SHIFT_SPEED_KMH, unit="km/h")
     close_ratio = section.number("close_speed_ratio", lower=0.0, upper=1.0)
@@ -351,7 +349,29 @@ def _lockup_schedule(section: StrictTable, gear_count: int) -> LockupSchedule:
         section.fail("open_speed_ratio", f"= {open_ratio:g}: must be below close_speed_ratio = {close_ratio:g} "
                                          "(hysteresis)")
     section.finish()
-    return LockupSchedule(gear, close_speed / 3.6, open_speed / 3.6, close_ratio, open_ratio)
+    return LockupSchedule(gears, close_speed / 3.6, open_speed / 3.6, close_ratio, open_ratio)
+
+
+def _lockup_gears(section: StrictTable, gear_count: int) -> Tuple[int, ...]:
+    """The gears the lock-up closes in: `gears = [...]` (any set) or `lowest_gear = k` (k and above)."""
+    listed, lowest = section.has("gears"), section.has("lowest_gear")
+    if listed == lowest:
+        section.fail("gears", "give one of gears = [...] (the gears it closes in) and lowest_gear = k (k and above)")
+
+    def whole(key, value):
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= gear_count:
+            section.fail(key, f"= {value!r}: must be a whole number from 1 to {gear_count}")
+        return value
+
+    if lowest:
+        return tuple(range(whole("lowest_gear", section.get("lowest_gear")), gear_count + 1))
+    values = section.get("gears")
+    if not isinstance(values, list) or not values:
+        section.fail("gears", f"= {values!r}: must be a list of gears, each 1 to {gear_count}")
+    gears = tuple(whole(f"gears[{k}]", g) for k, g in enumerate(values))
+    if len(set(gears)) != len(gears):
+        section.fail("gears", f"= {list(gears)}: names a gear twice")
+    return tuple(sorted(gears))
 
 
 def format_shift_schedule(schedule: ShiftSchedule, source: str) -> str:
@@ -375,6 +395,6 @@ def format_shift_schedule(schedule: ShiftSchedule, source: str) -> str:
 
 
 def _format_lockup(lockup: LockupSchedule) -> str:
-    return (f"\n[lockup]\nlowest_gear = {lockup.lowest_gear}\nclose_speed_kmh = {lockup.close_speed * 3.6:.6g}\n"
+    return (f"\n[lockup]\ngears = [{', '.join(str(g) for g in lockup.gears)}]\nclose_speed_kmh = {lockup.close_speed * 3.6:.6g}\n"
             f"open_speed_kmh = {lockup.open_speed * 3.6:.6g}\nclose_speed_ratio = {lockup.close_speed_ratio:g}\n"
             f"open_speed_ratio = {lockup.open_speed_ratio:g}\n")

@@ -20,8 +20,8 @@ order in which a master steps the FMUs). The decision, from the gear last decide
   it open and waits, the shift pending, for the first sample at which its engagement is 0.
 
 The lock-up schedule (optional, TRANSMISSION.md §2), decided at samples with no shift wanted or
-pending: close in gear ≥ `lowest_gear` above `close_speed` and `close_speed_ratio`; open below
-`open_speed` or `open_speed_ratio`, or in a lower gear; between them the command is held
+pending: close in one of its `gears` above `close_speed` and `close_speed_ratio`; open below
+`open_speed` or `open_speed_ratio`, or in another gear; between them the command is held
 (hysteresis). The lock-up command reaches its output with the same one-sample delay as a gear.
 
 The lines v_up,k(φ) > v_down,k(φ) (hysteresis) are piecewise linear in φ, held beyond the ends.
@@ -35,7 +35,7 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 class LockupSchedule:
     """Where the lock-up clutch closes and opens (SI speeds)."""
 
-    lowest_gear: int          # closes in this gear and above
+    gears: Tuple[int, ...]    # the gears it closes in (the others keep it open)
     close_speed: float        # m/s: closes above, with the speed ratio above close_speed_ratio
     open_speed: float         # m/s: opens below (< close_speed)
     close_speed_ratio: float  # [1]
@@ -43,9 +43,9 @@ class LockupSchedule:
 
     def command(self, current: float, gear: int, speed: float, speed_ratio: float) -> float:
         """The lock-up command after a sample: 1 closed, 0 open, else `current` (hysteresis)."""
-        if gear >= self.lowest_gear and speed > self.close_speed and speed_ratio > self.close_speed_ratio:
+        if gear in self.gears and speed > self.close_speed and speed_ratio > self.close_speed_ratio:
             return 1.0
-        if gear < self.lowest_gear or speed < self.open_speed or speed_ratio < self.open_speed_ratio:
+        if gear not in self.gears or speed < self.open_speed or speed_ratio < self.open_speed_ratio:
             return 0.0
         return current
 

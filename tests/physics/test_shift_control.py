@@ -120,7 +120,7 @@ def test_a_shift_opens_the_lockup_first_and_waits_for_it():
     assert (state.decided_gear, state.pending_gear) == (2, 0)
 
 
-LOCKUP = LockupSchedule(lowest_gear=3, close_speed=30.0, open_speed=25.0, close_speed_ratio=0.85,
+LOCKUP = LockupSchedule(gears=(3,), close_speed=30.0, open_speed=25.0, close_speed_ratio=0.85,
                         open_speed_ratio=0.8)
 
 
@@ -189,7 +189,7 @@ def test_the_bundled_schedules_load():
     for name in ("shift_schedule.toml", "four_speed_shift_schedule.toml", "four_speed_comfort_schedule.toml"):
         assert load_shift_schedule(DATA / name).gear_count in (2, 4)
     locked = load_shift_schedule(DATA / "four_speed_comfort_lockup_schedule.toml").lockup
-    assert (locked.lowest_gear, locked.close_speed * 3.6, locked.open_speed_ratio) == pytest.approx((4, 70.0, 0.7))
+    assert (locked.gears, locked.close_speed * 3.6, locked.open_speed_ratio) == ((4,), pytest.approx(70.0), pytest.approx(0.7))
 
 
 def test_lockup_table_round_trip_and_checks(tmp_path):
@@ -243,3 +243,27 @@ def test_kick_down_false_is_read_and_written(tmp_path):
     assert schedule.kick_down is False
     (tmp_path / "again.toml").write_text(format_shift_schedule(schedule, "test"))
     assert load_shift_schedule(tmp_path / "again.toml").kick_down is False
+
+
+def test_lockup_gears_as_any_set(tmp_path):
+    """`gears = [3, 5]` closes in 3rd and 5th and keeps 4th open (a lower gear or not, hysteresis
+    or not); `lowest_gear = 3` is 3rd and above. Exactly one of the two, each gear once and in range."""
+    lockup = replace(LOCKUP, gears=(3, 5))
+    assert [lockup.command(0.0, gear, 40.0, 0.9) for gear in (2, 3, 4, 5)] == [0.0, 1.0, 0.0, 1.0]
+    assert lockup.command(1.0, 4, 27.0, 0.82) == 0.0, "in a gear not listed it opens"
+    assert lockup.command(1.0, 5, 27.0, 0.82) == 1.0, "between the lines it holds"
+    five = replace(SCHEDULE, upshift=tuple((10.0 * k, 20.0 * k) for k in range(1, 5)),
+                   downshift=tuple((5.0 * k, 10.0 * k) for k in range(1, 5)))
+    path = tmp_path / "s.toml"
+    text = format_shift_schedule(replace(five, lockup=lockup), "test")
+    assert "gears = [3, 5]" in text
+    path.write_text(text)
+    assert load_shift_schedule(path).lockup.gears == (3, 5)
+    path.write_text(text.replace("gears = [3, 5]", "lowest_gear = 3"))
+    assert load_shift_schedule(path).lockup.gears == (3, 4, 5)
+    for bad, message in [("gears = [3, 5]\nlowest_gear = 3", "give one of gears"), ("", "give one of gears"),
+                         ("gears = [3, 3]", "names a gear twice"), ("gears = [6]", r"gears\[0\] = 6: must be a whole number from 1 to 5"),
+                         ("gears = []", "must be a list of gears")]:
+        path.write_text(text.replace("gears = [3, 5]", bad))
+        with pytest.raises(DataError, match=message):
+            load_shift_schedule(path)
