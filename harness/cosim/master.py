@@ -207,11 +207,27 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                         f"torque by {coupling_error:.1e} (relative, the mean over the run), above the "
                         f"{scenario.coupling.tolerance:g} an error-controlled run holds: its figures may be off by about as "
                         "much; leave out communication_step (or --step) for error-controlled steps, or take shorter ones")
+    synchronisation = _extrapolated_synchronisation(scenario, metrics, shifts)
+    if synchronisation is not None:
+        warnings.append(f"D_max is the new gear's value at the synchronisation at {synchronisation:.3f} s, between the "
+                        f"fixed {scenario.coupling.communication_step:g} s steps: extrapolated from the samples after it, "
+                        "it can be off by 1e-2; error-controlled steps (leave out communication_step or --step) take "
+                        "a sample there")
     end_time = float(series["time"][-1]) if rows else 0.0
     lockups = master.lockups.records if master is not None and master.lockups is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
                        wallclock.perf_counter() - started, iterations, warnings, shifts, lockups, rejected,
                        coupling_error)
+
+
+def _extrapolated_synchronisation(scenario: Scenario, metrics: dict, shifts: Sequence[dict]) -> Optional[float]:
+    """The synchronisation instant a fixed-step run's D_max lies at (its figure extrapolated there),
+    or None."""
+    peak = metrics.get("time_at_dynamic_factor_max")
+    if scenario.coupling.adaptive or peak is None:
+        return None
+    return next((t for t in segment_times(shifts) if abs(t - peak) <= 1e-9 * max(1.0, t)
+                 and not any(on_time(t, shift["time"]) for shift in shifts)), None)
 
 
 class Recorder:

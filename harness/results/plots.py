@@ -107,7 +107,7 @@ def road_test_speed_axes(run, ax=None):
     ax.set_xlabel("time [s]")
     ax.set_title(_title(run))
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    _legend(ax, "lower right")
     return ax
 
 
@@ -120,8 +120,14 @@ def distance_axes(run, ax=None):
     ax.set_ylabel("distance [m]")
     ax.set_xlabel("time [s]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
+    _legend(ax, "upper left")
     return ax
+
+
+def _legend(ax, loc: str):
+    """The marks' legend, where there are marks (a run from a cruise reaches none of them)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc=loc, fontsize=8)
 
 
 def speed_axes(run, ax=None):

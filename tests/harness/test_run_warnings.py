@@ -62,3 +62,22 @@ def test_a_paper_run_warns_of_nothing(fmus, tmp_path):
     code, _, stderr = hdtc_in_process(["run", ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml", "--no-plots",
                                        "--quiet", "--out", tmp_path / "o"], tmp_path)
     assert code == 0 and stderr == "", stderr
+
+
+def test_fixed_steps_warn_where_d_max_is_extrapolated_to_a_synchronisation(fmus, tmp_path):
+    """kick_down_lockup at fixed 0.05 s: D_max in gear is gear 3's value at the 2-3 synchronisation
+    between steps, so the run says so (and the default, which takes a sample there, does not); a run
+    from a cruise, with none of the road-test marks on its plots, raises no Python warning either."""
+    import warnings
+
+    scenario = ROOT / "scenarios" / "automatic" / "kick_down_lockup.toml"
+    code, _, stderr = hdtc_in_process(["run", scenario, "--step", "0.05", "--no-plots", "--out", tmp_path / "f"],
+                                      tmp_path)
+    assert code == 0, stderr
+    assert any("D_max is the new gear's value at the synchronisation at 43.767 s, between the fixed 0.05 s steps"
+               in line for line in warnings_of(stderr)), stderr
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a matplotlib warning (an empty legend) fails the command
+        code, _, stderr = hdtc_in_process(["run", scenario, "--out", tmp_path / "d"], tmp_path)
+    assert code == 0, stderr
+    assert warnings_of(stderr) == [], stderr
