@@ -699,7 +699,11 @@ Every scenario beyond the paper's, each by the reference, by the co-simulation w
 the largest relative metric error against the reference (the road tests' included). With adaptive
 steps the master samples the ShiftControl FMU within a step on the step's dense output
 (docs/coupling.md, "Sampled FMUs within a step"); the last column says whether every shift then
-starts at the reference's sample instant, to the gear. **Adaptive: {other_ratio:.2f} times the
+starts at the reference's sample instant, to the gear. With fixed steps the automatic runs'
+figures at a shift's synchronisation (D_max and j_max in gear, where the engine settles within
+about 50 ms after an upshift) are extrapolated from the samples after it, hence their larger
+errors (where another peak then wins, V_Dmax moves to it; the run warns); adaptive
+steps take a sample there. **Adaptive: {other_ratio:.2f} times the
 reference's time over all of them, {automatic_ratio:.2f} over the automatic-transmission ones.**
 
 {other_table}

@@ -207,12 +207,13 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                         f"torque by {coupling_error:.1e} (relative, the mean over the run), above the "
                         f"{scenario.coupling.tolerance:g} an error-controlled run holds: its figures may be off by about as "
                         "much; leave out communication_step (or --step) for error-controlled steps, or take shorter ones")
-    synchronisation = _extrapolated_synchronisation(scenario, metrics, shifts)
+    synchronisation = _synchronisation_between_steps(scenario, series["time"], shifts)
     if synchronisation is not None:
-        warnings.append(f"D_max is the new gear's value at the synchronisation at {synchronisation:.3f} s, between the "
-                        f"fixed {scenario.coupling.communication_step:g} s steps: extrapolated from the samples after it, "
-                        "it can be off by 1e-2; error-controlled steps (leave out communication_step or --step) take "
-                        "a sample there")
+        warnings.append(f"the shift at {synchronisation:.3f} s synchronises between the fixed "
+                        f"{scenario.coupling.communication_step:g} s steps: the new gear's D and acceleration there, "
+                        "often D_max and j_max in gear, are extrapolated from the samples after it and can be far off "
+                        "(V_Dmax and j_max by tens of percent where another peak then wins); error-controlled steps "
+                        "(leave out communication_step or --step) take a sample there")
     end_time = float(series["time"][-1]) if rows else 0.0
     lockups = master.lockups.records if master is not None and master.lockups is not None else []
     return CosimResult(scenario.name, series, metrics, steady, error is None, error, end_time, steps,
@@ -220,14 +221,18 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                        coupling_error)
 
 
-def _extrapolated_synchronisation(scenario: Scenario, metrics: dict, shifts: Sequence[dict]) -> Optional[float]:
-    """The synchronisation instant a fixed-step run's D_max lies at (its figure extrapolated there),
-    or None."""
-    peak = metrics.get("time_at_dynamic_factor_max")
-    if scenario.coupling.adaptive or peak is None:
+def _synchronisation_between_steps(scenario: Scenario, time: np.ndarray, shifts: Sequence[dict]) -> Optional[float]:
+    """The first synchronisation of a fixed-step run's shifts that falls between its samples (its
+    figures are extrapolated there), or None."""
+    if scenario.coupling.adaptive or len(time) == 0:
         return None
-    return next((t for t in segment_times(shifts) if abs(t - peak) <= 1e-9 * max(1.0, t)
-                 and not any(on_time(t, shift["time"]) for shift in shifts)), None)
+    for shift in shifts:
+        if shift.get("duration"):
+            sync = shift["time"] + shift["duration"]
+            nearest = time[min(int(np.searchsorted(time, sync)), len(time) - 1)]
+            if not on_time(float(nearest), sync):
+                return sync
+    return None
 
 
 class Recorder:

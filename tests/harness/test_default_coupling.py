@@ -97,10 +97,10 @@ def test_a_fixed_step_run_warns_where_its_coupling_error_exceeds_the_tolerance(f
     assert code == 0, stderr
     [run] = json.loads(stdout)
     assert run["coupling_error_estimate"] > 1e-4, run["coupling_error_estimate"]
-    # and the second warning: its D_max in gear lies at a synchronisation between its steps
+    # and the second warning: a shift synchronises between its steps
     [warning, extrapolated] = [line for line in stderr.splitlines() if ": warning: " in line]
     assert "the fixed 0.05 s communication steps miss the turbine torque by" in warning, warning
-    assert "D_max is the new gear's value at the synchronisation" in extrapolated, extrapolated
+    assert "synchronises between the fixed 0.05 s steps" in extrapolated, extrapolated
 
 
 def test_the_default_holds_the_tolerance_on_a_car_that_is_not_the_papers(fmus):
