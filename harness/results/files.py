@@ -21,8 +21,8 @@ from typing import Dict, Mapping
 import numpy as np
 
 from ..core.files import atomic_write, folder_transaction
+from .columns import column_info
 from .report import run_report
-from .run import Run, column_info
 
 SERIES_CSV = "series.csv"
 COLUMNS_CSV = "series_columns.csv"
@@ -80,11 +80,12 @@ def read_series_csv(path: Path) -> Dict[str, np.ndarray]:
     return {name: values[:, k] if len(values) else np.array([]) for k, name in enumerate(names)}
 
 
-def metrics_document(run: Run) -> dict:
+def metrics_document(run) -> dict:
+    """The metrics.json content of `run` (a `results.run.Run`): its summary, columns and provenance."""
     return {**run.summary(), "columns": run.columns(), "provenance": run.provenance()}
 
 
-def write_run(run: Run, folder: Path, plots: bool = True) -> Dict[str, Path]:
+def write_run(run, folder: Path, plots: bool = True) -> Dict[str, Path]:
     """All result files of one run, in `folder` (replacing what was there); returns them by kind."""
     names = {"series": SERIES_CSV, "columns": COLUMNS_CSV, "parquet": SERIES_PARQUET,
              "metrics": METRICS_JSON, "report": REPORT}

@@ -13,10 +13,8 @@ def _relative(path: Path, folder: Path) -> str:
 
 
 def _inputs_line(run) -> str:
-    from .run import input_schedule
-
     parts = []
-    for name, entries in input_schedule(run.scenario).items():
+    for name, entries in run.scenario.input_schedule().items():
         if len(entries) == 1 and entries[0]["value"] == 0.0 and name != "fuel_supply":
             continue
         parts.append(f"{name} " + ", ".join(f"{e['value']:g} from {e['time']:g} s" for e in entries))

@@ -19,10 +19,9 @@ import numpy as np
 from hdtc_physics.outputs import DIAGNOSTICS, METRIC_KEYS, QUANTITIES
 
 from ..scenarios.scenario import Scenario
+from .columns import column_info
 
 PACKAGES = ("hdtc-fmu", "fmpy", "pythonfmu")
-INPUT_NAMES = (("fuel_supply", "fuel_supply", "1"), ("road_grade", "grade_angle", "rad"),
-               ("brake_force", "brake_force", "N"))
 
 
 def json_number(value):
@@ -31,20 +30,6 @@ def json_number(value):
         return None
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def column_info(name: str) -> dict:
-    """Unit and description of a series column (also the extra FMU outputs a scenario records)."""
-    from hdtc_fmi.variables import FMU_VARIABLES
-
-    quantity = QUANTITIES.get(name)
-    if quantity is not None:
-        return {"unit": quantity.unit, "description": quantity.description}
-    for table in FMU_VARIABLES.values():
-        for variable in table:
-            if variable.name == name:
-                return {"unit": variable.unit, "description": variable.description}
-    return {"unit": "", "description": ""}
 
 
 def versions() -> Dict[str, str]:
@@ -73,20 +58,6 @@ def fmu_identity(path: Path) -> dict:
     except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
         pass
     return {"path": str(path), "guid": guid, "sha256": file_digest(path)}
-
-
-def input_schedule(scenario: Scenario) -> Dict[str, list]:
-    """Each input as given over time: [{time, value}, ...] from t = 0, one entry per change (SI)."""
-    settings = scenario.run
-    schedule = {}
-    for name, attribute, _ in INPUT_NAMES:
-        entries = [{"time": 0.0, "value": getattr(settings, attribute)}]
-        for event in settings.sorted_events:
-            value = getattr(event, attribute)
-            if value is not None and value != entries[-1]["value"]:
-                entries.append({"time": event.time, "value": value})
-        schedule[name] = entries
-    return schedule
 
 
 @dataclass
@@ -137,11 +108,9 @@ class Run:
         from hdtc_physics.equilibrium import NoEquilibriumError
         from hdtc_physics.road_tests import gradeability, top_speed
 
-        from .runs import shift_schedule
-
         model = make_powertrain(self.scenario.model_data)
         fuel = self.scenario.run.fuel_supply
-        schedule = shift_schedule(self.scenario)
+        schedule = self.scenario.shift_schedule()
         try:
             top = top_speed(model, fuel, 0.0, schedule)
         except NoEquilibriumError:
@@ -177,7 +146,7 @@ class Run:
             tolerance=scenario.coupling.tolerance if cosimulated and scenario.coupling.adaptive else None,
             rejected_steps=self.rejected_steps,
             coupling_error_estimate=self.coupling_error,
-            inputs=input_schedule(scenario),
+            inputs=scenario.input_schedule(),
             warnings=list(self.warnings),
             shifts=[{key: json_number(value) if isinstance(value, float) else value for key, value in shift.items()}
                     for shift in self.shifts],

@@ -30,11 +30,6 @@ def reference_model(scenario: Scenario):
     return make_powertrain(data), data.parameters
 
 
-def shift_schedule(scenario: Scenario):
-    """The scenario's shift schedule, or None (no shift control: the gear is held)."""
-    return scenario.transmission.controller().schedule if scenario.transmission is not None else None
-
-
 def kick_down_scenario(scenario: Scenario) -> Optional[Scenario]:
     """The elasticity run of a scenario: steady at 80 km/h on its road (the grade at t = 0, no
     brake; with a shift schedule, in the gear it cruises in), its fuel supply at t = 0 from t = 0,
@@ -42,7 +37,7 @@ def kick_down_scenario(scenario: Scenario) -> Optional[Scenario]:
     at that fuel supply."""
     model, _ = reference_model(scenario)
     fuel, grade, _ = scenario.run.inputs_at(0.0)
-    schedule = shift_schedule(scenario)
+    schedule = scenario.shift_schedule()
     try:
         if top_speed(model, fuel, grade, schedule) < SPEED_120_KMH:
             return None
@@ -65,7 +60,7 @@ def with_road_tests(run: Run, solve_one: Callable[[Scenario], Run]) -> Run:
     scenario = run.scenario
     model, _ = reference_model(scenario)
     fuel, grade, _ = scenario.run.inputs_at(0.0)
-    run.metrics.update(model_figures(model, fuel, grade, shift_schedule(scenario)))
+    run.metrics.update(model_figures(model, fuel, grade, scenario.shift_schedule()))
     run.metrics["time_80_120_kmh"] = None
     kick_down = kick_down_scenario(scenario)
     if kick_down is not None:

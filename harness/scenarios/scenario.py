@@ -46,6 +46,9 @@ DEFAULT_RELATIVE_TOLERANCE = 1e-3
 GRADE_PERCENT_RANGE = (-100.0, 100.0)   # ±45°
 INITIAL_SPEED_RANGE = (0.0, 100.0)      # m/s (360 km/h)
 BRAKE_FORCE_RANGE = (0.0, 1.0e5)        # N
+# the inputs as results name them: (name, RunSettings attribute, unit)
+INPUT_NAMES = (("fuel_supply", "fuel_supply", "1"), ("road_grade", "grade_angle", "rad"),
+               ("brake_force", "brake_force", "N"))
 MAX_TIME_LIMIT = 36000.0                # s (10 h of simulated time)
 MAX_STEPS = 2_000_000                   # communication steps of one run
 SMALLEST_STEP = 1e-5                    # s
@@ -160,6 +163,22 @@ class Scenario:
             characteristic, conditions = load_converter_characteristic(parameters.converter_file)
             data = replace(data, characteristic=characteristic, test_conditions=conditions)
         return data
+
+    def shift_schedule(self):
+        """The shift schedule, or None (no shift control: the gear is held)."""
+        return self.transmission.controller().schedule if self.transmission is not None else None
+
+    def input_schedule(self) -> Dict[str, list]:
+        """Each input as given over time: [{time, value}, ...] from t = 0, one entry per change (SI)."""
+        schedule = {}
+        for name, attribute, _ in INPUT_NAMES:
+            entries = [{"time": 0.0, "value": getattr(self.run, attribute)}]
+            for event in self.run.sorted_events:
+                value = getattr(event, attribute)
+                if value is not None and value != entries[-1]["value"]:
+                    entries.append({"time": event.time, "value": value})
+            schedule[name] = entries
+        return schedule
 
     @property
     def steps_limit(self) -> int:

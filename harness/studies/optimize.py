@@ -52,6 +52,7 @@ from ..core.files import StagedFiles, atomic_write
 from ..scenarios.scenario import load_scenario
 from .cluster import DEFAULT_TIMEOUT, check_address, dask_client
 from .journal import Journal, journal_names, typed
+from .shift_variables import shift_pair
 from .sweep import (FIGURES, bounds, check_row, open_study_file, parquet_bytes, point_key, progress_bar, run_point,
                     study_digest, sweepable)
 
@@ -240,15 +241,6 @@ def _distributions(optimization: Optimization) -> dict:
 
 
 # -- shift speeds as design variables -------------------------------------------------------------------
-SHIFT_VARIABLE = re.compile(r"^upshift_kmh_(?P<pair>[1-9])$")
-
-
-def shift_pair(variable: str) -> Optional[int]:
-    """The gear pair (1 for 1-2) of a shift-speed variable `upshift_kmh_<pair>`; None for others."""
-    match = SHIFT_VARIABLE.match(variable)
-    return int(match["pair"]) if match else None
-
-
 def _gear_pairs(scenario_path: Path) -> int:
     setup = load_scenario(scenario_path, require_fmus=False).transmission
     if setup is None:

@@ -1,16 +1,16 @@
-"""Plots of an optimisation: the objective over the trials, each design variable against the
-objective, and the optimum's D(v) against the base scenario's."""
+"""Plots of an optimisation (an `optimize.Optimization`): the objective over the trials, each design
+variable against the objective, and the optimum's D(v) against the base scenario's."""
 from pathlib import Path
 from typing import List
 
 import numpy as np
 
 from ..results.plots import new_figure, save_figure
-from .optimize import Optimization, shift_pair
+from .shift_variables import shift_pair
 from .sweep_plots import metric_label, parameter_label
 
 
-def objective_label(optimization: Optimization) -> str:
+def objective_label(optimization) -> str:
     """The figure with its unit for a single-figure objective, else the weighted sum as written."""
     (figure, weight), = optimization.objective.items() if len(optimization.objective) == 1 else ((None, None),)
     if figure is not None and weight == 1.0:
@@ -23,7 +23,7 @@ def _feasible(rows, flag):
     return [r for r in rows if r["status"] == "ok" and r["feasible"] is flag and np.isfinite(r["objective"])]
 
 
-def history_plot(optimization: Optimization, rows: List[dict], path: Path) -> Path:
+def history_plot(optimization, rows: List[dict], path: Path) -> Path:
     """Objective per trial (feasible, infeasible), and the best feasible so far."""
     figure, ax = new_figure()
     for flag, style, label in ((True, "o", "feasible"), (False, "x", "breaks a constraint")):
@@ -54,7 +54,7 @@ def _legend(ax) -> None:
         ax.legend(loc="best", fontsize=8)
 
 
-def variables_plot(optimization: Optimization, rows: List[dict], best: dict, base: dict, path: Path) -> Path:
+def variables_plot(optimization, rows: List[dict], best: dict, base: dict, path: Path) -> Path:
     """Each design variable against the objective; the base scenario's value and the optimum marked."""
     names = list(optimization.variables)
     figure, axes = new_figure(1, len(names), size=(4.5 * len(names), 4.0), squeeze=False)
@@ -77,7 +77,7 @@ def variables_plot(optimization: Optimization, rows: List[dict], best: dict, bas
     return save_figure(figure, path)
 
 
-def dynamic_factor_plot(optimization: Optimization, base_run, best_run, path: Path) -> Path:
+def dynamic_factor_plot(optimization, base_run, best_run, path: Path) -> Path:
     """D(v) of the optimum's run over the base scenario's."""
     figure, ax = new_figure()
     for run, colour, label in ((base_run, "tab:gray", "base scenario"), (best_run, "tab:green", "optimum")):

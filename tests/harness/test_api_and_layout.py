@@ -54,6 +54,50 @@ def test_imports_only_go_down_the_rooms():
     assert wrong == []
 
 
+def module_imports(path: Path, modules: set) -> set:
+    """The package's modules (dotted, under harness) that `path` imports anywhere in it, function
+    bodies included: `from .x import y`, `from . import x`, `from hdtc.x import y`."""
+    here = list(path.relative_to(PACKAGE).with_suffix("").parts)
+    package = here[:-1] if here[-1] != "__init__" else here[:-1]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        if node.level:
+            base = package[: len(package) - (node.level - 1)] + (node.module.split(".") if node.module else [])
+        elif node.module and node.module.startswith("hdtc."):
+            base = node.module.split(".")[1:]
+        else:
+            continue
+        for candidate in [base] + [base + [alias.name] for alias in node.names]:
+            name = ".".join(candidate)
+            if name in modules:
+                found.add(name)
+    return found
+
+
+def test_no_import_circles():
+    """No module imports (at any depth of the call graph, lazily or not) a module that imports it
+    back: the results of a run, the master, the studies each depend one way."""
+    paths = {".".join(path.relative_to(PACKAGE).with_suffix("").parts): path for path in PACKAGE.rglob("*.py")}
+    graph = {name: module_imports(path, set(paths)) - {name} for name, path in paths.items()}
+    circles = []
+
+    def visit(name, trail):
+        for target in sorted(graph[name]):
+            if target in trail:
+                circles.append(" -> ".join(trail[trail.index(target):] + [target]))
+            elif target not in done:
+                visit(target, trail + [target])
+        done.add(name)
+
+    done = set()
+    for name in sorted(graph):
+        if name not in done:
+            visit(name, [name])
+    assert circles == [], "\n".join(circles)
+
+
 def test_the_series_columns_are_those_the_master_records():
     from hdtc.cosim.master import COLUMNS
     from hdtc_physics.outputs import SERIES_NAMES
