@@ -450,72 +450,76 @@ def command_docs(args) -> int:
 
 
 # -- the parser -------------------------------------------------------------------------------------
-def parser() -> argparse.ArgumentParser:
-    from hdtc_physics.converter import CAPACITY_FACTOR_UNITS
-
+# -- arguments, declared per command ------------------------------------------------------------------
+def _step_options(parser_):
+    """--step (fixed communication steps) or --tolerance (adaptive ones) for the co-simulation."""
     from .core import arguments
-    from .core.project import BUILD_DIR, PAPER_DATA
 
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                        help="show the traceback of a failure (also HDTC_DEBUG=1)")
-    main = Parser(prog="hdtc", parents=[common], description="Vehicle performance with a hydrodynamic torque "
-                  "converter: FMU build, co-simulation, reference, regression, studies.",
-                  epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
-    main.add_argument("--version", action=_Version, help="print the version of hdtc-fmu and exit")
-    sub = main.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
+    steps = parser_.add_mutually_exclusive_group()
+    steps.add_argument("--step", type=arguments.STEP.parse,
+                       help="fixed communication steps of this length [s], for parity with a fixed-step host "
+                            "(checked as the scenario's own step is; default: error-controlled steps)")
+    steps.add_argument("--tolerance", type=arguments.TOLERANCE.parse,
+                       help="error-controlled communication steps under this relative tolerance (the default, "
+                            "at the scenario's tolerance, 1e-4 unless it gives one; docs/coupling.md)")
 
-    def command(name, function, help_text):
-        parser_ = sub.add_parser(name, parents=[common], help=help_text, description=help_text)
-        parser_.set_defaults(func=function)
-        return parser_
 
-    def step_options(parser_):
-        """--step (fixed communication steps) or --tolerance (adaptive ones) for the co-simulation."""
-        steps = parser_.add_mutually_exclusive_group()
-        steps.add_argument("--step", type=arguments.STEP.parse,
-                           help="fixed communication steps of this length [s], for parity with a fixed-step host "
-                                "(checked as the scenario's own step is; default: error-controlled steps)")
-        steps.add_argument("--tolerance", type=arguments.TOLERANCE.parse,
-                           help="error-controlled communication steps under this relative tolerance (the default, "
-                                "at the scenario's tolerance, 1e-4 unless it gives one; docs/coupling.md)")
+def _outputs(parser_, plots=True):
+    parser_.add_argument("--out", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
+    if plots:
+        parser_.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
+    parser_.add_argument("--quiet", action="store_true", help="no progress output")
+    parser_.add_argument("--json", action="store_true", help="print only JSON on stdout")
 
-    def outputs(parser_, plots=True):
-        parser_.add_argument("--out", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
-        if plots:
-            parser_.add_argument("--no-plots", action="store_true", help="do not draw the PNG plots")
-        parser_.add_argument("--quiet", action="store_true", help="no progress output")
-        parser_.add_argument("--json", action="store_true", help="print only JSON on stdout")
 
-    build = command("build", command_build, "build and validate build/fmus/Engine.fmu and Vehicle.fmu")
+def _cluster_options(parser_):
+    """Where a study's points run: an existing scheduler or a local cluster of so many workers."""
+    from .core import arguments
+
+    parser_.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
+                         "(default: a local cluster)")
+    parser_.add_argument("--timeout", type=arguments.TIMEOUT.parse, default=None,
+                         help="seconds to wait for the scheduler (default: 10)")
+    parser_.add_argument("--workers", type=arguments.WORKERS.parse,
+                         help="worker processes of the local cluster (default: one per core)")
+
+
+def _build_arguments(build):
+    from .core.project import BUILD_DIR
+
     build.add_argument("--out", default=str(BUILD_DIR), help="output folder (default: %(default)s)")
     build.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
     build.add_argument("--container", action="store_true",
                        help="also build Powertrain.fmu, both FMUs in one container FMU (fmucontainer)")
 
-    run = command("run", command_run, "co-simulate scenarios through the FMUs")
+
+def _run_arguments(run):
     run.add_argument("scenario", nargs="+", help="scenario files (TOML)")
     run.add_argument("--scheme", choices=SCHEMES, help="override the coupling scheme (choices: %(choices)s)")
-    step_options(run)
-    outputs(run)
+    _step_options(run)
+    _outputs(run)
 
-    reference = command("reference", command_reference, "solve scenarios with the monolithic reference only")
+
+def _reference_arguments(reference):
     reference.add_argument("scenario", nargs="+", help="scenario files (TOML)")
-    outputs(reference)
+    _outputs(reference)
 
-    paper = command("paper", command_paper, "the six paper cases: co-simulation, reference and the paper's Table 5")
-    step_options(paper)
-    outputs(paper)
+
+def _paper_arguments(paper):
+    _step_options(paper)
+    _outputs(paper)
     paper.add_argument("--markdown", metavar="FILE", help="also write the comparison table as Markdown to FILE")
     paper.add_argument("--speed-unit", choices=["ms", "kmh"], default="ms",
                        help="speed axis of the D(v) figures: m/s or km/h (default: ms)")
 
-    check = command("check", command_check, "validate scenarios, data and FMUs without running")
+
+def _check_arguments(check):
     check.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
     check.add_argument("--json", action="store_true", help="print the problems as JSON")
-    step_options(check)
+    _step_options(check)
 
-    regress = command("regress", command_regress, "co-simulate scenarios and compare with their expected metrics")
+
+def _regress_arguments(regress):
     regress.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
     regress.add_argument("--junit", metavar="FILE", help="also write a JUnit XML report (one test case per metric)")
     regress.add_argument("--json", action="store_true", help="print the comparisons as JSON")
@@ -523,13 +527,16 @@ def parser() -> argparse.ArgumentParser:
     regress.add_argument("--out", help="also write each run's results folder under OUT (default: none)")
     regress.add_argument("--no-plots", action="store_true", help="with --out: do not draw the PNG plots")
     regress.add_argument("--scheme", choices=SCHEMES, help="override the coupling scheme (choices: %(choices)s)")
-    step_options(regress)
+    _step_options(regress)
 
-    regen = command("regen", command_regen, "regenerate scenarios' expected metrics with the monolithic reference")
+
+def _regen_arguments(regen):
     regen.add_argument("scenario", nargs="+", help="scenario files to rewrite (only their [expected] tables change)")
 
-    study = command("coupling-study", command_coupling_study,
-                    "metric error against communication step for each coupling scheme")
+
+def _coupling_study_arguments(study):
+    from .core import arguments
+
     study.add_argument("scenario", help="scenario file (e.g. scenarios/paper/fuel100_im1.5.toml)")
     study.add_argument("--steps", type=arguments.STUDY_STEP.parse, nargs="+",
                        help="communication steps to try [s] (default: 0.005 0.01 0.02 0.05 0.1 0.2 0.5; with --locked "
@@ -541,43 +548,46 @@ def parser() -> argparse.ArgumentParser:
     study.add_argument("--out", default=DEFAULT_OUT,
                        help="folder for coupling_study.png (default: %(default)s; docs also updates docs/coupling.md)")
 
-    export = command("export", command_export, "write a scenario as an SSP or OSP system structure for other FMI tools")
+
+def _export_arguments(export):
+    from .core import arguments
+
     export.add_argument("scenario", help="scenario file (TOML)")
     export.add_argument("--format", required=True, choices=arguments.FORMATS, help="system structure format")
     export.add_argument("--out", required=True, help="folder to write into")
 
-    sweep = command("sweep", command_sweep, "run a design-space sweep on Dask (docs/sweeps.md)")
+
+def _sweep_arguments(sweep):
+    from .core import arguments
+
     sweep.add_argument("sweep", help="sweep file (TOML)")
     sweep.add_argument("--solver", choices=arguments.SOLVERS, default="cosimulation",
                        help="how each point is solved (default: %(default)s)")
-    sweep.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
-                       "(default: a local cluster)")
-    sweep.add_argument("--timeout", type=arguments.TIMEOUT.parse, default=None,
-                       help="seconds to wait for the scheduler (default: 10)")
-    sweep.add_argument("--workers", type=arguments.WORKERS.parse, help="worker processes of the local cluster (default: one per core)")
+    _cluster_options(sweep)
     sweep.add_argument("--resume", action="store_true", help="keep the points already in the journal, run the rest")
     sweep.add_argument("--max-points", type=arguments.MAX_POINTS.parse,
                        help="allow a sweep of more points than the default limit (2000)")
-    outputs(sweep)
+    _outputs(sweep)
     sweep.set_defaults(out="out/sweeps")
 
-    optimize = command("optimize", command_optimize,
-                       "optimise a design with Optuna, evaluating on Dask (docs/optimize.md)")
+
+def _optimize_arguments(optimize):
+    from .core import arguments
+
     optimize.add_argument("optimization", help="optimisation file (TOML)")
     optimize.add_argument("--trials", type=arguments.TRIALS.parse,
                           help="evaluations in all, those of a resumed study included (default: the file's trials)")
-    optimize.add_argument("--scheduler", help="address of an existing Dask scheduler, tcp://HOST:PORT "
-                          "(default: a local cluster)")
-    optimize.add_argument("--timeout", type=arguments.TIMEOUT.parse, default=None,
-                          help="seconds to wait for the scheduler (default: 10)")
-    optimize.add_argument("--workers", type=arguments.WORKERS.parse,
-                          help="worker processes of the local cluster (default: one per core)")
+    _cluster_options(optimize)
     optimize.add_argument("--resume", action="store_true",
                           help="continue the study in the journal: its trials are told again, the rest asked")
-    outputs(optimize)
+    _outputs(optimize)
     optimize.set_defaults(out="out/optimize")
 
-    match = command("match", command_match, "reducer ratio for a target stall speed (eq. 56) and the matching chart")
+
+def _match_arguments(match):
+    from .core import arguments
+    from .core.project import PAPER_DATA
+
     match.add_argument("--data", default=str(PAPER_DATA), help="hdtc-powertrain data file (default: the paper's)")
     match.add_argument("--fraction", type=arguments.SPEED_FRACTION.parse, nargs="+", default=[0.75, 0.8, 0.85],
                        help="target stall speeds as fractions of the max-power speed (default: %(default)s)")
@@ -585,10 +595,16 @@ def parser() -> argparse.ArgumentParser:
     match.add_argument("--out", default=DEFAULT_OUT, help="folder for matching_chart.png (default: %(default)s)")
     match.add_argument("--json", action="store_true", help="print the matched ratios as JSON")
 
-    docs = command("docs", command_docs, "regenerate the generated blocks of docs/*.md (variable tables, paper table)")
+
+def _docs_arguments(docs):
     docs.add_argument("--block", action="append", help="only this block (repeatable)")
 
-    j643 = command("j643", command_j643, "write a lambda-form converter characteristic as SAE J643 test data")
+
+def _j643_arguments(j643):
+    from hdtc_physics.converter import CAPACITY_FACTOR_UNITS
+
+    from .core import arguments
+
     j643.add_argument("converter", help="hdtc-converter file in lambda form")
     j643.add_argument("--out", required=True, help="J643 file to write (replaced only if the new one loads)")
     j643.add_argument("--unit", default="rpm/sqrt(N.m)", choices=CAPACITY_FACTOR_UNITS,
@@ -600,8 +616,10 @@ def parser() -> argparse.ArgumentParser:
     j643.add_argument("--speed-ratio-step", type=arguments.SPEED_RATIO_STEP.parse, default=0.05,
                       help=f"spacing of the rows, {arguments.SPEED_RATIO_STEP.accepts} (default 0.05)")
 
-    shift_map = command("shift-map", command_shift_map,
-                        "acceleration-optimal shift schedule from the crossings of the gears' D curves")
+
+def _shift_map_arguments(shift_map):
+    from .core import arguments
+
     shift_map.add_argument("data", help="hdtc-powertrain data file")
     shift_map.add_argument("--gear-ratios", type=arguments.GEAR_RATIO.parse, nargs="+",
                            help="ratio of each gear, gear 1 first (default: the data file's gearset)")
@@ -615,12 +633,58 @@ def parser() -> argparse.ArgumentParser:
     shift_map.add_argument("--plot", help="PNG of every gear's D curve (default: --out with .png)")
     shift_map.add_argument("--json", action="store_true", help="print the schedule as JSON")
 
-    libcosim = command("libcosim", command_libcosim, "run an exported system structure in libcosim (docs/interop.md)")
+
+def _libcosim_arguments(libcosim):
+    from .core import arguments
+
     libcosim.add_argument("system", help="folder of an OspSystemStructure.xml, or a .ssd/.ssp file")
     libcosim.add_argument("--kind", choices=arguments.FORMATS, required=True, help="system structure format")
     libcosim.add_argument("--step", type=arguments.LIBCOSIM_STEP.parse, required=True, help="communication step [s]")
     libcosim.add_argument("--stop", type=arguments.LIBCOSIM_STOP.parse, required=True, help="stop time [s]")
     libcosim.add_argument("--out", required=True, help="CSV file for the vehicle's trace")
+
+
+# (name, function, help, its arguments), in the order `hdtc --help` lists them
+COMMANDS = (
+    ("build", command_build, "build and validate build/fmus/Engine.fmu and Vehicle.fmu", _build_arguments),
+    ("run", command_run, "co-simulate scenarios through the FMUs", _run_arguments),
+    ("reference", command_reference, "solve scenarios with the monolithic reference only", _reference_arguments),
+    ("paper", command_paper, "the six paper cases: co-simulation, reference and the paper's Table 5", _paper_arguments),
+    ("check", command_check, "validate scenarios, data and FMUs without running", _check_arguments),
+    ("regress", command_regress, "co-simulate scenarios and compare with their expected metrics", _regress_arguments),
+    ("regen", command_regen, "regenerate scenarios' expected metrics with the monolithic reference", _regen_arguments),
+    ("coupling-study", command_coupling_study, "metric error against communication step for each coupling scheme",
+     _coupling_study_arguments),
+    ("export", command_export, "write a scenario as an SSP or OSP system structure for other FMI tools",
+     _export_arguments),
+    ("sweep", command_sweep, "run a design-space sweep on Dask (docs/sweeps.md)", _sweep_arguments),
+    ("optimize", command_optimize, "optimise a design with Optuna, evaluating on Dask (docs/optimize.md)",
+     _optimize_arguments),
+    ("match", command_match, "reducer ratio for a target stall speed (eq. 56) and the matching chart", _match_arguments),
+    ("docs", command_docs, "regenerate the generated blocks of docs/*.md (variable tables, paper table)",
+     _docs_arguments),
+    ("j643", command_j643, "write a lambda-form converter characteristic as SAE J643 test data", _j643_arguments),
+    ("shift-map", command_shift_map, "acceleration-optimal shift schedule from the crossings of the gears' D curves",
+     _shift_map_arguments),
+    ("libcosim", command_libcosim, "run an exported system structure in libcosim (docs/interop.md)",
+     _libcosim_arguments),
+)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The `hdtc` parser: the options every command has, then each command's own (`COMMANDS`)."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of a failure (also HDTC_DEBUG=1)")
+    main = Parser(prog="hdtc", parents=[common], description="Vehicle performance with a hydrodynamic torque "
+                  "converter: FMU build, co-simulation, reference, regression, studies.",
+                  epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
+    main.add_argument("--version", action=_Version, help="print the version of hdtc-fmu and exit")
+    sub = main.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
+    for name, function, help_text, declare in COMMANDS:
+        command = sub.add_parser(name, parents=[common], help=help_text, description=help_text)
+        command.set_defaults(func=function)
+        declare(command)
     return main
 
 
