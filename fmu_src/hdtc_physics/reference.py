@@ -167,9 +167,11 @@ def solve_reference(
     With a multi-speed transmission and its `controller`, the run is hybrid: the controller is
     evaluated at its sample instants on the dense output; a new gear command ends the segment
     there and starts the inertia phase of the shift, a state of its own (ω_p, v, distance, ω_T,
-    clutch heat) until the synchronisation event ties the turbine in the new gear again."""
+    clutch heat) until the synchronisation event ties the turbine in the new gear again.
+
+    The work is split as `solve_ivp` splits its own: the initial state here, the segments and their
+    events in `_HybridRun`, the rows in `_Rows`."""
     started = wallclock.perf_counter()
-    inputs = settings.inputs_at(0.0)
     turbine_speed0 = model.vehicle_side.driveline.turbine_speed(settings.initial_speed)
     lock = _Lockup(model.engine_side.lockup, 0.0, initial_lockup, initial_lockup, initial_lockup > 0.0)
     if lock.locked:  # closed at t = 0: the pump at the turbine's speed, the clutch stuck
@@ -177,136 +179,211 @@ def solve_reference(
     else:
         pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, settings.fuel_supply_at_start,
                                          turbine_speed0)
-    state = np.array([pump_speed0, settings.initial_speed, 0.0])
-    boundaries = [0.0, *settings.segment_times(), settings.max_time]
-    interval = settings.output_interval
-    rows: List[tuple] = []
-    shifts: List[dict] = []
-    lockups: List[dict] = []
-    evaluations = 0
-    steady = False
-    t = 0.0
-    next_output = 0  # index k of the next output time k·interval
     control = (initial_controller_state(model.gear, settings.fuel_supply_at_start, initial_lockup)
                if controller is not None else None)
-    shift: Optional[_Shift] = None
-    heat = 0.0  # clutch heat of the shifts so far [J]
+    run = _HybridRun(model, settings, controller, control, lock, np.array([pump_speed0, settings.initial_speed, 0.0]),
+                     _Solver(method, rtol, atol, progress))
+    run.run()
+    series = run.rows.series()
+    first_gear = run.model.in_gear(1).vehicle_side if run.model.transmission is not None else run.model.vehicle_side
+    metrics = compute_metrics(
+        series,
+        rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
+        rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
+        gravity=first_gear.gravity,
+        break_times=segment_times(run.shifts),
+    )
+    return ReferenceResult(series, metrics, run.steady, run.t, wallclock.perf_counter() - started, method,
+                           run.evaluations, run.shifts, run.lockups)
 
-    def row(t_out, y):
-        if shift:
-            return shift_row(model, shift.target, t_out, y, inputs)
-        return sample_row(model, t_out, y, inputs, heat, lock)
 
-    def emit_until(solution, end: float, inclusive: bool):
-        nonlocal next_output
+class _Solver:
+    """How each segment is integrated (`solve_ivp`'s method and tolerances), and the count of the
+    model's evaluations: progress every PROGRESS_EVERY, and a stop at MAX_EVALUATIONS."""
+
+    def __init__(self, method: str, rtol: float, atol: float, progress):
+        self.method, self.rtol, self.atol, self.progress = method, rtol, atol, progress
+        self.calls = 0
+
+    def counted(self, t, acceleration, pump_acceleration):
+        self.calls += 1
+        if self.calls % PROGRESS_EVERY == 0:
+            if self.calls > MAX_EVALUATIONS:
+                raise ArithmeticError(f"no progress: {MAX_EVALUATIONS:,} evaluations of the model by "
+                                      f"t = {t:.6g} s (the model is too stiff for the solver there)")
+            if self.progress is not None:
+                self.progress(t, acceleration, pump_acceleration)
+
+    def solve(self, rhs, span, state, events):
+        with warnings.catch_warnings():  # LSODA warns of repeated failures: the status says so
+            warnings.simplefilter("ignore")
+            return solve_ivp(rhs, span, state, method=self.method, rtol=self.rtol, atol=self.atol,
+                             dense_output=True, events=events)
+
+
+class _Rows:
+    """The series as rows: the output grid k·interval, and, with a shift control, the solver's own
+    steps and the segments' ends too (`steps`, `add`)."""
+
+    def __init__(self, interval: float, with_steps: bool):
+        self.interval, self.with_steps = interval, with_steps
+        self.rows: List[tuple] = []
+        self.next_output = 0  # index k of the next output time k·interval
+
+    def until(self, row, solution, end: float, inclusive: bool):
+        """The grid's rows up to `end` (`row(t, y)` of the dense output `solution`)."""
         while True:
-            t_out = next_output * interval
+            t_out = self.next_output * self.interval
             if t_out > end + 1e-12 or (not inclusive and t_out >= end - 1e-12):
                 return
-            rows.append(row(t_out, solution(t_out)))
-            next_output += 1
+            self.rows.append(row(t_out, solution(t_out)))
+            self.next_output += 1
 
-    def emit_steps(solution, end: float = math.inf):
+    def steps(self, row, solution, end: float = math.inf):
         """With a shift control, rows at the solver's own steps before `end` too (off the output
         grid): a shift's inertia phase and the engine's settling after it last tens of milliseconds
         in a car with a light turbine, and their peaks are figures the grid alone would miss."""
-        if controller is None:
+        if not self.with_steps:
             return
-        spacing = interval * STEP_ROW_SPACING
+        spacing = self.interval * STEP_ROW_SPACING
         last = float(solution.t[0])
         for s in solution.t[1:-1]:
             s = float(s)
-            grid = round(s / interval) * interval
+            grid = round(s / self.interval) * self.interval
             if s >= end - spacing:
                 break
             if s - last >= spacing and abs(s - grid) >= spacing:
-                rows.append(row(s, solution.sol(s)))
+                self.rows.append(row(s, solution.sol(s)))
                 last = s
 
-    def sample_controller(until: float, inclusive: bool, state_at) -> Optional[float]:
+    def add(self, row, t: float, y):
+        """A segment's end `t` (state `y`) as a row, with a shift control and where it is off the grid."""
+        if self.with_steps and not _on_grid(t, self.interval):
+            self.rows.append(row(t, y))
+
+    def series(self) -> Dict[str, np.ndarray]:
+        rows = sorted(self.rows, key=lambda r: r[0])  # the solver's steps and the segments' ends among the grid's
+        rows = [r for k, r in enumerate(rows) if k == 0 or r[0] > rows[k - 1][0]]
+        return {name: np.array([r[k] for r in rows]) for k, name in enumerate(SERIES_NAMES)}
+
+
+class _HybridRun:
+    """The run's segments, from one input event, controller decision, clutch event or shift
+    synchronisation to the next: the state, the gear and the clutch between them."""
+
+    def __init__(self, model: Powertrain, settings: RunSettings, controller: Optional[ShiftController], control,
+                 lock: "_Lockup", state, solver: _Solver):
+        self.model, self.settings, self.controller, self.control = model, settings, controller, control
+        self.lock, self.state, self.solver = lock, state, solver
+        self.rows = _Rows(settings.output_interval, controller is not None)
+        self.shifts: List[dict] = []
+        self.lockups: List[dict] = []
+        self.shift: Optional[_Shift] = None
+        self.heat = 0.0  # clutch heat of the shifts so far [J]
+        self.inputs = settings.inputs_at(0.0)
+        self.t, self.evaluations = 0.0, 0
+        self.steady = self.stopped = self.broke_away = False
+
+    def row(self, t_out: float, y) -> tuple:
+        if self.shift:
+            return shift_row(self.model, self.shift.target, t_out, y, self.inputs)
+        return sample_row(self.model, t_out, y, self.inputs, self.heat, self.lock)
+
+    def run(self):
+        settings = self.settings
+        boundaries = [0.0, *settings.segment_times(), settings.max_time]
+        segment = 0
+        while self.t < settings.max_time and not self.stopped:
+            while boundaries[segment + 1] <= self.t:
+                segment += 1
+            end = boundaries[segment + 1]
+            self.inputs = settings.inputs_at(self.t)
+            self._begin_segment()
+            if self.shift is not None:
+                self._inertia_phase(end)
+            else:
+                self._tied(end)
+        self.rows.rows.append(self.row(self.t, self.state))
+
+    def _sample_controller(self, until: float, inclusive: bool, state_at) -> Optional[float]:
         """Run the controller's samples up to `until`; the time of one that commands a shift or a
         new lock-up command."""
-        nonlocal control
+        controller, model, lock, shift = self.controller, self.model, self.lock, self.shift
         while True:
-            s = controller.sample_time(control.sample)
+            s = controller.sample_time(self.control.sample)
             if s > until + SAMPLE_TOLERANCE or (not inclusive and s >= until - SAMPLE_TOLERANCE):
                 return None
             y = state_at(s)
             turbine_speed = float(y[3]) if shift is not None else model.vehicle_side.driveline.turbine_speed(float(y[1]))
             pump_speed = turbine_speed if lock.locked else float(y[0])
-            control = controller.sample(control, float(y[1]), settings.inputs_at(s)[0], shift is not None,
-                                        lock.engagement_at(s), turbine_speed / pump_speed if pump_speed else 0.0)
-            if shift is None and (control.output_gear != model.gear or control.output_lockup != lock.command):
+            self.control = controller.sample(self.control, float(y[1]), self.settings.inputs_at(s)[0],
+                                             shift is not None, lock.engagement_at(s),
+                                             turbine_speed / pump_speed if pump_speed else 0.0)
+            if shift is None and (self.control.output_gear != model.gear or self.control.output_lockup != lock.command):
                 return s
 
-    segment = 0
-    broke_away = False
-    calls = [0]
-    stopped = False
-
-    def counted(t, acceleration, pump_acceleration):
-        calls[0] += 1
-        if calls[0] % PROGRESS_EVERY == 0:
-            if calls[0] > MAX_EVALUATIONS:
-                raise ArithmeticError(f"no progress: {MAX_EVALUATIONS:,} evaluations of the model by "
-                                      f"t = {t:.6g} s (the model is too stiff for the solver there)")
-            if progress is not None:
-                progress(t, acceleration, pump_acceleration)
-
-    while t < settings.max_time and not stopped:
-        while boundaries[segment + 1] <= t:
-            segment += 1
-        end = boundaries[segment + 1]
-        inputs = settings.inputs_at(t)
-        if shift is None and lock.locked and state[1] != 0.0 and not _holds(model, inputs, lock, t, state):
+    def _begin_segment(self):
+        """At a segment's start: a stuck clutch that cannot hold releases; the controller's sample
+        here, and the commands it gives (a new lock-up command, a shift)."""
+        t, state = self.t, self.state
+        if self.shift is None and self.lock.locked and state[1] != 0.0 and not _holds(self.model, self.inputs,
+                                                                                      self.lock, t, state):
             # stuck, but the clutch cannot hold here (a start it cannot hold, a torque step beyond its
             # capacity at an event): it releases at once, as no crossing is left for the event to find
-            lock = _clutch_changed(model, inputs, lock, t, state)
-            lockups.append({"time": t, "event": "release"})
-        if controller is not None and shift is None:
-            sample_controller(t, True, lambda _s: state)
-            if control.output_lockup != lock.command:
-                lock = lock.moved(t, command=control.output_lockup)
-            if control.output_gear != model.gear:
-                if not lock.open:
-                    raise ValueError(f"at t = {t:.6g} s: a shift with the lock-up clutch engaged (the shift control "
-                                     "opens it first)")
-                if state[1] == 0.0:  # at rest the new gear is engaged at once
-                    shifts.append(_shift_record(t, model.gear, control.output_gear, 0.0, 0.0, 0.0))
-                    model = model.in_gear(control.output_gear)
-                else:
-                    shift = _Shift(control.output_gear, t, float(state[1]), heat)
-                    state = np.array([*state, model.vehicle_side.driveline.turbine_speed(state[1]), heat])
-        if shift is not None:
-            solution = _solve_shift(model, shift, settings, inputs, state, t, end, method, rtol, atol, counted)
-            evaluations += solution.nfev
-            t_end = float(solution.t[-1])
-            emit_until(solution.sol, t_end, inclusive=False)
-            emit_steps(solution)
-            if controller is not None:
-                sample_controller(t_end, False, solution.sol)
-            state = solution.y[:, -1].copy()
-            if solution.status == 1:
-                if solution.t_events[0].size:  # synchronised: tied in the new gear again
-                    heat = float(state[4])
-                    shifts.append(_shift_record(shift.time, model.gear, shift.target, shift.speed,
-                                                t_end - shift.time, heat - shift.heat))
-                    model = model.in_gear(shift.target)
-                    shift = None
-                    state = state[:3]
-                    if not _on_grid(t_end, interval):  # the right limit at the synchronisation, in the new gear
-                        rows.append(row(t_end, state))
-                else:  # the stop speed
-                    stopped = True
-            t = t_end
-            continue
-        motion = _motion(model, state, inputs, broke_away)
-        broke_away = False
+            self.lock = _clutch_changed(self.model, self.inputs, self.lock, t, state)
+            self.lockups.append({"time": t, "event": "release"})
+        if self.controller is None or self.shift is not None:
+            return
+        self._sample_controller(t, True, lambda _s: state)
+        control = self.control
+        if control.output_lockup != self.lock.command:
+            self.lock = self.lock.moved(t, command=control.output_lockup)
+        if control.output_gear != self.model.gear:
+            if not self.lock.open:
+                raise ValueError(f"at t = {t:.6g} s: a shift with the lock-up clutch engaged (the shift control "
+                                 "opens it first)")
+            if state[1] == 0.0:  # at rest the new gear is engaged at once
+                self.shifts.append(_shift_record(t, self.model.gear, control.output_gear, 0.0, 0.0, 0.0))
+                self.model = self.model.in_gear(control.output_gear)
+            else:
+                self.shift = _Shift(control.output_gear, t, float(state[1]), self.heat)
+                self.state = np.array([*state, self.model.vehicle_side.driveline.turbine_speed(state[1]), self.heat])
+
+    def _inertia_phase(self, end: float):
+        """The shift's inertia phase to `end`, its synchronisation or the stop speed."""
+        shift, model = self.shift, self.model
+        solution = _solve_shift(model, shift, self.settings, self.inputs, self.state, self.t, end, self.solver)
+        self.evaluations += solution.nfev
+        t_end = float(solution.t[-1])
+        self.rows.until(self.row, solution.sol, t_end, inclusive=False)
+        self.rows.steps(self.row, solution)
+        if self.controller is not None:
+            self._sample_controller(t_end, False, solution.sol)
+        self.state = solution.y[:, -1].copy()
+        if solution.status == 1:
+            if solution.t_events[0].size:  # synchronised: tied in the new gear again
+                self.heat = float(self.state[4])
+                self.shifts.append(_shift_record(shift.time, model.gear, shift.target, shift.speed,
+                                                 t_end - shift.time, self.heat - shift.heat))
+                self.model = model.in_gear(shift.target)
+                self.shift = None
+                self.state = self.state[:3]
+                self.rows.add(self.row, t_end, self.state)  # the right limit, in the new gear
+            else:  # the stop speed
+                self.stopped = True
+        self.t = t_end
+
+    def _tied(self, end: float):
+        """A segment with the turbine tied in its gear, to `end` or the first event."""
+        model, settings, inputs, lock, t = self.model, self.settings, self.inputs, self.lock, self.t
+        motion = _motion(model, self.state, inputs, self.broke_away)
+        self.broke_away = False
         if not lock.open and lock.reached() > t + 1e-12:
             end = min(end, lock.reached())
         rates = _tied_rates(model, inputs, motion, lock)
+        counted = self.solver.counted
 
-        def rhs(t, y, rates=rates, motion=motion):
+        def rhs(t, y):
             pump_acceleration, acceleration = rates(t, y)
             counted(t, acceleration, pump_acceleration)
             return [pump_acceleration, acceleration, y[1] if motion else 0.0]
@@ -328,58 +405,41 @@ def solve_reference(
             end_first = end
             if steady_event:
                 events.append(steady_event)
-        with warnings.catch_warnings():  # LSODA warns of repeated failures: the status below says so
-            warnings.simplefilter("ignore")
-            solution = solve_ivp(rhs, (t, end_first), state, method=method, rtol=rtol, atol=atol,
-                                 dense_output=True, events=events)
-        evaluations += solution.nfev
+        solution = self.solver.solve(rhs, (t, end_first), self.state, events)
+        self.evaluations += solution.nfev
         if solution.status < 0:
             raise ArithmeticError(f"at t = {float(solution.t[-1]):.6g} s: {solution.message}")
         t_end = float(solution.t[-1])
-        commanded = sample_controller(t_end, False, solution.sol) if controller is not None else None
+        commanded = self._sample_controller(t_end, False, solution.sol) if self.controller is not None else None
         if commanded is not None:  # a shift starts at that sample: the rest of the segment is void
-            emit_until(solution.sol, commanded, inclusive=False)
-            emit_steps(solution, commanded)
-            state, t = solution.sol(commanded).copy(), commanded
-            continue
-        emit_until(solution.sol, t_end, inclusive=False)
-        emit_steps(solution)
-        if controller is not None and t_end < settings.max_time and not _on_grid(t_end, interval):
-            rows.append(row(t_end, solution.y[:, -1]))  # the left limit at an event or a clutch ramp's end
-        state = solution.y[:, -1].copy()
+            self.rows.until(self.row, solution.sol, commanded, inclusive=False)
+            self.rows.steps(self.row, solution, commanded)
+            self.state, self.t = solution.sol(commanded).copy(), commanded
+            return
+        self.rows.until(self.row, solution.sol, t_end, inclusive=False)
+        self.rows.steps(self.row, solution)
+        if t_end < settings.max_time:  # the left limit at an event or a clutch ramp's end
+            self.rows.add(self.row, t_end, solution.y[:, -1])
+        state = self.state = solution.y[:, -1].copy()
         if solution.status == 1:  # an event ended the segment
             fired = next(event for event, times in zip(events, solution.t_events) if times.size)
             if fired is events[0]:  # stop or breakaway
                 state[1] = 0.0
-                broke_away = motion == 0
+                self.broke_away = motion == 0
             elif fired is clutch_event:  # stick, slip through, or release
                 was_locked = lock.locked
-                lock = _clutch_changed(model, inputs, lock, t_end, state)
-                if lock.locked != was_locked:
-                    lockups.append({"time": t_end, "event": "lock" if lock.locked else "release"})
+                self.lock = _clutch_changed(model, inputs, lock, t_end, state)
+                if self.lock.locked != was_locked:
+                    self.lockups.append({"time": t_end, "event": "lock" if self.lock.locked else "release"})
             else:  # steady, or the stop speed reached
-                steady = fired is steady_event
-                stopped = True
+                self.steady = fired is steady_event
+                self.stopped = True
         elif steady_event and end_first < end:
             pump_acceleration, acceleration = rates(t_end, state)
-            steady = stopped = settings.is_steady(t_end, acceleration, pump_acceleration)
-        if not lock.open and abs(t_end - lock.reached()) <= 1e-12 * max(1.0, t_end) and solution.status == 0:
-            lock = lock.moved(t_end)  # the engagement has reached the command
-        t = t_end
-    rows.append(row(t, state))
-    rows.sort(key=lambda r: r[0])  # the solver's steps and the segments' ends among the grid's
-    rows = [r for k, r in enumerate(rows) if k == 0 or r[0] > rows[k - 1][0]]
-    series = {name: np.array([r[k] for r in rows]) for k, name in enumerate(SERIES_NAMES)}
-    first_gear = model.in_gear(1).vehicle_side if model.transmission is not None else model.vehicle_side
-    metrics = compute_metrics(
-        series,
-        rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,
-        rotating_mass_coefficient=first_gear.rotating_mass_coefficient,
-        gravity=first_gear.gravity,
-        break_times=segment_times(shifts),
-    )
-    return ReferenceResult(series, metrics, steady, t, wallclock.perf_counter() - started, method, evaluations,
-                           shifts, lockups)
+            self.steady = self.stopped = settings.is_steady(t_end, acceleration, pump_acceleration)
+        if not self.lock.open and abs(t_end - self.lock.reached()) <= 1e-12 * max(1.0, t_end) and solution.status == 0:
+            self.lock = self.lock.moved(t_end)  # the engagement has reached the command
+        self.t = t_end
 
 
 def _on_grid(t: float, interval: float) -> bool:
@@ -394,7 +454,7 @@ def _shift_record(time: float, from_gear: int, to_gear: int, speed: float, durat
 
 
 def _solve_shift(model: Powertrain, shift: _Shift, settings: RunSettings, inputs: tuple, state, t: float, end: float,
-                 method: str, rtol: float, atol: float, counted):
+                 solver: _Solver):
     """The inertia phase from t to `end`, or to its synchronisation (event 0) or the stop speed."""
     engine, transmission = model.engine_side, model.transmission
     fuel, grade, brake = inputs
@@ -403,7 +463,7 @@ def _solve_shift(model: Powertrain, shift: _Shift, settings: RunSettings, inputs
     def rhs(t, y):
         pump_acceleration, turbine_torque = engine.pump_acceleration_and_turbine_torque(y[0], y[3], fuel)
         rates = transmission.shift_rates(from_gear, target, y[3], y[1], turbine_torque, grade, brake)
-        counted(t, rates.acceleration, pump_acceleration)
+        solver.counted(t, rates.acceleration, pump_acceleration)
         return [pump_acceleration, rates.acceleration, y[1], rates.turbine_acceleration,
                 rates.clutch_torque * rates.slip]
 
@@ -415,10 +475,7 @@ def _solve_shift(model: Powertrain, shift: _Shift, settings: RunSettings, inputs
     events = [synchronised]
     if settings.stop_speed is not None:
         events.append(_speed_event(settings.stop_speed))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        solution = solve_ivp(rhs, (t, end), state, method=method, rtol=rtol, atol=atol, dense_output=True,
-                             events=events)
+    solution = solver.solve(rhs, (t, end), state, events)
     if solution.status < 0:
         raise ArithmeticError(f"at t = {float(solution.t[-1]):.6g} s, in a shift: {solution.message}")
     return solution
