@@ -12,7 +12,7 @@ import copy
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Dict, Optional, Tuple
+from typing import Dict, NamedTuple, Optional, Tuple
 
 from hdtc_physics.assembly import initial_pump_speed, make_powertrain
 from hdtc_physics.data import (
@@ -248,7 +248,9 @@ def _apply_overrides(path: Path, document: dict, overrides: dict) -> dict:
 def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     """Load and check a scenario file, with `overrides` (see `overridable()`) applied to its
     values first; `require_fmus=False` lets the FMU files be missing (a sweep worker that builds
-    its own)."""
+    its own). The tables are read in the file's order of meaning: what it runs ([scenario],
+    [transmission], [parameters], [initial]), how ([coupling]), with which inputs and until when
+    ([inputs], [events], [stop]), what it records, and what it expects."""
     path = resolved(arguments.path("path", path), ScenarioError)
     arguments.flag("require_fmus", require_fmus)
     document = read_toml(path, ScenarioError, "scenario file")
@@ -260,6 +262,41 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     if overrides:
         document = _apply_overrides(path, document, overrides)
 
+    head = _head(path, document, require_fmus)
+    gearset = _transmission(path, document.get("transmission", {}), original.get("parameters", {}), head.data,
+                            require_fmus)
+    setup = gearset.get("setup")
+    parameters = {**gearset.pop("parameters"), **_parameters(path, document.get("parameters", {}))}
+    start = _initial(path, document.get("initial", {}), parameters, setup)
+    try:
+        head.data.parameters.replaced(parameters, f"{path}: [parameters]")
+    except ParameterError as error:
+        raise ScenarioError(str(error)) from None
+
+    coupling = _coupling(path, document.get("coupling", {}), shifting=setup is not None)
+    settings = _run_settings(path, document, start.speed)
+    record_every, record_interval, extra = _recording(path, document.get("record", {}), settings, coupling, setup)
+    expected = _expected(path, document.get("expected")) if "expected" in document else None
+    paper = _paper(path, document.get("paper", {}))
+    scenario = Scenario(path=path, name=head.name, description=head.description, data=head.data,
+                        engine_fmu=head.engine_fmu, vehicle_fmu=head.vehicle_fmu, parameters=parameters,
+                        initial_speed=start.speed, run=replace(settings, output_interval=coupling.communication_step),
+                        coupling=coupling, record_every=record_every, record_interval=record_interval,
+                        expected=expected, paper=paper, record_variables=extra, overrides=dict(overrides),
+                        transmission=setup)
+    return _with_initial_state(scenario, start)
+
+
+class _Head(NamedTuple):
+    """The [scenario] table: its name, description, data set and FMU files."""
+    name: str
+    description: str
+    data: PowertrainData
+    engine_fmu: Path
+    vehicle_fmu: Path
+
+
+def _head(path: Path, document: dict, require_fmus: bool) -> _Head:
     head = _table(path, "scenario", document.get("scenario", {}))
     name = head.text("name")
     problem = safe_name_problem(name)
@@ -274,11 +311,19 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
         data = load_powertrain(data_file)
     except DataError as error:
         raise ScenarioError(f"{path}: [scenario] data: {error}") from None
+    return _Head(name, description, data, engine_fmu, vehicle_fmu)
 
-    gearset = _transmission(path, document.get("transmission", {}), original.get("parameters", {}), data,
-                            require_fmus)
-    parameters = {**gearset.pop("parameters"), **_parameters(path, document.get("parameters", {}))}
-    initial = _table(path, "initial", document.get("initial", {}))
+
+class _Start(NamedTuple):
+    """The [initial] table: the start mode as written (None: the data's), speed, lock-up closed."""
+    mode: Optional[str]
+    speed: float
+    locked: bool
+
+
+def _initial(path: Path, table: dict, parameters: dict, setup) -> _Start:
+    """The [initial] table, its parameters put into `parameters`."""
+    initial = _table(path, "initial", table)
     mode = initial.text("mode", None, choices=INITIAL_MODES)
     if mode is not None:  # a steady start is the Engine's "stall" mode (pump settled) at the cruise fuel
         parameters["initial_mode"] = "stall" if mode == STEADY else mode
@@ -294,25 +339,22 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
         if mode in ("stall", "idle"):
             initial.fail("lockup", f"= true with mode = {mode!r}: a closed lock-up starts the pump at the turbine's "
                                    "speed; leave mode out or use \"steady\"")
-        setup = gearset.get("setup")
         if setup is None or setup.controller().schedule.lockup is None:
             initial.fail("lockup", "= true: needs a [transmission] schedule with a [lockup] table, which keeps the "
                                    "clutch closed (without one nothing commands it and it opens at once)")
         parameters["initial_lockup_engagement"] = 1.0
     initial.finish()
-    try:
-        data.parameters.replaced(parameters, f"{path}: [parameters]")
-    except ParameterError as error:
-        raise ScenarioError(str(error)) from None
+    return _Start(mode, initial_speed, locked_start)
 
-    coupling = _coupling(path, document.get("coupling", {}), shifting=gearset.get("setup") is not None)
+
+def _run_settings(path: Path, document: dict, initial_speed: float) -> RunSettings:
+    """The [inputs], [events] and [stop] tables: the run's inputs over time and when it stops."""
     inputs = _table(path, "inputs", document.get("inputs", {}))
     fuel = inputs.number("fuel_supply", lower=0.0, upper=1.0)
     grade = _grade(inputs, 0.0)
     brake = _brake(inputs, 0.0)
     inputs.finish()
     events = _events(path, document.get("events", []))
-
     stop = _table(path, "stop", document.get("stop", {}))
     max_time = stop.number("max_time", 900.0, lower=0.0, lower_open=True, upper=MAX_TIME_LIMIT, unit="s")
     min_time = stop.number("min_time", None, lower=0.0, upper=max_time, unit="s",
@@ -327,50 +369,52 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
         min_time=min_time,
     )
     stop.finish()
+    return settings
 
-    record = _table(path, "record", document.get("record", {}))
+
+def _recording(path: Path, table: dict, settings: RunSettings, coupling: Coupling, setup) -> tuple:
+    """The [record] table: (record every n-th step, the interval as given or None, extra variables);
+    fixed steps must land on the record interval, the events and the shift control's samples."""
+    record = _table(path, "record", table)
+    max_time = settings.max_time
     interval = record.number("interval", None, lower=0.0, lower_open=True, upper=max_time, unit="s",
                              what=f"at most the run's max_time = {max_time:g} s")
     extra = _record_variables(record, record.get("variables", []))
     record.finish()
     record_interval = interval
-    setup = gearset.get("setup")
     if coupling.adaptive:  # the master lands on every event, command change and the end; no grid
-        record_every = 1
-    else:
-        interval = coupling.communication_step if interval is None else interval
-        record_every = check_timing(path, settings, coupling.communication_step, interval)
-        if setup is not None:
-            _on_grid(path, "transmission", "sample_period", setup.sample_period, coupling.communication_step)
+        return 1, record_interval, extra
+    interval = coupling.communication_step if interval is None else interval
+    record_every = check_timing(path, settings, coupling.communication_step, interval)
+    if setup is not None:
+        _on_grid(path, "transmission", "sample_period", setup.sample_period, coupling.communication_step)
+    return record_every, record_interval, extra
 
-    expected = _expected(path, document.get("expected")) if "expected" in document else None
-    paper = _paper(path, document.get("paper", {}))
-    scenario = Scenario(path=path, name=name, description=description, data=data, engine_fmu=engine_fmu,
-                        vehicle_fmu=vehicle_fmu, parameters=parameters, initial_speed=initial_speed,
-                        run=replace(settings, output_interval=coupling.communication_step), coupling=coupling,
-                        record_every=record_every, record_interval=record_interval, expected=expected, paper=paper,
-                        record_variables=extra, overrides=dict(overrides), transmission=setup)
-    values = scenario.model_parameters
-    try:  # the combination must make a model (curve files load, i_c within the converter data, ...)
-        model = make_powertrain(scenario.model_data)  # with an initial state
-        if locked_start:
-            engine_speed = model.engine_side.reducer.engine_speed(model.vehicle_side.driveline.turbine_speed(initial_speed))
+
+def _with_initial_state(scenario: Scenario, start: _Start) -> Scenario:
+    """`scenario` once its combination is known to make a model with an initial state (curve files
+    load, i_c within the converter data, a locked start above idle, a steady start's cruise fuel)."""
+    path, values, settings = scenario.path, scenario.model_parameters, scenario.run
+    try:
+        model = make_powertrain(scenario.model_data)
+        if start.locked:
+            engine_speed = model.engine_side.reducer.engine_speed(model.vehicle_side.driveline.turbine_speed(start.speed))
             if engine_speed < values.idle_speed:
                 raise ScenarioError(
-                    f"{path}: [initial] lockup = true at speed = {initial_speed:g} m/s: the locked engine would turn at "
+                    f"{path}: [initial] lockup = true at speed = {start.speed:g} m/s: the locked engine would turn at "
                     f"{rad_s_to_rpm(engine_speed):.0f} rpm in gear {values.initial_gear}, below its idle speed "
                     f"{rad_s_to_rpm(values.idle_speed):.0f} rpm; start faster or with the lock-up open")
-        if mode == STEADY:
-            cruise = cruise_fuel_supply(model, initial_speed, settings.grade_angle, settings.brake_force,
-                                        locked=locked_start)
-            scenario = replace(scenario, run=replace(scenario.run, initial_fuel_supply=cruise))
+        if start.mode == STEADY:
+            cruise = cruise_fuel_supply(model, start.speed, settings.grade_angle, settings.brake_force,
+                                        locked=start.locked)
+            scenario = replace(scenario, run=replace(settings, initial_fuel_supply=cruise))
         initial_pump_speed(model.engine_side, values.initial_mode, values.idle_speed,
-                           scenario.run.fuel_supply_at_start, model.vehicle_side.driveline.turbine_speed(initial_speed))
+                           scenario.run.fuel_supply_at_start, model.vehicle_side.driveline.turbine_speed(start.speed))
     except (DataError, ParameterError) as error:
         raise ScenarioError(f"{path}: {error}") from None
     except (NoEquilibriumError, ArithmeticError) as error:
-        raise ScenarioError(f"{path}: [initial] mode = {mode or values.initial_mode!r}: no initial state: {error}") \
-            from None
+        raise ScenarioError(f"{path}: [initial] mode = {start.mode or values.initial_mode!r}: no initial state: "
+                            f"{error}") from None
     return scenario
 
 
