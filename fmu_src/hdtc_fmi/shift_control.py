@@ -28,7 +28,7 @@ class ShiftControlSlave(HdtcSlave):
     VARIABLES = SHIFT_CONTROL_VARIABLES
     STATE_NAMES = ("state", "decision_time")
     STATE_TYPES = {"state": ControllerState}
-    description = ("Automatic transmission shift control (TRANSMISSION.md): shift schedule with hysteresis, "
+    description = ("Automatic transmission shift control: shift schedule with hysteresis, "
                    "minimum time in gear, kick-down and the lock-up schedule; outputs gear and lock-up commands")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.1)
 

@@ -243,7 +243,7 @@ SHIFT_CONTROL_INPUT_DERIVATIVES = {
 }
 
 
-# The transmission control unit (TRANSMISSION.md §2): discrete-time, one sample of delay, so its
+# The transmission control unit (docs/transmission.md): discrete-time, one sample of delay, so its
 # outputs depend on its state alone (no direct feedthrough).
 SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
     _fmu_only("schedule_file", "shift", "path",

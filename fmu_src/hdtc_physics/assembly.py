@@ -149,7 +149,7 @@ def make_powertrain(data: PowertrainData) -> Powertrain:
 def initial_pump_speed(
     side: EngineSide, mode: str, idle_speed: float, fuel_supply: float, turbine_speed: float = 0.0
 ) -> float:
-    """ω_p [rad/s] at t = 0 (MODEL.md 2.5): "stall" settles the pump with the turbine held at
+    """ω_p [rad/s] at t = 0 (docs/model.md, Initial state): "stall" settles the pump with the turbine held at
     `turbine_speed` at the run's fuel setting; "idle" puts the engine at `idle_speed` [rad/s]."""
     if mode == "stall":
         return pump_equilibrium_speed(side, turbine_speed, fuel_supply)

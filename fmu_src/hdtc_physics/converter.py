@@ -1,7 +1,7 @@
 """Hydrodynamic torque converter: pump and turbine torque from the λ characteristic (eqs. 2, 4, 5, 12).
 
-M_p = λ_p(i) ρ D⁵ n_p² with n_p in rev/s (MODEL.md section 1), M_T = k(i) M_p, i = ω_T/ω_p.
-Outside the fitted range the characteristic is regularised (MODEL.md 2.3):
+M_p = λ_p(i) ρ D⁵ n_p² with n_p in rev/s (docs/model.md, Torque converter), M_T = k(i) M_p, i = ω_T/ω_p.
+Outside the fitted range the characteristic is regularised (docs/model.md, Regularisation):
 
 * i < 0 (turbine backwards, pump forwards): the values at i = 0 (slopes at i = 0 are the
   forward ones, as a car driving off from stall sees them);

@@ -64,7 +64,7 @@ class Driveline:
         return coefficient
 
     def rotating_mass_coefficient(self, mass: float, variant: str = "physical") -> float:
-        """δ_m [1]: 1 + J2 (i_o i_m)² η_o η_m /(m r_d²) ("physical", MODEL.md 2.4).
+        """δ_m [1]: 1 + J2 (i_o i_m)² η_o η_m /(m r_d²) ("physical", docs/model.md).
 
         "paper" is eq. (44) as printed, which adds ΣJ_w/(m r_d²) although J2 already holds the
         wheels (eq. 33): the wheel inertia is counted twice.

@@ -44,7 +44,7 @@ class FullLoadCurve:
 class Engine:
     """Engine torque M_e = φ·(M_full + M_fr) − M_fr at fuel supply φ ∈ [0, 1].
 
-    With the friction torque M_fr = 0 (default) this is the proportional fuel model of MODEL.md
+    With the friction torque M_fr = 0 (default) this is the proportional fuel model of docs/model.md
     2.2 (M_e = φ·M_full); M_fr > 0 gives a motored (engine braking) torque −M_fr at φ = 0.
     """
 

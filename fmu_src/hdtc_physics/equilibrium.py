@@ -29,7 +29,7 @@ def _upper_bracket(function, start: float, initial_width: float) -> float:
 def pump_equilibrium_speed(side: EngineSide, turbine_speed: float, fuel_supply: float) -> float:
     """Pump speed ω_p [rad/s] where M_r = M_p with the turbine held at `turbine_speed`.
 
-    With the turbine at rest this is the stall point (MODEL.md 2.5). Returns 0 when the engine
+    With the turbine at rest this is the stall point (docs/model.md, Initial state). Returns 0 when the engine
     cannot turn the pump at all (no positive net torque at ω_p = 0).
     """
 
@@ -128,7 +128,7 @@ def reducer_ratio_for_stall_speed(
     the stall point at engine speed `stall_engine_speed` [rad/s].
 
     From M_e i_r η_r = λ ρ D⁵ n_p² at i = 0 with n_p = n_e / i_r. The paper writes ω_e; with the
-    rev/s reading of eq. (4) (MODEL.md section 1) the speed here is n_e = ω_e/2π.
+    rev/s reading of eq. (4) (docs/model.md, Torque converter) the speed here is n_e = ω_e/2π.
     """
     engine_torque = fuel_supply * full_load.torque(stall_engine_speed)
     if engine_torque <= 0.0:

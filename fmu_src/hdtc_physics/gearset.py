@@ -1,8 +1,8 @@
 """An N-speed gearset behind the turbine, and the inertia phase of a clutch-to-clutch shift
-(TRANSMISSION.md §1).
+(docs/transmission.md).
 
 In gear k the turbine is tied to the wheels, ω_T = c_k v with c_k = i_o i_k / r_d, and the vehicle
-is MODEL.md's with i_m → i_k, η_m → η_k (`Transmission.side(k)`). During a shift from gear k to
+is docs/model.md's with i_m → i_k, η_m → η_k (`Transmission.side(k)`). During a shift from gear k to
 gear j the turbine is free, a state of its own with inertia J_t, and a slipping shift clutch
 carries the torque T_s (at the turbine shaft) to the output:
 
@@ -28,7 +28,7 @@ from .road import aero_drag, grade_resistance, rolling_resistance_limit
 
 @dataclass(frozen=True)
 class ShiftSettings:
-    """How hard the shift clutches work (TRANSMISSION.md §1)."""
+    """How hard the shift clutches work (docs/transmission.md)."""
 
     upshift_torque_rise: float = 0.3    # κ_up [1]
     downshift_torque_dip: float = 0.5   # κ_down [1]

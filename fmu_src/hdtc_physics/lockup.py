@@ -1,4 +1,4 @@
-"""The lock-up clutch between pump and turbine (TRANSMISSION.md §3), pure physics.
+"""The lock-up clutch between pump and turbine (docs/lockup.md), pure physics.
 
 Its capacity C(t) = c(t) C_max follows the command c* ∈ [0, 1] at the engage rate 1/T_e (linear,
 `engagement_after`). The clutch torque M_c acts on the pump against the slip and on the turbine
@@ -26,7 +26,7 @@ from .engine import FullLoadCurve
 from .equilibrium import max_torque_point
 from .powertrain import EngineSide
 
-DEFAULT_CAPACITY_FACTOR = 1.5  # C_max = 1.5 M_e,max i_r η_r (TRANSMISSION.md §3)
+DEFAULT_CAPACITY_FACTOR = 1.5  # C_max = 1.5 M_e,max i_r η_r (docs/lockup.md)
 
 
 @dataclass(frozen=True)

@@ -77,7 +77,7 @@ SHIFT_METRICS: Tuple[Quantity, ...] = (
     Quantity("max_acceleration_in_shifts", "m/s2", "Largest acceleration dv/dt within the inertia phases of shifts",
              "j_max in shifts"),
 )
-# The road-test figures (VEHICLE_TESTS.md); None where a run does not reach them.
+# The road-test figures (docs/vehicle-tests.md); None where a run does not reach them.
 ROAD_TEST_FIGURES: Tuple[Quantity, ...] = (
     Quantity("time_0_100_kmh", "s", "First time the speed reaches 100 km/h in the run", "0-100 km/h"),
     Quantity("time_0_400_m", "s", "First time the distance reaches 400 m", "0-400 m"),

@@ -116,7 +116,7 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
           "Aerodynamic drag factor K*A (R_v = K*A*v*|v|)", lower=0.0, upper=10.0),
     _spec("gravity", "vehicle", "vehicle", "gravity_m_per_s2", "m/s2", "Gravitational acceleration g", lower=1.0, upper=30.0),
     _spec("rotating_mass", "vehicle", "vehicle", "rotating_mass", "1",
-          'Rotating-mass coefficient variant: "physical" (MODEL.md 2.4) or "paper" (eq. 44 as printed)',
+          'Rotating-mass coefficient variant: "physical" (docs/model.md) or "paper" (eq. 44 as printed)',
           choices=("physical", "paper")),
     # driveline
     _spec("planetary_ratio", "vehicle", "driveline", "planetary_ratio", "1",
@@ -163,7 +163,7 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
     _spec("idle_speed", "engine", "initial_state", "idle_speed_rpm", "rad/s",
           "Engine speed at t = 0 in idle mode (100 to 5000 rpm)", file_scale=RAD_S_PER_RPM, display_unit="rpm",
           lower=IDLE_RPM_RANGE[0] * RAD_S_PER_RPM, upper=IDLE_RPM_RANGE[1] * RAD_S_PER_RPM),
-    # the automatic transmission (TRANSMISSION.md): gear 1 is the planetary ratio above; optional in data files
+    # the automatic transmission (docs/transmission.md): gear 1 is the planetary ratio above; optional in data files
     _spec("gear_count", "vehicle", "gearset", "gear_count", "1",
           "Number of forward gears N (1: the planetary gearset alone, as the paper)", lower=1, upper=MAX_GEARS,
           integer=True, default=1),
@@ -184,7 +184,7 @@ PARAMETERS: Tuple[ParameterSpec, ...] = (
           upper=1000.0, default=20.0),
     _spec("initial_gear", "vehicle", "initial_state", "gear", "1", "Gear engaged at t = 0", lower=1,
           upper=MAX_GEARS, integer=True, default=1),
-    # the lock-up clutch (TRANSMISSION.md §3): optional in data files
+    # the lock-up clutch (docs/lockup.md): optional in data files
     _spec("lockup_torque_capacity", "engine", "lockup", "torque_capacity_N_m", "N.m",
           "Lock-up clutch torque capacity C_max at the turbine shaft (default: 1.5 times the engine's largest "
           "torque at the pump shaft, 1.5 M_e,max i_r eta_r)", lower=0.0, upper=20000.0, default=DERIVED),

@@ -1,4 +1,4 @@
-"""The two sides of the model and their right-hand sides (MODEL.md 2.4, paper eqs. 16, 53, 57).
+"""The two sides of the model and their right-hand sides (docs/model.md, paper eqs. 16, 53, 57).
 
 * `EngineSide` (ICE + reducer + converter), state pump speed ω_p:
   J1 dω_p/dt = M_r − M_p (eq. 16).
@@ -162,7 +162,7 @@ class VehicleSide:
         """dv/dt [m/s²].
 
         Rolling resistance f m g cos u and the brake force [N] oppose motion; at v = 0 they are
-        a reaction that holds the car up to their sum (MODEL.md 2.4; a brake is friction too).
+        a reaction that holds the car up to their sum (docs/model.md; a brake is friction too).
         At rest the drive is judged for each direction with its own direction of power flow
         (see `standstill_drives`).
 

@@ -6,7 +6,7 @@ input events as segment boundaries, standstill as a state machine (the vehicle s
 crosses zero and rolling resistance can hold it, and breaks away when it no longer can), and the
 steady-state stop of `RunSettings`. Distance is integrated as a third state.
 
-With an automatic transmission the run is hybrid (TRANSMISSION.md §5): the shift controller's
+With an automatic transmission the run is hybrid (docs/transmission.md): the shift controller's
 samples on the dense output, and the inertia phase of each shift as its own segment with the
 turbine speed and the clutch heat as states, ended by the synchronisation event. The lock-up
 clutch (§3) adds its modes to the tied segments: its engagement is piecewise linear in time

@@ -1,4 +1,4 @@
-"""Road-test figures (VEHICLE_TESTS.md): standing start, kick-down elasticity, gradeability.
+"""Road-test figures (docs/vehicle-tests.md): standing start, kick-down elasticity, gradeability.
 
 * From a run's series (either solver): the first times the speed reaches 100 km/h and the distance
   400 m and 1000 m, and the speeds then. Each crossing is found on the cubic Hermite through the

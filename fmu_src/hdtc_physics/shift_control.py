@@ -1,4 +1,4 @@
-"""The transmission control unit's shift logic (TRANSMISSION.md §2), pure and discrete-time.
+"""The transmission control unit's shift logic (docs/transmission.md), pure and discrete-time.
 
 The ShiftControl FMU and the monolithic reference run this same code at the same sample
 instants s_m = m T (T = `sample_period`), so both decide the same shifts at the same times.
@@ -19,7 +19,7 @@ order in which a master steps the FMUs). The decision, from the gear last decide
   a shift decided while the lock-up clutch has capacity (or is commanded closed) first commands
   it open and waits, the shift pending, for the first sample at which its engagement is 0.
 
-The lock-up schedule (optional, TRANSMISSION.md §2), decided at samples with no shift wanted or
+The lock-up schedule (optional, docs/transmission.md), decided at samples with no shift wanted or
 pending: close in one of its `gears` above `close_speed` and `close_speed_ratio`; open below
 `open_speed` or `open_speed_ratio`, or in another gear; between them the command is held
 (hysteresis). The lock-up command reaches its output with the same one-sample delay as a gear.

@@ -1,4 +1,4 @@
-"""Acceleration-optimal shift lines from the steady-state dynamic factors (TRANSMISSION.md §2).
+"""Acceleration-optimal shift lines from the steady-state dynamic factors (docs/transmission.md).
 
 For each fuel supply φ and gear pair (k, k+1), the upshift speed is where the steady-state
 dynamic factors of the two gears cross, D_ss,k(v) = D_ss,k+1(v): below it gear k pulls harder,

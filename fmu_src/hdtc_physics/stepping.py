@@ -113,7 +113,7 @@ def advance_vehicle(
     τ = R t: the interface-Jacobian expansion of docs/coupling.md).
 
     A sub-step in which v changes sign ends at rest when rolling resistance can hold the car
-    there (MODEL.md 2.4): the vehicle stops instead of creeping backwards. With
+    there (docs/model.md): the vehicle stops instead of creeping backwards. With
     `torque_by_turbine_acceleration` A ≠ 0 the torque's part A α_T is carried as inertia −A on
     the turbine (`VehicleSide.acceleration`), α_T about `reference_acceleration`.
     """

@@ -1,6 +1,6 @@
 """Running a scenario either way: co-simulated through the FMUs, or by the monolithic reference.
 
-Each way also gives the road-test figures (VEHICLE_TESTS.md): the standing-start figures come from
+Each way also gives the road-test figures (docs/vehicle-tests.md): the standing-start figures come from
 the run's own series, the cruise fuel and the start grade from the model, and the kick-down time
 from a second run of the same solver, from the steady state at 80 km/h with the fuel stepped to
 the scenario's (skipped, None, where the car cannot hold 80 km/h or reach 120 km/h).

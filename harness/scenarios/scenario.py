@@ -37,7 +37,7 @@ from ..core.files import resolved, safe_name_problem
 from ..core.project import BUILD_DIR
 
 SCHEMES = ("interface-jacobian", "gauss-seidel", "jacobi", "iterative")
-STEADY = "steady"  # [initial] mode: start at the steady state of the initial speed (VEHICLE_TESTS.md)
+STEADY = "steady"  # [initial] mode: start at the steady state of the initial speed (docs/vehicle-tests.md)
 INITIAL_MODES = PARAMETERS_BY_NAME["initial_mode"].choices + (STEADY,)
 DEFAULT_SCHEME = "interface-jacobian"
 DEFAULT_COMMUNICATION_STEP = 0.05  # s; the coupling study (docs/coupling.md) behind this choice

@@ -134,7 +134,7 @@ def comparison_text(results) -> str:
         f"largest co-simulation deviation from the reference: {deviation:.2e} ({key}, {case}); target 1e-3",
         "deviations from the paper: see docs/paper-comparison.md",
         "",
-        "Road-test figures (VEHICLE_TESTS.md; the paper gives none): the reference's value, the co-simulation's "
+        "Road-test figures (docs/vehicle-tests.md; the paper gives none): the reference's value, the co-simulation's "
         "relative deviation in brackets",
         "",
         text_table(ROAD_TEST_HEADER, road_test_rows(results)),

@@ -9,7 +9,7 @@ from hdtc_physics.outputs import METRIC_KEYS, SHIFT_METRIC_KEYS
 from support import relative_error
 
 TARGET = 1e-3  # every metric within 0.1 % of the reference at the default settings (the harness issue)
-# the standing-start and kick-down figures to 1e-4 (VEHICLE_TESTS.md): the Hermite crossings are far
+# the standing-start and kick-down figures to 1e-4 (docs/vehicle-tests.md): the Hermite crossings are far
 # better than that, and the pump model keeps the kick-down's fuel step within it (3.2e-5 at worst)
 ROAD_TEST_TARGETS = {"time_0_100_kmh": 1e-4, "time_0_400_m": 1e-4, "speed_at_400_m": 1e-4, "time_0_1000_m": 1e-4,
                      "speed_at_1000_m": 1e-4, "time_80_120_kmh": 1e-4, "cruise_fuel_supply_80_kmh": 1e-12,

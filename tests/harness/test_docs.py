@@ -1,4 +1,6 @@
 """The generated parts of the docs equal what their generators give now (they cannot drift)."""
+import re
+
 import pytest
 
 from hdtc.docs import DOCS, GENERATORS, generated_blocks
@@ -36,3 +38,26 @@ def test_readme_and_ci_run_the_same_test_command():
     readme = (ROOT / "README.md").read_text()
     assert "make run" in readme and "make test" in readme
     assert "make test" in (ROOT / ".ci" / "run").read_text()
+
+
+CITED_FILE = re.compile(r"(?<![\w/.:-])((?:[\w.-]+/)*[\w-]+\.md)\b")
+WRITTEN = {"report.md"}  # a file the tool writes into a results folder, not one it cites
+
+
+def test_every_cited_markdown_file_is_in_the_repository():
+    """A Markdown file the docs, the code, the FMUs' descriptions or the tests name is a file of the
+    repository (relative to the root, to docs/, or to the citing file), never a note a user does
+    not have (the design notes the project was built from)."""
+    missing = []
+    for folder in ("docs", "harness", "fmu_src", "tests", "examples", "scenarios", "data", "bench"):
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix not in (".md", ".py", ".toml") or not path.is_file():
+                continue
+            for number, line in enumerate(path.read_text().splitlines(), start=1):
+                for cited in set(CITED_FILE.findall(line)) - WRITTEN:
+                    if not any((base / cited).is_file() for base in (ROOT, ROOT / "docs", path.parent)):
+                        missing.append(f"{path.relative_to(ROOT)}:{number}: {cited}")
+    readme = (ROOT / "README.md").read_text()
+    missing += [f"README.md: {cited}" for cited in set(CITED_FILE.findall(readme)) - WRITTEN
+                if not (ROOT / cited).is_file()]
+    assert missing == [], "citations of files that are not in the repository:\n" + "\n".join(missing)

@@ -1,4 +1,4 @@
-"""Torque converter: λ form by hand, the regularisation of MODEL.md 2.3, invariants, J643 conversion."""
+"""Torque converter: λ form by hand, the regularisation of docs/model.md, Regularisation, invariants, J643 conversion."""
 import math
 
 import numpy as np

@@ -13,7 +13,7 @@ M, R_D, F, KA, G = 1200.0, 0.273, 0.02, 0.525, 9.81
 
 @pytest.mark.parametrize("planetary_ratio, physical, paper", [(1.0, 2.5459, 2.6018), (1.5, 3.4187, 3.4746)])
 def test_rotating_mass_coefficient(planetary_ratio, physical, paper):
-    """δ_m of the design (MODEL.md): physical and eq. (44) as printed, to the 4 printed decimals."""
+    """δ_m of the design (docs/model.md): physical and eq. (44) as printed, to the 4 printed decimals."""
     model, _ = build_paper_model(planetary_ratio)
     assert model.vehicle_side.rotating_mass_coefficient == pytest.approx(physical, abs=5e-5)
     paper_model, _ = build_paper_model(planetary_ratio, rotating_mass="paper")

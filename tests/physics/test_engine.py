@@ -12,7 +12,7 @@ from support import DATA
 
 
 def m_full_by_hand(n_rev_s: float) -> float:
-    """Table 1 as read in MODEL.md, n in rev/s."""
+    """Table 1 as read in docs/model.md, n in rev/s."""
     return 43.37 + 5.064 * n_rev_s + 4.351e-2 * n_rev_s**2 - 7.163e-4 * n_rev_s**3 - 6.173e-7 * n_rev_s**4
 
 
@@ -28,7 +28,7 @@ def test_full_load_polynomial_points(full_load, rpm):
 
 
 def test_full_load_characteristic_points_of_the_design(full_load):
-    """MODEL.md: 350.6 N·m at 4146 rpm, 169 kW at 4977 rpm, zero torque at 6913 rpm."""
+    """docs/model.md: 350.6 N·m at 4146 rpm, 169 kW at 4977 rpm, zero torque at 6913 rpm."""
     peak = max_torque_point(full_load)
     power = max_power_point(full_load)
     assert peak.torque == pytest.approx(350.6, abs=0.05)

@@ -1,4 +1,4 @@
-"""The N-speed gearset and the inertia phase of a shift (TRANSMISSION.md §1), against hand
+"""The N-speed gearset and the inertia phase of a shift (docs/transmission.md), against hand
 calculations and an energy balance integrated independently of the model's own steppers."""
 import math
 
@@ -22,7 +22,7 @@ def four_speed(**overrides):
 
 
 def test_each_gear_is_the_paper_vehicle_with_its_ratio():
-    """Gear k of the transmission = the single-gear model with i_m = i_k (MODEL.md eq. 33 per gear)."""
+    """Gear k of the transmission = the single-gear model with i_m = i_k (eq. 33, docs/model.md per gear)."""
     model, _ = four_speed()
     for gear, ratio in zip(range(1, 5), (2.4, 1.5, 1.0, 0.75)):
         single, _ = build_paper_model(ratio)

@@ -1,4 +1,4 @@
-"""The lock-up clutch (TRANSMISSION.md §3): torques by hand, stick and release by hand, no
+"""The lock-up clutch (docs/lockup.md): torques by hand, stick and release by hand, no
 chatter, the energy balance with the clutch heat, the engine's inertia on the turbine."""
 import math
 
@@ -24,7 +24,7 @@ def reducer_torque(speed, fuel):
 
 
 def test_default_capacity_is_one_and_a_half_times_the_engine_at_the_pump():
-    """1.5 M_e,max i_r eta_r = 1.5 x 350.6 N.m x 0.35 x 0.96 = 176.7 N.m (TRANSMISSION.md: about 177)."""
+    """1.5 M_e,max i_r eta_r = 1.5 x 350.6 N.m x 0.35 x 0.96 = 176.7 N.m (docs/transmission.md: about 177)."""
     assert CLUTCH.torque_capacity == pytest.approx(1.5 * 350.6 * 0.35 * 0.96, rel=2e-4)
     assert CLUTCH.engage_time == 0.5
 

@@ -51,7 +51,7 @@ def test_run_ends_at_the_algebraic_steady_state(full_fuel_run):
 
 
 def test_dynamic_factor_maximum_lies_in_the_coupling_region(full_fuel_run):
-    """MODEL.md: every D_max of the paper cases lies at i ≈ 0.99, tens of seconds into the run."""
+    """docs/model.md: every D_max of the paper cases lies at i ≈ 0.99, tens of seconds into the run."""
     _, result = full_fuel_run
     s = result.series
     index = int(np.argmax(s["dynamic_factor"]))

@@ -1,4 +1,4 @@
-"""Road-test figures (VEHICLE_TESTS.md) against closed forms and hand calculations."""
+"""Road-test figures (docs/vehicle-tests.md) against closed forms and hand calculations."""
 import math
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""The shift logic (TRANSMISSION.md §2): hysteresis, minimum time in gear, kick-down, the one
+"""The shift logic (docs/transmission.md): hysteresis, minimum time in gear, kick-down, the one
 sample of delay, the schedule files and the shift map."""
 import pytest
 
