@@ -4,6 +4,7 @@ Used by the data files (`data.py`, `DataError`) and the harness's scenario files
 (`ScenarioError`): each problem is one exception of the caller's class whose message names the
 file, the table, the key, the value and what is allowed.
 """
+import difflib
 import functools
 import math
 import tomllib
@@ -85,6 +86,13 @@ def _type_name(value) -> str:
             list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
 
 
+def _misspelt(key: str, candidates, message: str) -> str:
+    """`message` (its {} the closest of `candidates`, {key} `key`) where one is close to `key`, as a
+    tail for an error: a typo in a key reports what it is close to; else ""."""
+    close = difflib.get_close_matches(key, sorted(candidates), n=1, cutoff=0.75)
+    return f" ({message.format(repr(close[0]), key=key)})" if close else ""
+
+
 class StrictTable:
     """One TOML table of a file; `finish()` refuses the keys nobody read."""
 
@@ -111,7 +119,8 @@ class StrictTable:
         self._asked.add(key)
         if key not in self.table:
             if default is MISSING:
-                raise self.error(f"{self.path}: [{self.name}] missing key {key!r}" + (f" ({what})" if what else ""))
+                raise self.error(f"{self.path}: [{self.name}] missing key {key!r}" + (f" ({what})" if what else "")
+                                 + _misspelt(key, set(self.table) - self._read, "the table has {}: did you mean {key!r}?"))
             return default
         self._read.add(key)
         return self.table[key]
@@ -185,5 +194,6 @@ class StrictTable:
     def finish(self):
         unknown = sorted(set(self.table) - self._read)
         if unknown:
-            raise self.error(f"{self.path}: [{self.name}] unknown key {unknown[0]!r}; "
+            raise self.error(f"{self.path}: [{self.name}] unknown key {unknown[0]!r}"
+                             f"{_misspelt(unknown[0], self._asked, 'did you mean {}?')}; "
                              f"allowed keys: {', '.join(sorted(self._asked)) or 'none'}")
