@@ -449,7 +449,6 @@ def command_docs(args) -> int:
     return EXIT_OK
 
 
-# -- the parser -------------------------------------------------------------------------------------
 # -- arguments, declared per command ------------------------------------------------------------------
 def _step_options(parser_):
     """--step (fixed communication steps) or --tolerance (adaptive ones) for the co-simulation."""
@@ -485,12 +484,13 @@ def _cluster_options(parser_):
 
 
 def _build_arguments(build):
-    from .core.project import BUILD_DIR
+    from .core.project import BUILD_DIR, ROOT
 
-    build.add_argument("--out", default=str(BUILD_DIR), help="output folder (default: %(default)s)")
+    build.add_argument("--out", help=f"output folder (default: {BUILD_DIR.relative_to(ROOT)} of the project)")
     build.add_argument("--no-validate", action="store_true", help="skip fmpy validate and fmutool -check")
     build.add_argument("--container", action="store_true",
-                       help="also build Powertrain.fmu, both FMUs in one container FMU (fmucontainer)")
+                       help="also build the container FMUs Powertrain.fmu (Engine and Vehicle) and "
+                            "AutomaticPowertrain.fmu (with the ShiftControl), with fmpy's fmucontainer")
 
 
 def _run_arguments(run):
@@ -597,7 +597,8 @@ def _match_arguments(match):
 
 
 def _docs_arguments(docs):
-    docs.add_argument("--block", action="append", help="only this block (repeatable)")
+    docs.add_argument("--block", action="append",
+                      help=f"only this block (repeatable; default: all): {', '.join(DOC_BLOCKS)}")
 
 
 def _j643_arguments(j643):
@@ -644,9 +645,14 @@ def _libcosim_arguments(libcosim):
     libcosim.add_argument("--out", required=True, help="CSV file for the vehicle's trace")
 
 
+# the generated blocks of the docs (`docs.GENERATORS`, whose import the parser does without)
+DOC_BLOCKS = ("engine-variables", "vehicle-variables", "shift-control-variables", "paper-table", "road-test-table",
+              "matched-table", "parameter-ranges", "lockup-table")
+
 # (name, function, help, its arguments), in the order `hdtc --help` lists them
 COMMANDS = (
-    ("build", command_build, "build and validate build/fmus/Engine.fmu and Vehicle.fmu", _build_arguments),
+    ("build", command_build, "build and validate the FMUs (Engine, Vehicle, ShiftControl) in build/fmus",
+     _build_arguments),
     ("run", command_run, "co-simulate scenarios through the FMUs", _run_arguments),
     ("reference", command_reference, "solve scenarios with the monolithic reference only", _reference_arguments),
     ("paper", command_paper, "the six paper cases: co-simulation, reference and the paper's Table 5", _paper_arguments),

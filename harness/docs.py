@@ -16,6 +16,7 @@ from typing import Callable, Dict
 from hdtc_fmi.variables import ENGINE_VARIABLES, SHIFT_CONTROL_VARIABLES, VEHICLE_VARIABLES, start_values
 from hdtc_physics.data import load_powertrain
 
+from .core.errors import ArgumentError
 from .core.files import atomic_write
 from .core.project import DOCS, PAPER_DATA, ROOT
 from .core.tables import markdown_table
@@ -187,6 +188,10 @@ def regenerate(path: Path, names=None, contents: Dict[str, str] = None) -> list:
 
 
 def regenerate_all(names=None, out=print) -> None:
+    """Rewrite the generated blocks of every page (all, or those in `names`, each one of GENERATORS')."""
+    unknown = sorted(set(names or ()) - set(GENERATORS))
+    if unknown:
+        raise ArgumentError(f"--block {unknown[0]!r}: no such block; the blocks are {', '.join(GENERATORS)}")
     for path in sorted(DOCS.glob("*.md")) + [ROOT / "README.md"]:
         if path.is_file():
             for name in regenerate(path, names):

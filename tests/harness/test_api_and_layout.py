@@ -146,6 +146,14 @@ def test_every_argument_has_help():
     assert missing == []
 
 
+def test_help_shows_no_path_of_this_machine():
+    """Defaults in the help are the project's folders as a user reads them (build/fmus), not the
+    absolute path of the machine the tool was installed on."""
+    for command in ("build", "match", "coupling-study"):
+        text = parser()._subparsers._group_actions[0].choices[command].format_help()
+        assert str(ROOT) not in text, f"hdtc {command} --help shows {ROOT}"
+
+
 def test_version():
     completed = subprocess.run([sys.executable, "-m", "hdtc", "--version"], capture_output=True, text=True, timeout=60)
     assert completed.returncode == 0 and completed.stdout.strip() == f"hdtc-fmu {hdtc.__version__}"

@@ -61,3 +61,15 @@ def test_every_cited_markdown_file_is_in_the_repository():
     missing += [f"README.md: {cited}" for cited in set(CITED_FILE.findall(readme)) - WRITTEN
                 if not (ROOT / cited).is_file()]
     assert missing == [], "citations of files that are not in the repository:\n" + "\n".join(missing)
+
+
+def test_the_docs_command_names_its_blocks_and_refuses_others(tmp_path):
+    """`hdtc docs --help` lists the blocks (the same as the generators'), and an unknown one is an
+    error (exit 2) naming them, where it used to do nothing and exit 0."""
+    from hdtc.cli import DOC_BLOCKS
+
+    from support import hdtc_in_process
+
+    assert DOC_BLOCKS == tuple(GENERATORS)
+    code, _, stderr = hdtc_in_process(["docs", "--block", "nope"], tmp_path)
+    assert code == 2 and "--block 'nope': no such block; the blocks are engine-variables" in stderr, stderr
