@@ -38,14 +38,16 @@ def gradeability_section(run, step_kmh: float = 10.0) -> list:
             markdown_table(["steady speed [km/h]", "D_ss [1]", "grade 100 tan u [%]"], rows), ""]
 
 
-def transmission_section(summary: dict) -> list:
-    """The gearset, the shifts and D_max per gear of a multi-speed run."""
+def transmission_section(summary: dict, folder: Path) -> list:
+    """The gearset, the shifts and D_max per gear of a multi-speed run (the schedule's path relative
+    to the results `folder`, as the report's other paths)."""
     gearset = summary.get("transmission")
     if gearset is None:
         return []
+    schedule = f"`{_relative(Path(gearset['schedule']), folder)}`" if gearset["schedule"] else "none (the gear is held)"
     lines = ["## Transmission", "",
              f"{gearset['gear_count']} gears, ratios {', '.join(f'{r:g}' for r in gearset['gear_ratios'])}; "
-             f"shift schedule `{gearset['schedule'] or 'none (the gear is held)'}`.", ""]
+             f"shift schedule {schedule}.", ""]
     by_gear = gearset["dynamic_factor_max_by_gear"]
     lines += [markdown_table(["gear", "D_max in gear [1]"], [[k, format_value(v, 5)] for k, v in by_gear.items()]),
               "", f"Maximum of the envelope of the gears' steady-state D curves: "
@@ -106,7 +108,7 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
             row.append(format_value(scenario.paper.get(quantity.name), 4))
         rows.append(row)
     lines += [markdown_table(header, rows), ""]
-    lines += transmission_section(summary)
+    lines += transmission_section(summary, folder)
     lines += gradeability_section(run)
     lines += ["Series: `series.csv` (SI; units and descriptions in `series_columns.csv`), `series.parquet`; "
               "everything above as data in `metrics.json`.", ""]

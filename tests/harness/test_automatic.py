@@ -2,6 +2,7 @@
 reference, the reports, the shift map, each new FMU alone, and the system in libcosim."""
 import csv
 import json
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -128,7 +129,11 @@ def test_run_json_and_results_report_the_shifts(fmus, tmp_path):
     assert json.loads((folder / "metrics.json").read_text())["shifts"] == summary["shifts"]
     series = read_series_csv(folder / "series.csv")
     assert set(np.unique(series["gear"])) == {2.0, 3.0, 4.0}
-    assert "## Transmission" in (folder / "report.md").read_text()
+    report = (folder / "report.md").read_text()
+    assert "## Transmission" in report
+    # the schedule's path relative to the results folder, as the report's other paths are
+    schedule = (ROOT / "data" / "paper" / "four_speed_comfort_schedule.toml").resolve()
+    assert f"shift schedule `{os.path.relpath(schedule, folder.resolve())}`" in report, report
 
 
 def test_one_gear_runs_report_no_shifts(fmus):
