@@ -206,10 +206,11 @@ def other_scenarios(repeats: int, out=print) -> Tuple[str, dict]:
 
 
 # -- 9. a lean monolithic solve --------------------------------------------------------------------------
-LEAN_RTOL = 1e-5
+LEAN_RTOL = 1e-5          # issue 25's yardstick
+LEAN_MATCHED_RTOL = 1e-7  # the rtol at which the lean solve's worst figure is about the default's (2026-12-22)
 
 
-def lean_solve(scenario):
+def lean_solve(scenario, rtol: float = LEAN_RTOL):
     """A lean monolithic solve of a paper case (issue 25's yardstick): scipy's LSODA at LEAN_RTOL on
     (pump speed, speed, distance) of the same physics functions, a terminal event at the steady
     state, no recording beyond the solver's steps, no road tests; its figures from its dense
@@ -236,7 +237,7 @@ def lean_solve(scenario):
 
     steady.terminal = True
     start = (initial_pump_speed(engine, parameters.initial_mode, parameters.idle_speed, fuel, turbine(0.0)), 0.0, 0.0)
-    solution = solve_ivp(rates, (0.0, settings.max_time), start, method="LSODA", rtol=LEAN_RTOL, atol=1e-8,
+    solution = solve_ivp(rates, (0.0, settings.max_time), start, method="LSODA", rtol=rtol, atol=1e-8,
                          events=steady, dense_output=True)
     grid = np.append(np.arange(0.0, solution.t[-1], 0.05), solution.t[-1])
     pump_speed, speed, distance = solution.sol(grid)
@@ -257,33 +258,35 @@ STANDING_FIGURES = ("dynamic_factor_max", "speed_at_dynamic_factor_max", "max_sp
 
 def lean_comparison(repeats: int, out=print) -> Tuple[str, dict]:
     """The six paper cases: the default co-simulation (one run each, road tests aside, as `hdtc
-    paper` times it) beside `lean_solve`, in interleaved rounds; the worst of STANDING_FIGURES
-    against the reference for both."""
+    paper` times it) beside `lean_solve` at LEAN_RTOL and at LEAN_MATCHED_RTOL, in interleaved
+    rounds; the worst of STANDING_FIGURES against the reference for each."""
     from hdtc.results.runs import _cosimulate_one
 
     scenarios = paper_scenarios()
     references = [solve(s).metrics for s in scenarios]
-    rounds = {"lean": [], "cosim": []}
-    worst = {"lean": (0.0, ""), "cosim": (0.0, "")}
+    runs = {"lean": lambda s: lean_solve(s, LEAN_RTOL), "matched": lambda s: lean_solve(s, LEAN_MATCHED_RTOL),
+            "cosim": lambda s: (lambda run: (run.wall_time, run.metrics))(_cosimulate_one(s))}
+    rounds = {name: [] for name in runs}
+    worst = {name: (0.0, "") for name in runs}
     for _ in range(max(repeats, 3)):
-        lean_total = cosim_total = 0.0
+        totals = dict.fromkeys(runs, 0.0)
         for scenario, reference in zip(scenarios, references):
-            wall, metrics = lean_solve(scenario)
-            lean_total += wall
-            run = _cosimulate_one(scenario)
-            cosim_total += run.wall_time
-            for key in STANDING_FIGURES:
-                for name, value in (("lean", metrics[key]), ("cosim", run.metrics[key])):
-                    worst[name] = max(worst[name], (abs(value - reference[key]) / abs(reference[key]),
+            for name, run in runs.items():
+                wall, metrics = run(scenario)
+                totals[name] += wall
+                for key in STANDING_FIGURES:
+                    worst[name] = max(worst[name], (abs(metrics[key] - reference[key]) / abs(reference[key]),
                                                     f"{key}, {scenario.name}"))
-        rounds["lean"].append(lean_total)
-        rounds["cosim"].append(cosim_total)
-    lean, cosim = statistics.median(rounds["lean"]), statistics.median(rounds["cosim"])
-    out(f"  lean LSODA {lean:.3f} s, default co-simulation {cosim:.3f} s")
-    rows = [[f"lean scipy LSODA, rtol {LEAN_RTOL:g}", f"{lean:.3f}", f"{worst['lean'][0]:.1e} ({worst['lean'][1]})"],
-            ["co-simulation, the default", f"{cosim:.3f}", f"{worst['cosim'][0]:.1e} ({worst['cosim'][1]})"]]
+        for name in runs:
+            rounds[name].append(totals[name])
+    medians = {name: statistics.median(walls) for name, walls in rounds.items()}
+    out(f"  lean LSODA {medians['lean']:.3f} s (rtol {LEAN_MATCHED_RTOL:g}: {medians['matched']:.3f} s), "
+        f"default co-simulation {medians['cosim']:.3f} s")
+    labels = {"lean": f"lean scipy LSODA, rtol {LEAN_RTOL:g}", "matched": f"lean scipy LSODA, rtol {LEAN_MATCHED_RTOL:g}",
+              "cosim": "co-simulation, the default"}
+    rows = [[labels[name], f"{medians[name]:.3f}", f"{worst[name][0]:.1e} ({worst[name][1]})"] for name in runs]
     return markdown_table(["run", "wall time, six cases [s] (median of rounds)", "worst figure error (figure, case)"],
-                          rows), {"lean": lean, "cosim": cosim}
+                          rows), {**medians, "worst": {name: value[0] for name, value in worst.items()}}
 
 
 # -- 2. cost per communication step -----------------------------------------------------------------
@@ -572,6 +575,9 @@ def main(argv=None) -> int:
         goal="met here" if totals["adaptive"] <= 0.5 * totals["reference"] and totals["adaptive_worst"] <= 1e-4
         else "not met here",
         lean_table=lean_table, lean_ratio=lean_totals["cosim"] / lean_totals["lean"], lean_rtol=LEAN_RTOL,
+        matched_rtol=LEAN_MATCHED_RTOL, matched_ratio=lean_totals["cosim"] / lean_totals["matched"],
+        matched_worst=lean_totals["worst"]["matched"], lean_worst=lean_totals["worst"]["lean"],
+        cosim_worst=lean_totals["worst"]["cosim"],
         lean_goal="met here" if lean_totals["cosim"] <= lean_totals["lean"] else "not met here",
         duration=time.perf_counter() - started,
         accuracy_plot="![accuracy per cost](benchmarks_accuracy.png)" if not arguments.quick else "",
@@ -715,7 +721,11 @@ pump speed, speed and distance of the same physics functions, a terminal event a
 state, its figures from its dense output on a 0.05 s grid; no recording, no road tests) and by the
 default co-simulation (one run per case, road tests aside, as `hdtc paper` times it), in
 interleaved rounds; errors of the standing-start figures against the reference. **The default
-co-simulation takes {lean_ratio:.1f} times the lean solve's time** (the goal is at most 1: {lean_goal}).
+co-simulation takes {lean_ratio:.2f} times the lean solve's time** (the goal is at most 1: {lean_goal}).
+At rtol {lean_rtol:g} the lean solve is not at the default's accuracy, though: its worst figure is
+{lean_worst:.1e} off against the default's {cosim_worst:.1e} (V_Dmax, a flat maximum, moves most).
+At rtol {matched_rtol:g}, where its worst figure ({matched_worst:.1e}) is of the default's order, the
+default co-simulation takes {matched_ratio:.2f} times its time.
 
 {lean_table}
 """

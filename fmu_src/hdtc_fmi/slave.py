@@ -152,6 +152,8 @@ class HdtcSlave(Fmi2Slave):
             for vr, v in self.vars.items() if isinstance(v, Real)
         }
         self._state_outputs: Optional[Dict[str, float]] = None
+        # value reference → name of the Real inputs, for the fast set_real
+        self._real_inputs = {vr: name for vr, (kind, name) in self._reals.items() if name in self._input_names}
 
     # -- registration ---------------------------------------------------------------------------
     def _fmi_variable(self, variable: FmuVariable):
@@ -240,7 +242,23 @@ class HdtcSlave(Fmi2Slave):
         return self._get_values(String, vrs, "")
 
     def set_real(self, vrs, values):
-        self._set_values(Real, vrs, values)
+        """Like pythonfmu's, but a request of Real inputs only (a master's every step) sets them
+        with one invalidation of the outputs instead of one per value; the same checks."""
+        inputs = self._real_inputs
+        if self.terminated or any(vr not in inputs for vr in vrs):
+            self._set_values(Real, vrs, values)
+            return
+        for vr, value in zip(vrs, values):
+            name = inputs[vr]
+            try:
+                self.check_input(name, value)
+            except StepRejected as reason:
+                self.refuse(f"set: {reason} (ignored: {name} stays {getattr(self, name)!r})")
+                continue
+            setattr(self, name, value)
+        self._outputs = None
+        if not self.initialized:
+            self._state_outputs = None
 
     def set_integer(self, vrs, values):
         self._set_values(Integer, vrs, values)
