@@ -243,14 +243,17 @@ SHIFT_CONTROL_INPUT_DERIVATIVES = {
 }
 
 
-# The transmission control unit (docs/transmission.md): discrete-time, one sample of delay, so its
-# outputs depend on its state alone (no direct feedthrough).
+# The transmission control unit (docs/transmission.md): discrete-time; a decision acts at its sample,
+# so at a sample instant the commands depend on the inputs there (direct feedthrough).
+SHIFT_CONTROL_DECISION_INPUTS = ("vehicle_speed", "fuel_supply", "speed_ratio", "shift_in_progress", "lockup_engagement")
 SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
     _fmu_only("schedule_file", "shift", "path",
               "Shift schedule (hdtc-shift-schedule TOML): absolute, file:// URI, or relative to the FMU's resources",
               f"{BUNDLED_DATA_FOLDER}/shift_schedule.toml"),
     _fmu_only("sample_period", "shift", "s", "Sample period T of the shift logic: it samples its inputs at t = m T",
               0.1, lower=1e-3, upper=10.0),
+    _fmu_only("decision_delay", "shift", "s", "Latency of the shift logic: a decision reaches the outputs this long "
+              "after its sample (a whole number of sample periods; 0: at its own sample)", 0.0, lower=0.0, upper=10.0),
     _parameter(ParameterSpec("initial_gear", "shift", "", "", "1", "Gear engaged at t = 0 (as the Vehicle's)",
                              lower=1, upper=MAX_GEARS, integer=True), 1),
     _fmu_only("initial_lockup_command", "shift", "1", "Lock-up command at t = 0 (1: closed, as the Engine's "
@@ -267,12 +270,12 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
                 type="Boolean", start=False),
     FmuVariable("lockup_engagement", "input", "1",
                 "From the Engine: lock-up capacity fraction (a shift waits until it is 0)", start=0.0, min=0.0, max=1.0),
-    FmuVariable("gear_command", "output", "", "Gear decided at the previous sample (one sample of delay)",
-                type="Integer"),
-    FmuVariable("lockup_command", "output", "1", "Lock-up clutch command decided at the previous sample, 0 open "
-                "to 1 closed (always 0 without a [lockup] table in the schedule)"),
-    FmuVariable("decision_time", "output", "s", "The first sample instant within the last step whose decision "
-                "changed a command (it reaches the output one sample later); -1 if none did"),
+    FmuVariable("gear_command", "output", "", "Gear decided at the last sample instant (at one: on the inputs set "
+                "there), decision_delay earlier with a latency", type="Integer", depends_on=SHIFT_CONTROL_DECISION_INPUTS),
+    FmuVariable("lockup_command", "output", "1", "Lock-up clutch command decided as gear_command is, 0 open to 1 "
+                "closed (always 0 without a [lockup] table in the schedule)", depends_on=SHIFT_CONTROL_DECISION_INPUTS),
+    FmuVariable("decision_time", "output", "s", "The first sample instant within the last step at which a command "
+                "changed (a step from a sample instant includes it); -1 if none did"),
 )
 
 FMU_VARIABLES = {"Engine": ENGINE_VARIABLES, "Vehicle": VEHICLE_VARIABLES, "ShiftControl": SHIFT_CONTROL_VARIABLES}

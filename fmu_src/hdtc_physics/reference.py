@@ -30,7 +30,7 @@ from .metrics import compute_metrics, segment_times
 from .outputs import SERIES_NAMES
 from .powertrain import Powertrain
 from .run import RunSettings
-from .shift_control import ShiftController, initial_controller_state
+from .shift_control import ShiftController
 
 PROGRESS_EVERY = 256
 MAX_EVALUATIONS = 5_000_000  # of the right-hand side per run: a plausible run takes < 100 000
@@ -179,7 +179,7 @@ def solve_reference(
     else:
         pump_speed0 = initial_pump_speed(model.engine_side, initial_mode, idle_speed, settings.fuel_supply_at_start,
                                          turbine_speed0)
-    control = (initial_controller_state(model.gear, settings.fuel_supply_at_start, initial_lockup)
+    control = (controller.initial_state(model.gear, settings.fuel_supply_at_start, initial_lockup)
                if controller is not None else None)
     run = _HybridRun(model, settings, controller, control, lock, np.array([pump_speed0, settings.initial_speed, 0.0]),
                      _Solver(method, rtol, atol, progress))

@@ -4,9 +4,10 @@ The ShiftControl FMU and the monolithic reference run this same code at the same
 instants s_m = m T (T = `sample_period`), so both decide the same shifts at the same times.
 
 At each sample the controller reads vehicle speed v, fuel supply φ, `shift_in_progress` and the
-lock-up engagement, and decides a gear; the decision reaches its output one sample later, at
-s_m+1 (the computation delay of a real TCU, and what makes the output independent of the
-order in which a master steps the FMUs). The decision, from the gear last decided, k:
+lock-up engagement, and decides a gear; the decision is on its output from that sample on (it
+acts at its sample: the FMU's outputs at a sample instant depend on its inputs there), or, with a
+`decision_delay` of d samples (a TCU's latency, 0 by default), from the sample d later. The
+decision, from the gear last decided, k:
 
 * kick-down (unless the schedule sets `kick_down = false`): φ rose by at least
   `kick_down_fuel_rise` since the previous sample, and v is below
@@ -17,12 +18,13 @@ order in which a master steps the FMUs). The decision, from the gear last decide
   k−1 if v < v_down,k−1(φ);
 * no decision while a shift is commanded or in progress. A shift starts with the lock-up open:
   a shift decided while the lock-up clutch has capacity (or is commanded closed) first commands
-  it open and waits, the shift pending, for the first sample at which its engagement is 0.
+  it open and waits, the shift pending, for the first sample at which its engagement is 0 (that
+  sample commands the shift).
 
 The lock-up schedule (optional, docs/transmission.md), decided at samples with no shift wanted or
 pending: close in one of its `gears` above `close_speed` and `close_speed_ratio`; open below
 `open_speed` or `open_speed_ratio`, or in another gear; between them the command is held
-(hysteresis). The lock-up command reaches its output with the same one-sample delay as a gear.
+(hysteresis). The lock-up command reaches its output with the same delay as a gear.
 
 The lines v_up,k(φ) > v_down,k(φ) (hysteresis) are piecewise linear in φ, held beyond the ends.
 """
@@ -115,7 +117,7 @@ class ControllerState(NamedTuple):
 
     sample: int                # index m of the next sample
     output_gear: int           # on the gear_command output now
-    decided_gear: int          # decided at the last sample; on the output from the next one
+    decided_gear: int          # decided at the last sample
     awaiting_shift_end: bool   # a commanded shift has not been seen to end yet
     commanded_at: int          # sample index of the last shift decision
     last_shift_end: float      # s; −inf before the first shift
@@ -123,35 +125,60 @@ class ControllerState(NamedTuple):
     output_lockup: float = 0.0   # on the lockup_command output now
     decided_lockup: float = 0.0  # decided at the last sample
     pending_gear: int = 0        # a shift waiting for the lock-up to open (0: none)
+    queued: Tuple[Tuple[int, float], ...] = ()  # the last `delay` decisions (gear, lock-up), oldest first
 
 
-def initial_controller_state(gear: int, fuel_supply: Optional[float] = None, lockup: float = 0.0) -> ControllerState:
+def initial_controller_state(gear: int, fuel_supply: Optional[float] = None, lockup: float = 0.0,
+                             delay: int = 0) -> ControllerState:
     """Before the first sample, in `gear`, the fuel supply last seen `fuel_supply` (a run from a
     steady state: the cruise fuel, so that a step at t = 0 is a kick-down), the lock-up
-    commanded `lockup`."""
-    return ControllerState(0, gear, gear, False, 0, -math.inf, fuel_supply, lockup, lockup)
+    commanded `lockup`; with a decision delay of `delay` samples, those commands fill the queue."""
+    return ControllerState(0, gear, gear, False, 0, -math.inf, fuel_supply, lockup, lockup,
+                           queued=((gear, lockup),) * delay)
+
+
+def delay_samples(decision_delay: float, sample_period: float) -> int:
+    """A decision delay [s] as a whole number of sample periods; ValueError where it is not one."""
+    samples = round(decision_delay / sample_period)
+    if decision_delay < 0.0 or abs(decision_delay - samples * sample_period) > 1e-9 * max(1.0, decision_delay):
+        raise ValueError(f"decision_delay = {decision_delay:g} s: must be a whole number of sample periods "
+                         f"(sample_period = {sample_period:g} s), 0 or more")
+    return samples
 
 
 @dataclass(frozen=True)
 class ShiftController:
     schedule: ShiftSchedule
     sample_period: float = 0.1
+    decision_delay: int = 0  # samples from a decision to its output (0: at its own sample)
 
     def sample_time(self, index: int) -> float:
         return index * self.sample_period
 
+    def initial_state(self, gear: int, fuel_supply: Optional[float] = None, lockup: float = 0.0) -> ControllerState:
+        return initial_controller_state(gear, fuel_supply, lockup, self.decision_delay)
+
     def sample(self, state: ControllerState, vehicle_speed: float, fuel_supply: float, shift_in_progress: bool,
                lockup_engagement: float = 0.0, speed_ratio: float = 0.0) -> ControllerState:
-        """The controller at sample `state.sample`: the last decision reaches the output, a new one is made."""
+        """The controller at sample `state.sample`: a decision is made, and the one `decision_delay`
+        samples old (this one's at no delay) goes on the output."""
+        state = self._decided(state, vehicle_speed, fuel_supply, shift_in_progress, lockup_engagement, speed_ratio)
+        decisions = tuple(tuple(pair) for pair in state.queued) + ((state.decided_gear, state.decided_lockup),)
+        (gear, lockup), queued = decisions[0], decisions[1:]
+        return state._replace(output_gear=gear, output_lockup=lockup, queued=queued)
+
+    def _decided(self, state: ControllerState, vehicle_speed: float, fuel_supply: float, shift_in_progress: bool,
+                 lockup_engagement: float, speed_ratio: float) -> ControllerState:
+        """The state after sample m's decision (its outputs not yet moved)."""
         m = state.sample
         time = self.sample_time(m)
         previous_fuel = state.previous_fuel
-        state = state._replace(sample=m + 1, output_gear=state.decided_gear, output_lockup=state.decided_lockup,
-                               previous_fuel=fuel_supply)
+        state = state._replace(sample=m + 1, previous_fuel=fuel_supply)
         if state.awaiting_shift_end:
-            # the command reaches the vehicle at the next sample and its shift starts there: the
-            # shift has ended at the first later sample that finds it no longer in progress
-            if m >= state.commanded_at + 2 and not shift_in_progress:
+            # the command reaches the vehicle `decision_delay` samples after its decision and its
+            # shift starts there: the shift has ended at the first later sample that finds it no
+            # longer in progress
+            if m >= state.commanded_at + self.decision_delay + 1 and not shift_in_progress:
                 state = state._replace(awaiting_shift_end=False, last_shift_end=time)
             else:
                 return state
@@ -160,7 +187,8 @@ class ShiftController:
         gear = state.pending_gear or self.target_gear(state.decided_gear, vehicle_speed, fuel_supply,
                                                       time - state.last_shift_end, previous_fuel)
         if gear != state.decided_gear:
-            if lockup_engagement > 0.0 or state.decided_lockup > 0.0:  # open the lock-up first
+            commanded = (state.output_lockup, state.decided_lockup, *(lockup for _, lockup in state.queued))
+            if lockup_engagement > 0.0 or any(lockup > 0.0 for lockup in commanded):  # open the lock-up first
                 return state._replace(decided_lockup=0.0, pending_gear=gear)
             return state._replace(decided_gear=gear, awaiting_shift_end=True, commanded_at=m, pending_gear=0)
         lockup = self.schedule.lockup
@@ -185,10 +213,3 @@ class ShiftController:
         if gear > 1 and speed < schedule.downshift_speed(gear - 1, fuel):
             return gear - 1
         return gear
-
-    def finish_step(self, state: ControllerState, end_time: float) -> ControllerState:
-        """At the end of a communication step that reaches the next sample instant, the decision
-        of the last sample is on the output (its switch belongs to that instant)."""
-        if end_time >= self.sample_time(state.sample) - 1e-9 * max(1.0, end_time):
-            return state._replace(output_gear=state.decided_gear, output_lockup=state.decided_lockup)
-        return state

@@ -331,8 +331,8 @@ class Sampled:
         self.held_changed = False  # an input that is not placed within a step changed over the last step
 
     def deliver(self, shifts: Optional[ShiftLog], time: float) -> List[Connection]:
-        """Its outputs, which hold from this sample instant on, to their targets; the connections
-        whose value changed."""
+        """Its outputs at this sample instant (`present` gave it the inputs there; they hold from
+        here on) to their targets; the connections whose value changed."""
         values = self.commands.read()
         changed = [c for c, value, old in zip(self.links, values, self.delivered) if value != old]
         for connection, target, value in zip(self.links, self.targets, values):
@@ -342,22 +342,22 @@ class Sampled:
         self.delivered = values
         return changed
 
-    def changing(self) -> bool:
-        """Whether its outputs, which hold from its next sample instant on, differ from those delivered."""
-        return self.commands.read() != self.delivered
-
     def due(self, time: float) -> bool:
         """Whether `time` is a sample instant it has not yet been stepped from."""
         index = round(time / self.period)
         return index > self.last_sample and on_time(time, index * self.period)
 
-    def sample(self, time: float):
-        """Step from the sample instant `time` with its inputs' sources as they are now, held."""
-        self.last_sample = round(time / self.period)
+    def present(self):
+        """Its inputs at a sample instant: their sources as they are now (held over its step), on
+        which its outputs there depend."""
         self.inputs.write(self.sources.read())
         if self.extrapolating:
             self.derivatives.write([0.0] * self.derivatives.count)
             self.extrapolating = False
+
+    def sample(self, time: float):
+        """Step from the sample instant `time` (after `present` and `deliver`): it takes its sample there."""
+        self.last_sample = round(time / self.period)
         self.fmu.do_step(time, self.period)
 
     def ends(self) -> tuple:
@@ -514,7 +514,8 @@ class Master:
         stop_value = self._stop_value(t, acceleration) if control.adaptive else None
         while control.count < scenario.steps_limit and not on_time(t, settings.max_time) and t < settings.max_time:
             for sampled in self.sampled:
-                if sampled.due(t):
+                if sampled.due(t):  # its decision there acts there: inputs, outputs, then the plant's step
+                    sampled.present()
                     changed = sampled.deliver(self.shifts, t)
                     if any(connection.input == "gear_command" for connection in changed):
                         self.start_rate = None  # a new gear starts a shift: the turbine's rate jumps
@@ -638,12 +639,12 @@ class Master:
             sampled.fmu.free_state(state)
 
     def _sample_bound(self) -> bool:
-        """Whether the next step is to end at the next sample instant rather than pass it: a sampled
-        FMU's output changes there, an input it holds changed over the last step, or the step's ends
+        """Whether the next step is to end at the next sample instant rather than pass it: an input a
+        sampled FMU holds changed over the last step, or the step's ends
         lack exact rates (the engine reports its speed ratio's rate along the turbine speed it was
         given: exact only at the end of a step along the cubic)."""
         return (self.start_rate is None or not self.along_cubic
-                or any(sampled.held_changed or sampled.changing() for sampled in self.sampled))
+                or any(sampled.held_changed for sampled in self.sampled))
 
     def _sample_within(self, t: float, end: float, saved: tuple, starts: list, take_step) -> tuple:
         """Sample the sampled FMUs within the step [t, end] (`Sampled.within`); where one asks for it,

@@ -114,6 +114,7 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
     if role == SHIFT_CONTROL:
         setup = scenario.transmission
         return {"schedule_file": str(setup.schedule_file), "sample_period": setup.sample_period,
+                "decision_delay": setup.decision_delay,
                 "initial_gear": parameters.initial_gear,
                 "initial_lockup_command": parameters.initial_lockup_engagement}
     values = {name: getattr(parameters, name) for name in side_parameters(parameters.__dict__, role)}

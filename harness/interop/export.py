@@ -99,9 +99,10 @@ def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     element(root, "Algorithm", "fixedStep")
     simulators = element(root, "Simulators")
     for role, values in start_values(scenario, system).items():
-        period = system.instance(role).sample_period
-        simulator = element(simulators, "Simulator", name=role, source=sources[role],
-                            stepSize=step if period is None else repr(period))
+        # every simulator at the base step, the ShiftControl too (it takes any step): libcosim passes
+        # outputs on after all have stepped, so a decision at a sample instant sees the plant one
+        # base step before it, not a sample period before
+        simulator = element(simulators, "Simulator", name=role, source=sources[role], stepSize=step)
         initial = element(simulator, "InitialValues")
         variables = _variables(system, role)
         for name, value in values.items():

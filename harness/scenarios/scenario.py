@@ -28,6 +28,7 @@ from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
 from hdtc_physics.parameters import IDLE_RPM_RANGE, MAX_GEARS, PARAMETERS_BY_NAME, ParameterError
 from hdtc_physics.road_tests import cruise_fuel_supply
 from hdtc_physics.run import Event, RunSettings
+from hdtc_physics.shift_control import delay_samples
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
 from hdtc_physics.units import RAD_S_PER_RPM, grade_percent_to_angle, rad_s_to_rpm
 
@@ -111,13 +112,15 @@ class TransmissionSetup:
     schedule_file: Path
     shift_control_fmu: Path
     sample_period: float
+    decision_delay: float = 0.0  # s, a whole number of sample periods
 
     def controller(self):
         """The same shift logic, for the monolithic reference."""
         from hdtc_physics.data import load_shift_schedule
-        from hdtc_physics.shift_control import ShiftController
+        from hdtc_physics.shift_control import ShiftController, delay_samples
 
-        return ShiftController(load_shift_schedule(self.schedule_file), self.sample_period)
+        return ShiftController(load_shift_schedule(self.schedule_file), self.sample_period,
+                               delay_samples(self.decision_delay, self.sample_period))
 
 
 @dataclass(frozen=True)
@@ -548,6 +551,11 @@ def _transmission(path: Path, table, file_parameters, data: PowertrainData, requ
     schedule = reader.text("schedule", None)
     fmu = reader.text("shift_control_fmu", None)
     period = reader.number("sample_period", 0.1, lower=1e-3, upper=10.0, unit="s")
+    delay = reader.number("decision_delay", 0.0, lower=0.0, upper=10.0, unit="s")
+    try:
+        delay_samples(delay, period)
+    except ValueError as error:
+        reader.fail("decision_delay", "=" + str(error).split("=", 1)[1])
     if schedule is not None:
         schedule_file = resolved(path.parent / schedule, ScenarioError)
         try:
@@ -559,7 +567,7 @@ def _transmission(path: Path, table, file_parameters, data: PowertrainData, requ
                                     f"transmission has {len(ratios)}")
         fmu_file = _existing_file(path, reader, "shift_control_fmu", BUILD_DIR / "ShiftControl.fmu",
                                   must_exist=require_fmus, value=fmu)
-        setup = TransmissionSetup(schedule_file, fmu_file, period)
+        setup = TransmissionSetup(schedule_file, fmu_file, period, delay)
     elif fmu is not None:
         reader.fail("shift_control_fmu", "needs a schedule: give [transmission] schedule = \"<file>\"")
     reader.finish()

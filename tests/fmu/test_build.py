@@ -56,7 +56,10 @@ def test_dependencies_of_the_exchanged_variables(fmus):
     engine, vehicle, shift_control = (model_description(p) for p in fmus)
     assert _dependencies(vehicle, "turbine_speed") == set(), "turbine_speed depends on the state only"
     assert _dependencies(vehicle, "gear") == set() and _dependencies(vehicle, "shift_in_progress") == set()
-    assert _dependencies(shift_control, "gear_command") == set(), "one sample of delay: no feedthrough"
+    decision_inputs = {"vehicle_speed", "fuel_supply", "speed_ratio", "shift_in_progress", "lockup_engagement"}
+    for command in ("gear_command", "lockup_command"):  # a decision acts at its sample: feedthrough there
+        assert _dependencies(shift_control, command) == decision_inputs, command
+    assert _dependencies(shift_control, "decision_time") == set()
     assert _dependencies(engine, "turbine_torque") == {"turbine_speed"}
     assert _dependencies(vehicle, "dynamic_factor") == {"turbine_torque"}
     assert _dependencies(engine, "pump_speed") == set()

@@ -370,11 +370,11 @@ def test_the_shift_control_samples_along_its_derivative_inputs_and_names_the_fir
 
     one_by_one = instance("one-by-one")
     decided = None
-    for m in range(count):
+    for m in range(count):  # the inputs at each instant, the commands there, then the step
         one_by_one.set_values({"vehicle_speed": start + acceleration * m * period})
-        one_by_one.do_step(m * period, period)
         if decided is None and one_by_one.get_value("gear_command") == 2:
             decided = m
+        one_by_one.do_step(m * period, period)
     one_by_one.close()
     assert decided == first
 
@@ -390,3 +390,57 @@ def test_the_shift_control_samples_along_its_derivative_inputs_and_names_the_fir
     assert along.get_real("decision_time") == -1.0 and along.get_value("gear_command") == 1, "held: below v_up"
     along.free_state(saved)
     along.close()
+
+
+def test_the_commands_at_a_sample_instant_follow_the_inputs_set_there(fmus):
+    """Direct feedthrough at a sample instant: the gear command answers the vehicle speed set there
+    at once, and again when it is set back; the step from the instant takes the sample the outputs
+    last showed (a Gauss-Seidel host may set the next instant's inputs before it); between instants
+    the command holds whatever the inputs do."""
+    from hdtc_physics.data import load_shift_schedule
+
+    from support import DATA
+
+    schedule_file = DATA / "shift_schedule.toml"
+    upshift = load_shift_schedule(schedule_file).upshift_speed(1, 1.0)
+    shift_control = FmuInstance(fmus[2], "feedthrough")
+    shift_control.instantiate({"schedule_file": str(schedule_file)})
+    shift_control.set_values({"vehicle_speed": upshift - 1.0, "fuel_supply": 1.0})
+    shift_control.exit_initialization()
+    assert shift_control.get_value("gear_command") == 1
+    shift_control.set_values({"vehicle_speed": upshift + 1.0})
+    assert shift_control.get_value("gear_command") == 2, "decided at this instant, on the output here"
+    shift_control.set_values({"vehicle_speed": upshift - 1.0})
+    assert shift_control.get_value("gear_command") == 1, "nothing is taken until the step"
+    shift_control.set_values({"vehicle_speed": upshift + 1.0})  # not read: the step takes the one shown
+    shift_control.do_step(0.0, 0.05)
+    assert shift_control.get_value("gear_command") == 1, "the step took the sample its outputs showed"
+    shift_control.do_step(0.05, 0.05)
+    assert shift_control.get_value("gear_command") == 2, "at the next instant, on the inputs there"
+    shift_control.do_step(0.1, 0.05)
+    shift_control.set_values({"vehicle_speed": upshift - 20.0})
+    assert shift_control.get_value("gear_command") == 2, "between sample instants the command holds"
+    shift_control.close()
+
+
+def test_a_decision_delay_moves_the_command_by_whole_samples(fmus):
+    """`decision_delay` = 0.2 s (two samples): the upshift decided at t = 0 is on the output from
+    0.2 s on; a delay that is no whole number of samples is refused at initialization."""
+    from hdtc_physics.data import load_shift_schedule
+
+    from support import DATA
+
+    schedule_file = DATA / "shift_schedule.toml"
+    upshift = load_shift_schedule(schedule_file).upshift_speed(1, 1.0)
+    shift_control = FmuInstance(fmus[2], "delayed")
+    shift_control.instantiate({"schedule_file": str(schedule_file), "decision_delay": 0.2})
+    shift_control.set_values({"vehicle_speed": upshift + 1.0, "fuel_supply": 1.0})
+    shift_control.exit_initialization()
+    gears = []
+    for m in range(4):
+        gears.append(shift_control.get_value("gear_command"))
+        shift_control.do_step(m * 0.1, 0.1)
+    shift_control.close()
+    assert gears == [1, 1, 2, 2]
+    assert "decision_delay = 0.15 s: must be a whole number of sample periods" in str(initialization_error(
+        fmus[2], {"schedule_file": str(schedule_file), "decision_delay": 0.15}))

@@ -1,11 +1,11 @@
-"""The shift logic (docs/transmission.md): hysteresis, minimum time in gear, kick-down, the one
-sample of delay, the schedule files and the shift map."""
+"""The shift logic (docs/transmission.md): hysteresis, minimum time in gear, kick-down, decisions
+acting at their sample (or a decision delay later), the schedule files and the shift map."""
 import pytest
 
 from hdtc_physics.data import DataError, format_shift_schedule, load_shift_schedule
 from dataclasses import replace
 
-from hdtc_physics.shift_control import LockupSchedule, ShiftController, ShiftSchedule, initial_controller_state
+from hdtc_physics.shift_control import LockupSchedule, ShiftController, ShiftSchedule, delay_samples
 from hdtc_physics.shift_map import gear_speed_limit, shift_map, upshift_speed
 from hdtc_physics.road_tests import steady_dynamic_factor
 
@@ -17,11 +17,11 @@ SCHEDULE = ShiftSchedule(fuel_supply=(0.0, 1.0), upshift=((10.0, 20.0), (20.0, 4
 PERIOD = 0.1
 
 
-def drive(speeds, fuels=None, shifting=None, gear=1, fuel0=None):
+def drive(speeds, fuels=None, shifting=None, gear=1, fuel0=None, delay=0):
     """Sample the controller along speed (and fuel, shift-in-progress) sequences; the output gear
-    after each sample."""
-    controller = ShiftController(SCHEDULE, PERIOD)
-    state = initial_controller_state(gear, fuel0)
+    after each sample (with a decision delay of `delay` samples)."""
+    controller = ShiftController(SCHEDULE, PERIOD, delay)
+    state = controller.initial_state(gear, fuel0)
     outputs = []
     for k, speed in enumerate(speeds):
         state = controller.sample(state, speed, 0.5 if fuels is None else fuels[k],
@@ -36,10 +36,18 @@ def test_lines_are_piecewise_linear_in_fuel_and_held_beyond():
     assert SCHEDULE.downshift_speed(1, 1.5) == pytest.approx(10.0)
 
 
-def test_upshift_above_the_line_one_sample_later():
-    """At fuel 0.5 the 1-2 line is 15 m/s: decided at the first sample above it, output one later."""
+def test_upshift_at_the_first_sample_above_the_line():
+    """At fuel 0.5 the 1-2 line is 15 m/s: decided at the first sample above it, on the output there."""
     speeds = [14.0, 14.9, 15.1, 15.2, 15.3]
-    assert drive(speeds) == [1, 1, 1, 2, 2]
+    assert drive(speeds) == [1, 1, 2, 2, 2]
+
+
+def test_a_decision_delay_moves_every_output_by_its_samples():
+    """With a latency of d samples the same decision reaches the output d samples later (d = 1: the
+    one-sample delay of the controller before 2026-12-22)."""
+    speeds = [14.0, 14.9, 15.1, 15.2, 15.3, 15.4]
+    assert drive(speeds, delay=1) == [1, 1, 1, 2, 2, 2]
+    assert drive(speeds, delay=3) == [1, 1, 1, 1, 1, 2]
 
 
 def test_hysteresis_no_hunting_between_the_lines():
@@ -53,21 +61,23 @@ def test_downshift_below_the_line():
     assert drive([8.0, 7.4, 7.3, 7.3], gear=2)[-1] == 1
 
 
-def test_minimum_time_in_gear_counts_from_the_end_of_the_shift():
-    """An upshift decided at sample 0 reaches the vehicle at sample 1 and lasts 0.5 s (in progress
-    at samples 2 to 6); the speed then drops below the downshift line: the downshift waits until
-    1 s after sample 7, the first that finds the shift over (decided at 17, output at 18)."""
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_minimum_time_in_gear_counts_from_the_end_of_the_shift(delay):
+    """An upshift decided at sample 0 reaches the vehicle at sample d (the delay) and lasts 0.5 s (in
+    progress at samples d+1 to d+5); the speed then drops below the downshift line: the downshift
+    waits until 1 s after sample d+6, the first that finds the shift over (decided at d+16, on the
+    output at 2d+16)."""
     samples = 40
     speeds = [16.0] * 3 + [6.0] * (samples - 3)
-    shifting = [False] * 2 + [True] * 5 + [False] * (samples - 7)
-    outputs = drive(speeds, shifting=shifting)
-    assert outputs[:2] == [1, 2]
-    assert outputs.index(1, 2) == 18, outputs
+    shifting = [False] * (delay + 1) + [True] * 5 + [False] * (samples - delay - 6)
+    outputs = drive(speeds, shifting=shifting, delay=delay)
+    assert outputs[:delay + 1] == [1] * delay + [2]
+    assert outputs.index(1, delay + 1) == 2 * delay + 16, outputs
 
 
 def test_no_decision_while_a_shift_is_in_progress():
     shifting = [False] + [True] * 30
-    assert drive([30.0] * 31, shifting=shifting) == [1] + [2] * 30  # the second upshift waits
+    assert drive([31.0] * 31, shifting=shifting) == [2] * 31  # the second upshift (above 30 m/s) waits
 
 
 # steep downshift lines, so that a kick-down can drop two gears: at fuel 0.2 the down lines are
@@ -78,7 +88,7 @@ KICK = ShiftSchedule(fuel_supply=(0.0, 1.0), upshift=((10.0, 30.0), (20.0, 50.0)
 
 def kick(speed, fuels, fuel0):
     controller = ShiftController(KICK, PERIOD)
-    state = initial_controller_state(3, fuel0)
+    state = controller.initial_state(3, fuel0)
     outputs = []
     for fuel in fuels:
         state = controller.sample(state, speed, fuel, False)
@@ -89,35 +99,63 @@ def kick(speed, fuels, fuel0):
 def test_kick_down_drops_gears_at_once():
     """Cruising in 3rd at 17 m/s (above both down lines at fuel 0.2), the throttle floored: below both
     down lines at full fuel, so straight to 1st; at 25 m/s only below the 2-3 line: to 2nd."""
-    assert kick(17.0, [0.2, 1.0, 1.0], 0.2) == [3, 3, 1]
-    assert kick(25.0, [0.2, 1.0, 1.0], 0.2) == [3, 3, 2]
+    assert kick(17.0, [0.2, 1.0, 1.0], 0.2) == [3, 1, 1]
+    assert kick(25.0, [0.2, 1.0, 1.0], 0.2) == [3, 2, 2]
 
 
 def test_a_small_fuel_rise_is_no_kick_down():
     """At 23 m/s a rise to 0.4 (0.2 < 0.3) keeps 3rd (the 2-3 down line is at 22 m/s there); the
     same speed floored kicks down; below a down line without a kick: one gear, the normal way."""
     assert kick(23.0, [0.2, 0.4, 0.4], 0.2) == [3, 3, 3]
-    assert kick(23.0, [0.2, 1.0, 1.0], 0.2) == [3, 3, 2]
-    assert kick(15.0, [0.2, 0.4], 0.2) == [3, 2]  # below the 2-3 line (16) even at fuel 0.2: one gear
+    assert kick(23.0, [0.2, 1.0, 1.0], 0.2) == [3, 2, 2]
+    assert kick(15.0, [0.2, 0.4], 0.2) == [2, 2]  # below the 2-3 line (16) even at fuel 0.2: one gear
 
 
 def test_a_step_at_time_zero_from_a_steady_start_is_a_kick_down():
-    """The controller starts having seen the cruise fuel (initial_controller_state); without that
+    """The controller starts having seen the cruise fuel (`initial_state`); without that
     history the same step is a normal downshift of one gear."""
-    assert kick(17.0, [1.0, 1.0], 0.2) == [3, 1]
-    assert kick(17.0, [1.0, 1.0], None) == [3, 2]
+    assert kick(17.0, [1.0, 1.0], 0.2) == [1, 1]
+    assert kick(17.0, [1.0, 1.0], None) == [2, 2]
 
 
 def test_a_shift_opens_the_lockup_first_and_waits_for_it():
     """Engaged, a wanted shift commands the lock-up open and is held pending (a kick-down too)
     until the first sample at which the engagement is 0."""
     controller = ShiftController(SCHEDULE, PERIOD)
-    state = controller.sample(initial_controller_state(1, lockup=1.0), 30.0, 0.5, False, lockup_engagement=1.0)
+    state = controller.sample(controller.initial_state(1, lockup=1.0), 30.0, 0.5, False, lockup_engagement=1.0)
     assert (state.decided_gear, state.decided_lockup, state.pending_gear) == (1, 0.0, 2)
     state = controller.sample(state, 30.0, 0.5, False, 0.2)
     assert (state.decided_gear, state.output_lockup) == (1, 0.0)
     state = controller.sample(state, 30.0, 0.5, False, 0.0)
-    assert (state.decided_gear, state.pending_gear) == (2, 0)
+    assert (state.decided_gear, state.output_gear, state.pending_gear) == (2, 2, 0), "the shift acts at that sample"
+
+
+def test_with_a_delay_a_shift_waits_for_every_close_command_in_flight():
+    """A close command decided a sample before a wanted shift is still on its way to the Engine
+    (delay 2): the shift is held pending until the engagement is 0 after the open command arrived."""
+    schedule = replace(SCHEDULE, lockup=LockupSchedule((1,), 12.0, 8.0, 0.5, 0.4))
+    controller = ShiftController(schedule, PERIOD, 2)
+    state = controller.sample(controller.initial_state(1), 15.0, 1.0, False, 0.0, 0.9)  # below 20 m/s: close
+    assert (state.decided_gear, state.decided_lockup, state.output_lockup) == (1, 1.0, 0.0)
+    state = controller.sample(state, 15.0, 0.0, False, 0.0, 0.9)  # above 10 m/s at fuel 0: up, open first
+    assert (state.decided_gear, state.decided_lockup, state.pending_gear) == (1, 0.0, 2)
+    state = controller.sample(state, 15.0, 0.0, False, 0.0, 0.9)  # the close command reaches the output
+    assert (state.output_lockup, state.decided_gear) == (1.0, 1), "no shift while a close command is out"
+    state = controller.sample(state, 15.0, 0.0, False, 0.2, 0.9)  # the open command reaches it
+    assert (state.output_lockup, state.decided_gear) == (0.0, 1)
+    state = controller.sample(state, 15.0, 0.0, False, 0.0, 0.9)  # open: the shift is decided
+    assert (state.decided_gear, state.output_gear) == (2, 1)
+    for _ in range(2):
+        state = controller.sample(state, 15.0, 0.0, False, 0.0, 0.9)
+    assert state.output_gear == 2, "on the output two samples after its decision"
+
+
+def test_a_decision_delay_is_whole_samples():
+    assert delay_samples(0.0, 0.1) == 0 and delay_samples(0.3, 0.1) == 3
+    with pytest.raises(ValueError, match=r"decision_delay = 0.15 s: must be a whole number of sample periods"):
+        delay_samples(0.15, 0.1)
+    with pytest.raises(ValueError, match="0 or more"):
+        delay_samples(-0.1, 0.1)
 
 
 LOCKUP = LockupSchedule(gears=(3,), close_speed=30.0, open_speed=25.0, close_speed_ratio=0.85,
@@ -128,7 +166,7 @@ def lockup_commands(samples, gear=3):
     """The lock-up command on the output after each (speed, speed ratio) sample, in `gear` (no shifts)."""
     controller = ShiftController(replace(SCHEDULE, upshift=((100.0, 100.0), (100.0, 100.0)),
                                          downshift=((1.0, 1.0), (2.0, 2.0)), lockup=LOCKUP), PERIOD)
-    state = initial_controller_state(gear)
+    state = controller.initial_state(gear)
     outputs = []
     for speed, ratio in samples:
         state = controller.sample(state, speed, 0.5, False, state.output_lockup, ratio)
@@ -137,29 +175,12 @@ def lockup_commands(samples, gear=3):
 
 
 def test_lockup_closes_above_speed_and_ratio_and_opens_below_with_hysteresis():
-    """Closes (one sample later) above 30 m/s and 0.85; held between the lines; opens below 25 m/s or 0.8."""
-    assert lockup_commands([(29.0, 0.9), (31.0, 0.84), (31.0, 0.9), (31.0, 0.9)]) == [0.0, 0.0, 0.0, 1.0]
+    """Closes (at its sample) above 30 m/s and 0.85; held between the lines; opens below 25 m/s or 0.8."""
+    assert lockup_commands([(29.0, 0.9), (31.0, 0.84), (31.0, 0.9), (31.0, 0.9)]) == [0.0, 0.0, 1.0, 1.0]
     assert lockup_commands([(31.0, 0.9), (27.0, 0.82), (27.0, 1.0), (24.0, 1.0), (24.0, 1.0)]) == [
-        0.0, 1.0, 1.0, 1.0, 0.0]
-    assert lockup_commands([(31.0, 0.9), (31.0, 0.79), (31.0, 0.79)]) == [0.0, 1.0, 0.0]
+        1.0, 1.0, 1.0, 0.0, 0.0]
+    assert lockup_commands([(31.0, 0.9), (31.0, 0.79), (31.0, 0.79)]) == [1.0, 0.0, 0.0]
     assert lockup_commands([(40.0, 0.95)] * 3, gear=2) == [0.0, 0.0, 0.0], "below lowest_gear it stays open"
-
-
-def test_any_step_length_gives_the_same_output_times():
-    """`finish_step` puts the decision on the output at the sample instant, whatever the step."""
-    controller = ShiftController(SCHEDULE, PERIOD)
-    for step in (0.1, 0.05, 0.025, 0.3):
-        state, time, changed = initial_controller_state(1), 0.0, None
-        while time < 1.0 - 1e-12:
-            end = time + step
-            while controller.sample_time(state.sample) < end - 1e-12:
-                state = controller.sample(state, 20.0, 0.5, False)
-            state = controller.finish_step(state, end)
-            time = end
-            if changed is None and state.output_gear == 2:
-                changed = time
-        expected = 0.1 if step <= 0.1 else 0.3  # at the sample after the first, or the first step end after it
-        assert changed == pytest.approx(expected), step
 
 
 def test_schedule_file_round_trip(tmp_path):
@@ -224,12 +245,12 @@ def test_the_kick_down_rule_can_be_switched_off():
     from dataclasses import replace
 
     controller = ShiftController(replace(KICK, kick_down=False), PERIOD)
-    state = initial_controller_state(3, 0.2)
+    state = controller.initial_state(3, 0.2)
     gears = []
     for fuel in [0.2, 1.0, 1.0]:
         state = controller.sample(state, 17.0, fuel, False)
         gears.append(state.output_gear)
-    assert gears == [3, 3, 2]
+    assert gears == [3, 2, 2]
 
 
 def test_kick_down_false_is_read_and_written(tmp_path):
