@@ -102,6 +102,17 @@ def test_a_sample_period_off_the_grid_is_refused():
         load_scenario(ROOT / "scenarios" / "automatic" / "two_speed.toml", communication_step=0.03)
 
 
+def test_a_decision_delay_that_is_no_whole_number_of_samples_is_refused(tmp_path):
+    from hdtc.core.errors import ScenarioError
+
+    path = tmp_path / "delayed.toml"
+    path.write_text((ROOT / "scenarios" / "automatic" / "two_speed.toml").read_text().replace(
+        "../../", str(ROOT) + "/").replace("[transmission]\n", "[transmission]\ndecision_delay = 0.15\n"))
+    with pytest.raises(ScenarioError, match=r"delayed.toml: \[transmission\] decision_delay = 0.15 s: must be a whole "
+                                            r"number of sample periods \(sample_period = 0.1 s\), 0 or more"):
+        load_scenario(path)
+
+
 def test_a_schedule_for_other_gears_is_refused(tmp_path):
     from hdtc.core.errors import ScenarioError
 

@@ -110,8 +110,8 @@ def test_the_default_holds_the_tolerance_on_a_car_that_is_not_the_papers(fmus):
     path = ROOT / "examples" / "sedan_five_speed.toml"
     run, reference = hdtc.cosimulate(path), hdtc.reference(path)
     assert run.complete, run.error
-    assert run.metrics["max_grade_percent_exact"] is None, "D_max 1.82 > sqrt(1 + f^2): no grade, and no NaN"
-    assert any(w.startswith("u_max (exact) is null: D_max = 1.823 exceeds sqrt(1 + f^2) = 1.00007") for w in run.warnings), \
+    assert run.metrics["max_grade_percent_exact"] is None, "D_max 1.77 > sqrt(1 + f^2): no grade, and no NaN"
+    assert any(w.startswith("u_max (exact) is null: D_max = 1.768 exceeds sqrt(1 + f^2) = 1.00007") for w in run.warnings), \
         run.warnings
     for key in METRIC_KEYS + ("final_speed", "locked_time_share"):
         if reference.metrics[key] is None:

@@ -129,3 +129,31 @@ def test_edge_clutches_agree_with_the_reference(fmus, overrides):
             assert cosim.metrics[key] is None, key
             continue
         assert relative_error(cosim.metrics[key], reference.metrics[key]) < 1e-3, key
+
+
+def _with_decision_delay(tmp_path, delay):
+    """kick_down_lockup.toml with `decision_delay` in its [transmission] (None: as shipped)."""
+    source = ROOT / "scenarios" / "automatic" / "kick_down_lockup.toml"
+    if delay is None:
+        return source
+    text = source.read_text().replace('"../../data/', f'"{(ROOT / "data").as_posix()}/')
+    path = tmp_path / f"kick_down_lockup_delay_{delay}.toml"
+    path.write_text(text.replace("initial_gear = 4\n", f"initial_gear = 4\ndecision_delay = {delay}\n"))
+    return path
+
+
+@pytest.mark.parametrize("delay, start", [(None, 0.5), (0.1, 0.7)])
+def test_a_kick_down_from_locked_cruise_starts_when_the_lockup_has_opened(fmus, tmp_path, delay, start):
+    """Decided at t = 0 (the throttle floored from a locked cruise), the lock-up open command acts
+    at once and the clutch's engagement reaches 0 after lockup_engage_time = 0.5 s, at a sample:
+    the 4-2 shift starts there, at 0.5 s, in the co-simulation (default steps, fixed 0.05 s) and the
+    reference alike. A decision delay of one sample (0.1 s) delays the open command and the shift
+    command by a sample each: 0.7 s (the controller's timing before 2026-12-22)."""
+    path = _with_decision_delay(tmp_path, delay)
+    scenario = load_scenario(path)
+    runs = {"reference": solve(scenario), "default": cosimulate(scenario),
+            "fixed 0.05 s": cosimulate(load_scenario(path, communication_step=0.05))}
+    for name, run in runs.items():
+        first = run.shifts[0]
+        assert (first["from"], first["to"]) == (4, 2), (name, first)
+        assert first["time"] == pytest.approx(start, abs=1e-9), f"{name}: the kick-down started at {first['time']} s"

@@ -66,7 +66,7 @@ def test_a_paper_run_warns_of_nothing(fmus, tmp_path):
 
 def test_fixed_steps_warn_where_a_shift_synchronises_between_them(fmus, tmp_path):
     """kick_down_lockup at fixed 0.05 s: its shifts synchronise between steps (the 4-2 first, at
-    17.532 s), and D_max in gear lies at the 2-3's (gear 3's value there, extrapolated), so the run
+    17.323 s), and D_max in gear lies at the 2-3's (gear 3's value there, extrapolated), so the run
     says so (and the default, which takes a sample there, does not); a run
     from a cruise, with none of the road-test marks on its plots, raises no Python warning either."""
     import warnings
@@ -75,7 +75,7 @@ def test_fixed_steps_warn_where_a_shift_synchronises_between_them(fmus, tmp_path
     code, _, stderr = hdtc_in_process(["run", scenario, "--step", "0.05", "--no-plots", "--out", tmp_path / "f"],
                                       tmp_path)
     assert code == 0, stderr
-    assert any("the shift at 17.532 s synchronises between the fixed 0.05 s steps" in line
+    assert any("the shift at 17.323 s synchronises between the fixed 0.05 s steps" in line
                for line in warnings_of(stderr)), stderr
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a matplotlib warning (an empty legend) fails the command
