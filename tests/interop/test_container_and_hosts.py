@@ -86,12 +86,13 @@ def test_container_fmu_matches_the_reference_over_a_whole_run(fmus, tmp_path):
 def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
     """AutomaticPowertrain.fmu with the paper's two gears as start values (its ShiftControl carries
     the paper's two-speed schedule): the shift of the hybrid reference of
-    scenarios/automatic/two_speed.toml, begun within two samples of it (the container's first-order
-    coupling puts the slowly rising speed across the line 0.1 s early: measured), the 0-100 km/h
-    time within 2e-3 (measured 1.1e-3, the container's first-order coupling error in gear 1), the
-    inertia phase's D peak, the clutch torque's rise at the end of the upshift and so sensitive to
-    when the shift began, within 5e-3 (measured 3.1e-3), and D_max in gear, gear 2's limit at the
-    synchronisation, which the 0.05 s output samples up to 0.05 s late, within 1e-2 (6.6e-3)."""
+    scenarios/automatic/two_speed.toml, begun within a sample of it (the container's first-order
+    coupling puts the slowly rising speed across the line one sample, 0.1 s, early: commanded at
+    59.0 s against 59.1 s, first seen in progress at the 59.05 s output), the 0-100 km/h time within
+    2e-3 (measured 1.1e-3, the container's first-order coupling error in gear 1), the inertia
+    phase's D peak, the clutch torque's rise at the end of the upshift and so sensitive to when the
+    shift began, within 5e-3 (measured 2.5e-3), and D_max in gear, gear 2's limit at the
+    synchronisation, which the 0.05 s output samples up to 0.05 s late, within 1e-2 (8.7e-3)."""
     from hdtc.results.runs import solve
     from hdtc.scenarios.scenario import load_scenario
 
@@ -106,7 +107,7 @@ def test_automatic_container_shifts_as_the_hybrid_reference(fmus, tmp_path):
     series = read_csv(output)
     shifting = series["time"][series["shift_in_progress"] == 1.0]
     [shift] = reference.shifts
-    assert abs(shifting[0] - shift["time"]) <= 0.2 + 1e-9, (shifting[0], shift)
+    assert abs(shifting[0] - shift["time"]) <= 0.1 + 1e-9, (shifting[0], shift)
     assert shifting[-1] - shifting[0] == pytest.approx(shift["duration"], abs=0.1)
     side = build_paper_model(1.5)[0].vehicle_side
     metrics = compute_metrics(series, rolling_resistance_coefficient=side.rolling_resistance_coefficient,
