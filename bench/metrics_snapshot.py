@@ -18,6 +18,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "fmu_src"), str(ROOT)]
 
 SCENARIOS = ("scenarios", "examples")
+# every coupling scheme at fixed steps, on a paper case, a shifting and a lock-up scenario
+SCHEME_RUNS = ("scenarios/paper/fuel100_im1.5.toml", "scenarios/automatic/two_speed.toml",
+               "scenarios/automatic/four_speed_lockup.toml")
+SCHEMES = ("gauss-seidel", "jacobi", "interface-jacobian", "iterative")
 
 
 def snapshot() -> dict:
@@ -25,14 +29,20 @@ def snapshot() -> dict:
     import harness
     from harness.studies.regression import scenario_files
 
+    from harness.scenarios.scenario import load_scenario
+
+    def figures(run) -> dict:
+        return {key: value for key, value in sorted(run.metrics.items()) if value is None or isinstance(value, (int, float))}
+
     found = {}
     for folder in SCENARIOS:
         for path in scenario_files(ROOT / folder):
             name = path.relative_to(ROOT).as_posix()
             runs = {"cosimulation": harness.cosimulate(path), "reference": harness.reference(path)}
-            found[name] = {solver: {key: value for key, value in sorted(run.metrics.items())
-                                    if value is None or isinstance(value, (int, float))}
-                           for solver, run in runs.items()}
+            if name in SCHEME_RUNS:
+                runs.update({f"cosimulation, {scheme} at 0.05 s": harness.cosimulate(
+                    load_scenario(path, scheme=scheme, communication_step=0.05)) for scheme in SCHEMES})
+            found[name] = {solver: figures(run) for solver, run in runs.items()}
             print(f"{name}: done", file=sys.stderr)
     return found
 
@@ -41,7 +51,7 @@ def differences(before: dict, after: dict) -> list:
     """Lines naming each scenario, solver and figure whose value differs (or is only on one side)."""
     lines = []
     for name in sorted(set(before) | set(after)):
-        for solver in ("cosimulation", "reference"):
+        for solver in sorted(set(before.get(name, {})) | set(after.get(name, {}))):
             old, new = before.get(name, {}).get(solver, {}), after.get(name, {}).get(solver, {})
             for key in sorted(set(old) | set(new)):
                 a, b = old.get(key, "missing"), new.get(key, "missing")
@@ -64,7 +74,7 @@ def main(argv=None) -> int:
             parser.error("--compare takes two snapshot files")
         before, after = (json.loads(Path(f).read_text()) for f in args.files)
         lines = differences(before, after)
-        print("\n".join(lines) if lines else f"identical: {len(after)} scenarios, both solvers, every figure")
+        print("\n".join(lines) if lines else f"identical: {len(after)} scenarios, every solver and scheme, every figure")
         return 1 if lines else 0
     if len(args.files) != 1:
         parser.error("give one file to write the snapshot to")

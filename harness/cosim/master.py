@@ -2,9 +2,9 @@
 
 The system (`system.System`) is the Engine and Vehicle FMUs joined by the power bond, and for
 an automatic transmission the ShiftControl FMU. An FMU with a sample period is stepped from each
-of its sample instants: at a communication point there its outputs (which hold from that instant
-on) are passed to their targets, then its inputs are set from the outputs of that instant, then
-it steps over the period; adaptive steps may pass instants, which it then samples on the step's
+of its sample instants: at a communication point there its inputs are set from the outputs of
+that instant, then its outputs (its decision there, which holds from that instant on) are passed
+to their targets, then it steps over the period, before the plant steps; adaptive steps may pass instants, which it then samples on the step's
 dense output (`Sampled.within`). Recording (`Recorder`, libcosim's observer) is separate from
 stepping (`Master`).
 
