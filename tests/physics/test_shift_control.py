@@ -57,6 +57,21 @@ def test_hysteresis_no_hunting_between_the_lines():
     assert set(drive(wander, gear=2)) == {2}
 
 
+def test_a_speed_exactly_on_a_line_keeps_the_gear_and_the_lockup_command():
+    """Strict thresholds (docs/transmission.md): at fuel 0.5 the 1-2 line is 15 m/s and the 1-2 down
+    line 7.5 m/s; exactly on them nothing shifts, a hair beyond them it does; the lock-up likewise
+    at its close (30 m/s, 0.85) and open (25 m/s, 0.8) values; the kick-down's fuel rise counts at
+    its threshold."""
+    assert drive([15.0] * 3) == [1, 1, 1] and drive([15.0 + 1e-9]) == [2]
+    assert drive([7.5] * 3, gear=2) == [2, 2, 2] and drive([7.5 - 1e-9], gear=2) == [1]
+    assert lockup_commands([(30.0, 0.9), (31.0, 0.85)]) == [0.0, 0.0]
+    assert lockup_commands([(31.0, 0.9), (25.0, 0.9), (31.0, 0.8)]) == [1.0, 1.0, 1.0]
+    # at 10 m/s and fuel 0.5 both down lines (12.5 and 25 m/s) are above: a kick-down drops to 1st,
+    # the normal rule one gear
+    assert kick(10.0, [0.5], 0.2) == [1], "a rise of exactly kick_down_fuel_rise (0.3) kicks down"
+    assert kick(10.0, [0.5], 0.2 + 1e-9) == [2], "a rise just short of it does not"
+
+
 def test_downshift_below_the_line():
     assert drive([8.0, 7.4, 7.3, 7.3], gear=2)[-1] == 1
 
