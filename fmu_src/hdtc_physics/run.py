@@ -73,6 +73,11 @@ class RunSettings:
         """The fuel supply the initial state is found at."""
         return self.fuel_supply if self.initial_fuel_supply is None else self.initial_fuel_supply
 
+    def inputs_at_start(self) -> Tuple[float, float, float]:
+        """The inputs the initial state is found at: those at t = 0, with the fuel supply at start."""
+        _, grade, brake = self.inputs_at(0.0)
+        return self.fuel_supply_at_start, grade, brake
+
     def reached_stop_speed(self, speed: float) -> bool:
         return self.stop_speed is not None and speed >= self.stop_speed
 

@@ -4,7 +4,7 @@ Both controls land on the run's events (input changes, the earliest stop, the en
 sample instants of sampled FMUs; a fixed control does so by construction (every time is on its
 grid, `check_timing`), an adaptive one shortens the step that would pass one. An adaptive step
 may pass sample instants where the master asks it to (`samples=False`): the master then samples
-those FMUs within the step on its dense output (`master.Sampled.within`).
+those FMUs within the step on its dense output (`sampled.Sampled.within`).
 
 The adaptive control is the usual error-per-step controller of an embedded pair (cf. scipy's
 `RungeKutta._step_impl`): the master's error estimate of a step, divided by the tolerance, is

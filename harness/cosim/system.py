@@ -39,10 +39,15 @@ class Instance:
 
 @dataclass(frozen=True)
 class Connection:
+    """An output of one instance feeding an input of another; `starts_shift`: a new value starts
+    a shift in the target (the fact the master and the shift log need about it: the power bond's
+    rates jump there)."""
+
     source: str
     output: str
     target: str
     input: str
+    starts_shift: bool = False
 
 
 @dataclass(frozen=True)
@@ -75,10 +80,10 @@ SHIFT_CONNECTIONS = (
     Connection("vehicle", "shift_in_progress", SHIFT_CONTROL, "shift_in_progress"),
     Connection("engine", "speed_ratio", SHIFT_CONTROL, "speed_ratio"),
     Connection("engine", "lockup_engagement", SHIFT_CONTROL, "lockup_engagement"),
-    Connection(SHIFT_CONTROL, "gear_command", "vehicle", "gear_command"),
+    Connection(SHIFT_CONTROL, "gear_command", "vehicle", "gear_command", starts_shift=True),
     Connection(SHIFT_CONTROL, "lockup_command", "engine", "lockup_command"),
 )
-# Sampling within a step (master.Sampled.within): the time derivative of an output, as another
+# Sampling within a step (sampled.Sampled.within): the time derivative of an output, as another
 # output of the same FMU (pythonfmu exports no fmi2GetRealOutputDerivatives), and the derivative
 # inputs of the sampled FMU's input it feeds (no fmi2SetRealInputDerivatives either); the master
 # passes the cubic Hermite through the values and rates at the step's ends as those derivatives.
