@@ -126,13 +126,16 @@ def load_fmu_code(scenario: Scenario) -> float:
 
 def run_cosimulation(scenario: Scenario, *, progress: bool = False,
                      step_callback: Optional[Callable[[float], None]] = None,
-                     instances: Optional[object] = None, carry_inertia: bool = True) -> CosimResult:
+                     instances: Optional[object] = None, carry_inertia: bool = True,
+                     system: Optional[System] = None) -> CosimResult:
     """Co-simulate one scenario with fresh FMU instances (or the given ones: a dict by instance name,
     or an (engine, vehicle) pair, anything with `FmuInstance`'s interface). `carry_inertia=False`
     keeps the engine's inertia term from the vehicle in the Jacobian schemes (the locked-mode
-    study's ablation, docs/coupling.md)."""
+    study's ablation, docs/coupling.md). `system`: another system than the scenario's own
+    (`scenario_system`), such as one with another sampled FMU; the scenario gives the run's
+    settings, coupling and recording."""
     started = wallclock.perf_counter()
-    system = scenario_system(scenario)
+    system = system or scenario_system(scenario)
     if isinstance(instances, tuple):
         instances = dict(zip(("engine", "vehicle"), instances))
     fmus = instances or {}
