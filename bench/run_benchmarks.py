@@ -27,7 +27,7 @@ from hdtc.cosim.system import fmu_parameters  # noqa: E402
 from hdtc.studies.paper import paper_scenarios  # noqa: E402
 from hdtc.core.tables import markdown_table  # noqa: E402
 from hdtc.core.files import atomic_write  # noqa: E402
-from hdtc.results.runs import cosimulate, reference_model, solve  # noqa: E402
+from hdtc.results.runs import cosimulate, solve  # noqa: E402
 from hdtc.scenarios.scenario import load_scenario  # noqa: E402
 from hdtc_physics.fixed_step import solve_fixed_step  # noqa: E402
 from hdtc_physics.outputs import METRIC_KEYS  # noqa: E402
@@ -69,7 +69,7 @@ def paper_table(repeats: int, out=print):
     rows, totals = [], {"cosim": 0.0, "rk4": 0.0, "reference": 0.0, "simulated": 0.0, "adaptive": 0.0}
     worst = adaptive_worst = 0.0
     for scenario in paper_scenarios():
-        model, parameters = reference_model(scenario)
+        model, parameters = scenario.model, scenario.model_parameters
         start = dict(initial_mode=parameters.initial_mode, idle_speed=parameters.idle_speed)
         adaptive_scenario = load_scenario(scenario.path)  # the default: error-controlled at PAPER_TOLERANCE
         fixed_scenario = load_scenario(scenario.path, communication_step=FIXED_STEP)
@@ -222,7 +222,7 @@ def lean_solve(scenario, rtol: float = LEAN_RTOL):
     from hdtc_physics.metrics import compute_metrics
 
     started = time.perf_counter()
-    model, parameters = reference_model(scenario)
+    model, parameters = scenario.model, scenario.model_parameters
     engine, vehicle, settings = model.engine_side, model.vehicle_side, scenario.run
     fuel, grade, brake = settings.inputs_at(0.0)
     turbine = vehicle.driveline.turbine_speed

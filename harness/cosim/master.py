@@ -22,7 +22,6 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.metrics import compute_metrics, segment_times
 from hdtc_physics.outputs import GEARBOX_COLUMNS, INPUT_COLUMNS, LOCKUP_COLUMNS
 
@@ -184,7 +183,7 @@ def run_cosimulation(scenario: Scenario, *, progress: bool = False,
     metrics = {}
     shifts = shift_log.records if shift_log is not None else []
     if len(rows) >= 3:
-        first_gear = make_powertrain(scenario.model_data).in_gear(1).vehicle_side
+        first_gear = scenario.model.in_gear(1).vehicle_side
         metrics = compute_metrics(
             series,
             rolling_resistance_coefficient=first_gear.rolling_resistance_coefficient,

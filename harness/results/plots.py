@@ -223,12 +223,11 @@ def shifts_axes(run, axes=None):
 
 def gears_dynamic_factor_axes(run, ax=None):
     """D(v) of the run over every gear's steady-state D_ss(v) at the run's fuel supply."""
-    from hdtc_physics.assembly import make_powertrain
     from hdtc_physics.shift_map import dynamic_factor_curve, gear_speed_limit
 
     ax = _axes(ax)
     data = run.data
-    model = make_powertrain(run.scenario.model_data)
+    model = run.scenario.model
     fuel = run.scenario.run.fuel_supply
     top = max(np.max(data["vehicle_speed"]), 1.0) * 1.1
     for gear in range(1, model.transmission.count + 1):

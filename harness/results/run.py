@@ -104,11 +104,10 @@ class Run:
         """The gradeability curve at the scenario's fuel supply: [GradePoint(speed, D_ss, grade %)]
         for steady speeds from 0 to the top speed on a level road (`count` intervals, or every
         `step` m/s), in the best gear at each speed when the transmission shifts."""
-        from hdtc_physics.assembly import make_powertrain
         from hdtc_physics.equilibrium import NoEquilibriumError
         from hdtc_physics.road_tests import gradeability, top_speed
 
-        model = make_powertrain(self.scenario.model_data)
+        model = self.scenario.model
         fuel = self.scenario.run.fuel_supply
         schedule = self.scenario.shift_schedule()
         try:
@@ -163,11 +162,10 @@ class Run:
         parameters = self.scenario.model_parameters
         if parameters.gear_count == 1:
             return None
-        from hdtc_physics.assembly import make_powertrain
         from hdtc_physics.metrics import dynamic_factor_by_gear
         from hdtc_physics.shift_map import envelope_maximum
 
-        model = make_powertrain(self.scenario.model_data)
+        model = self.scenario.model
         setup = self.scenario.transmission
         return {
             "gear_count": parameters.gear_count,

@@ -10,47 +10,16 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.road import largest_gradable_dynamic_factor
-from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_gear, first_crossing, model_figures, top_speed
+from hdtc_physics.road_tests import SPEED_120_KMH, first_crossing, model_figures
 from hdtc_physics.shift_map import engine_speed_limit
 from hdtc_physics.units import rad_s_to_rpm
 
-from ..core.errors import ScenarioError
 from ..core.progress import RunProgress
 from ..cosim.master import run_cosimulation
-from ..scenarios.scenario import STEADY, Scenario, load_scenario
+from ..scenarios.scenario import Scenario
 from .run import Run
-
-
-def reference_model(scenario: Scenario):
-    """The monolithic model of a scenario (its data set with its parameter overrides)."""
-    data = scenario.model_data
-    return make_powertrain(data), data.parameters
-
-
-def kick_down_scenario(scenario: Scenario) -> Optional[Scenario]:
-    """The elasticity run of a scenario: steady at 80 km/h on its road (the grade at t = 0, no
-    brake; with a shift schedule, in the gear it cruises in), its fuel supply at t = 0 from t = 0,
-    no events, until 120 km/h; None where the car cannot hold 80 km/h or does not reach 120 km/h
-    at that fuel supply."""
-    model, _ = reference_model(scenario)
-    fuel, grade, _ = scenario.run.inputs_at(0.0)
-    schedule = scenario.shift_schedule()
-    try:
-        if top_speed(model, fuel, grade, schedule) < SPEED_120_KMH:
-            return None
-        overrides = {**scenario.overrides, "initial_mode": STEADY, "initial_speed": SPEED_80_KMH, "brake_force": 0.0}
-        if schedule is not None:
-            overrides["initial_gear"] = cruise_gear(model, SPEED_80_KMH, grade, schedule).gear
-        derived = load_scenario(scenario.path, require_fmus=False, **overrides)
-    except (NoEquilibriumError, ScenarioError):  # no steady state, or none at 80 km/h on this road
-        return None
-    run = replace(derived.run, events=(), stop_speed=SPEED_120_KMH, stop_on_steady_state=False)
-    return replace(derived, name=f"{scenario.name}.kick_down", run=run,
-                   engine_fmu=scenario.engine_fmu, vehicle_fmu=scenario.vehicle_fmu,
-                   transmission=scenario.transmission)
 
 
 def with_road_tests(run: Run, solve_one: Callable[[Scenario], Run]) -> Run:
@@ -58,11 +27,11 @@ def with_road_tests(run: Run, solve_one: Callable[[Scenario], Run]) -> Run:
     if not run.complete:
         return run
     scenario = run.scenario
-    model, _ = reference_model(scenario)
+    model = scenario.model
     fuel, grade, _ = scenario.run.inputs_at(0.0)
     run.metrics.update(model_figures(model, fuel, grade, scenario.shift_schedule()))
     run.metrics["time_80_120_kmh"] = None
-    kick_down = kick_down_scenario(scenario)
+    kick_down = scenario.kick_down_variant()
     if kick_down is not None:
         elastic = solve_one(kick_down)
         run.kick_down = elastic
@@ -84,7 +53,7 @@ def _cosimulate_one(scenario: Scenario, progress: bool = False) -> Run:
 def _solve_one(scenario: Scenario, progress: bool = False, **options) -> Run:
     from hdtc_physics.reference import solve_reference
 
-    model, parameters = reference_model(scenario)
+    model, parameters = scenario.model, scenario.model_parameters
     bar = RunProgress(progress, scenario.name, scenario.run, "reference")
     try:
         controller = scenario.transmission.controller() if scenario.transmission is not None else None
@@ -117,7 +86,7 @@ def _overspeed(run: Run) -> Optional[str]:
     if speeds is None or len(speeds) == 0:
         return None
     try:
-        limit = engine_speed_limit(reference_model(run.scenario)[0])
+        limit = engine_speed_limit(run.scenario.model)
     except NoEquilibriumError:  # a curve that never falls to zero has no limit to pass
         return None
     top = float(np.max(speeds))

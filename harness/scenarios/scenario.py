@@ -26,7 +26,7 @@ from hdtc_physics.data import (
 from hdtc_physics.equilibrium import NoEquilibriumError
 from hdtc_physics.outputs import METRIC_KEYS, SERIES_NAMES
 from hdtc_physics.parameters import IDLE_RPM_RANGE, MAX_GEARS, PARAMETERS_BY_NAME, ParameterError
-from hdtc_physics.road_tests import cruise_fuel_supply
+from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH, cruise_fuel_supply, cruise_gear, top_speed
 from hdtc_physics.run import Event, RunSettings
 from hdtc_physics.shift_control import delay_samples
 from hdtc_physics.tomlfile import MISSING, StrictTable, read_toml
@@ -149,6 +149,8 @@ class Scenario:
     overrides: Dict[str, object] = field(default_factory=dict)  # as given to `load_scenario`
     transmission: Optional[TransmissionSetup] = None  # None: no shift control (the gear is held)
     record_interval: Optional[float] = None  # [record] interval as given (None: every step)
+    # the file's tables as read (before the overrides): variants are derived from them, not from the file again
+    document: Dict[str, object] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def model_parameters(self):
@@ -167,6 +169,12 @@ class Scenario:
             data = replace(data, characteristic=characteristic, test_conditions=conditions)
         return data
 
+    @property
+    def model(self):
+        """The monolithic model of the scenario (`make_powertrain` of `model_data`): what the
+        reference solves and the road-test figures are found from."""
+        return make_powertrain(self.model_data)
+
     def shift_schedule(self):
         """The shift schedule, or None (no shift control: the gear is held)."""
         return self.transmission.controller().schedule if self.transmission is not None else None
@@ -182,6 +190,32 @@ class Scenario:
                     entries.append({"time": event.time, "value": value})
             schedule[name] = entries
         return schedule
+
+    def with_overrides(self, require_fmus: bool = False, **overrides) -> "Scenario":
+        """This scenario with more `overrides` (as `load_scenario` takes them), checked as a file
+        is; derived from the tables it was loaded from (the file is not read again)."""
+        return _scenario_from(self.path, self.document, require_fmus, {**self.overrides, **overrides})
+
+    def kick_down_variant(self) -> Optional["Scenario"]:
+        """The elasticity run of the road tests (docs/vehicle-tests.md): steady at 80 km/h on its
+        road (the grade at t = 0, no brake; with a shift schedule, in the gear it cruises in), its
+        fuel supply at t = 0 from t = 0, no events, until 120 km/h; None where the car cannot hold
+        80 km/h or does not reach 120 km/h at that fuel supply."""
+        model = self.model
+        fuel, grade, _ = self.run.inputs_at(0.0)
+        schedule = self.shift_schedule()
+        try:
+            if top_speed(model, fuel, grade, schedule) < SPEED_120_KMH:
+                return None
+            overrides = {"initial_mode": STEADY, "initial_speed": SPEED_80_KMH, "brake_force": 0.0}
+            if schedule is not None:
+                overrides["initial_gear"] = cruise_gear(model, SPEED_80_KMH, grade, schedule).gear
+            derived = self.with_overrides(**overrides)
+        except (NoEquilibriumError, ScenarioError):  # no steady state, or none at 80 km/h on this road
+            return None
+        run = replace(derived.run, events=(), stop_speed=SPEED_120_KMH, stop_on_steady_state=False)
+        return replace(derived, name=f"{self.name}.kick_down", run=run, engine_fmu=self.engine_fmu,
+                       vehicle_fmu=self.vehicle_fmu, transmission=self.transmission)
 
     @property
     def steps_limit(self) -> int:
@@ -261,9 +295,12 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
     if unknown:
         raise ScenarioError(f"{path}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}"
                             f"{kind_hint(document, 'scenario')}")
-    original = document
-    if overrides:
-        document = _apply_overrides(path, document, overrides)
+    return _scenario_from(path, document, require_fmus, overrides)
+
+
+def _scenario_from(path: Path, original: dict, require_fmus: bool, overrides: dict) -> Scenario:
+    """The scenario of a file's tables `original` (as read from `path`) with `overrides`."""
+    document = _apply_overrides(path, original, overrides) if overrides else original
 
     head = _head(path, document, require_fmus)
     gearset = _transmission(path, document.get("transmission", {}), original.get("parameters", {}), head.data,
@@ -286,7 +323,7 @@ def load_scenario(path, require_fmus: bool = True, **overrides) -> Scenario:
                         initial_speed=start.speed, run=replace(settings, output_interval=coupling.communication_step),
                         coupling=coupling, record_every=record_every, record_interval=record_interval,
                         expected=expected, paper=paper, record_variables=extra, overrides=dict(overrides),
-                        transmission=setup)
+                        transmission=setup, document=copy.deepcopy(original))
     return _with_initial_state(scenario, start)
 
 
@@ -399,7 +436,7 @@ def _with_initial_state(scenario: Scenario, start: _Start) -> Scenario:
     load, i_c within the converter data, a locked start above idle, a steady start's cruise fuel)."""
     path, values, settings = scenario.path, scenario.model_parameters, scenario.run
     try:
-        model = make_powertrain(scenario.model_data)
+        model = scenario.model
         if start.locked:
             engine_speed = model.engine_side.reducer.engine_speed(model.vehicle_side.driveline.turbine_speed(start.speed))
             if engine_speed < values.idle_speed:

@@ -10,7 +10,6 @@ import math
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-from hdtc_physics.assembly import make_powertrain
 from hdtc_physics.lockup import added_mass_ratio
 
 from ..core.tables import markdown_table
@@ -35,7 +34,7 @@ def locked_coupling_study(scenario_path: Path, steps: Sequence[float] = STEPS,
     for flywheel in flywheels:
         overrides = {} if flywheel is None else {"flywheel_inertia": flywheel}
         base = load_scenario(scenario_path, **overrides)
-        model = make_powertrain(base.model_data)
+        model = base.model
         ratio = added_mass_ratio(model.engine_side, model.vehicle_side)
         variants = [(variant, load_scenario(scenario_path, scheme=variant[0], communication_step=step, **overrides))
                     for variant in VARIANTS for step in steps]  # every setting checked before any runs

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import hdtc
-from hdtc.results.runs import kick_down_scenario
 from hdtc.studies.paper import PAPER_FOLDER
 from hdtc_physics.road_tests import SPEED_80_KMH, SPEED_120_KMH
 
@@ -31,7 +30,7 @@ def test_the_steady_state_at_80_kmh_is_stationary(fmus, solver):
 
 def test_the_kick_down_run_starts_steady_at_80_and_stops_at_120(fmus):
     scenario = hdtc.load_scenario(CASE)
-    kick = kick_down_scenario(scenario)
+    kick = scenario.kick_down_variant()
     assert kick.run.events == () and kick.run.stop_speed == SPEED_120_KMH
     assert kick.run.fuel_supply == 1.0 and 0.0 < kick.run.initial_fuel_supply < 1.0
     run = hdtc.reference(scenario)

@@ -183,3 +183,17 @@ def test_a_coarse_record_interval_thins_the_series_not_the_figures(fmus, tmp_pat
         assert coarse.metrics[key] == pytest.approx(fine.metrics[key], rel=1e-12, abs=1e-12), key
     assert list(coarse.data["time"]) == pytest.approx([0.0, 7.5, 15.0, 22.5, 30.0, 37.5, 45.0, 52.5, 60.0])
     assert len(fine.data["time"]) == 1201
+
+
+def test_a_scenario_is_read_once_and_its_variants_derived_from_it(tmp_path):
+    """The kick-down run of the road tests and any other variant come from the tables the scenario
+    was loaded from: with the file gone (or changed) after loading, they are still the scenario's."""
+    source = (ROOT / "scenarios" / "tip_in.toml").read_text().replace('"../data/', f'"{(ROOT / "data").as_posix()}/')
+    path = tmp_path / "tip_in.toml"
+    path.write_text(source)
+    scenario = load_scenario(path)
+    expected = scenario.kick_down_variant()
+    path.unlink()
+    variant = scenario.kick_down_variant()
+    assert variant is not None and variant.run == expected.run and variant.initial_speed == pytest.approx(80 / 3.6)
+    assert scenario.with_overrides(mass=1500.0).model_parameters.mass == 1500.0
