@@ -197,14 +197,16 @@ def test_the_shift_map_against_uniformly_earlier_and_later_schedules():
 
 
 def test_shift_control_alone_in_fmpy_simulate(fmus, tmp_path):
-    """With a vehicle speed ramping 0 -> 60 m/s over 60 s at full fuel, the paper two-speed schedule
-    upshifts at 37.24 m/s: decided at the sample t = 37.3 s, on the output from 37.4 s."""
-    speeds = tmp_path / "speed.csv"
-    speeds.write_text('"time","vehicle_speed"\n0,0\n60,60\n')
+    """docs/fmus.md's example: with interop/shift_control_speed_ramp.csv (every input; the vehicle
+    speed ramping 0 -> 60 m/s over 60 s at full fuel) the paper two-speed schedule upshifts at
+    37.24 m/s; fmpy records a step's outputs before it sets the next inputs, so the decision on the
+    speed of 37.3 s shows at 37.4 s. No input is missing, so fmpy warns of none."""
     out = tmp_path / "out.csv"
-    completed = subprocess.run([FMPY, "simulate", str(fmus[2]), "--input-file", str(speeds),
-                                "--output-file", str(out)], capture_output=True, text=True, timeout=300)
+    completed = subprocess.run([FMPY, "simulate", str(fmus[2]), "--input-file",
+                                str(ROOT / "interop" / "shift_control_speed_ramp.csv"), "--output-file", str(out)],
+                               capture_output=True, text=True, timeout=300)
     assert completed.returncode == 0, completed.stderr
+    assert "missing input" not in completed.stdout + completed.stderr, completed.stdout
     with open(out, newline="") as handle:
         rows = list(csv.DictReader(handle))
     first = next(float(r["time"]) for r in rows if csv_number(r["gear_command"]) == 2)
