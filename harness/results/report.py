@@ -94,7 +94,8 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
                     f"steady state {'reached' if run.steady_state_reached else 'not reached'}")
     lines += settings + ["", "## Metrics", ""]
     expected = scenario.expected.metrics if scenario.expected else {}
-    header = ["metric", "unit", "value"] + (["expected", "error"] if expected else []) + (
+    header = ["metric", "unit", "value"] + (["expected", "relative error (value − expected) / expected"]
+                                            if expected else []) + (
         ["paper"] if scenario.paper else [])
     rows = []
     for quantity in shown_metrics(bool(run.shifts)):

@@ -1,6 +1,7 @@
 """Result files: readable by pandas and fmpy as they are, metadata in metrics.json, whole or absent."""
 import json
 import os
+import re
 import stat
 
 import numpy as np
@@ -109,6 +110,14 @@ def test_report_uses_paths_relative_to_its_folder(tip_in_run, tmp_path):
     assert "`/" not in report and str(tmp_path) not in report, "no absolute paths"
     assert "![dynamic_factor_plot](dynamic_factor.png)" in report
     assert "fuel_supply 0.5 from 0 s, 1 from 30 s" in report
+
+
+def test_report_labels_its_error_column_and_prints_no_nan(tip_in_run, tmp_path):
+    """The comparison with the scenario's expected figures says what its signed number is; a
+    figure the run does not give is "-", as null is in metrics.json, never nan."""
+    report = write_run(tip_in_run, tmp_path / "r", plots=False)["report"].read_text()
+    assert "| relative error (value − expected) / expected |" in report
+    assert not re.search(r"\bnan\b", report, re.IGNORECASE), "a nan in report.md"
 
 
 def test_a_rerun_replaces_the_folder_as_a_whole(tip_in_run, tmp_path):
