@@ -44,6 +44,10 @@ SERIES_NAMES: Tuple[str, ...] = tuple(q.name for q in SERIES_COLUMNS)
 INPUT_COLUMNS: Tuple[str, ...] = ("fuel_supply", "road_grade", "brake_force")
 GEARBOX_COLUMNS: Tuple[str, ...] = ("gear", "shift_in_progress", "clutch_heat")
 LOCKUP_COLUMNS: Tuple[str, ...] = ("lockup_engagement", "lockup_slip")
+# series columns that are not real numbers: written as integers (CSV, Parquet int64) and as 0/1
+# (CSV) or booleans (Parquet); every other column is a float
+INTEGER_COLUMNS: Tuple[str, ...] = ("gear",)
+BOOLEAN_COLUMNS: Tuple[str, ...] = ("shift_in_progress",)
 # A shift, as `shifts` lists it in the run's results.
 SHIFT_FIELDS: Tuple[Quantity, ...] = (
     Quantity("time", "s", "Start of the shift (the sample at which the command reached the gearset)"),

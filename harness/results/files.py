@@ -1,9 +1,12 @@
 """A run's results folder: series (CSV and Parquet), metrics.json, report.md and plots, as one unit.
 
 * ``series.csv``: a header of names, ``time`` first, then numbers only (SI), so that
-  ``pandas.read_csv`` and ``fmpy.util.read_csv`` read it with no options;
+  ``pandas.read_csv`` and ``fmpy.util.read_csv`` read it with no options; `gear` as integers and
+  `shift_in_progress` as 0/1, every other column a float;
 * ``series_columns.csv``: the sidecar with each column's unit and description;
-* ``series.parquet``: the same series, each field's unit and description in its metadata;
+* ``series.parquet``: the same series (`gear` int64, `shift_in_progress` boolean), each field's
+  unit and description in its metadata, and for pandas the units, descriptions and the run's
+  identity in ``pandas.read_parquet(...).attrs``;
 * ``metrics.json``: the metrics with their units, how the run went, the inputs over time, the
   columns, and where it came from (versions, file digests, FMU GUIDs);
 * ``report.md`` and the PNG plots.
@@ -20,6 +23,8 @@ from typing import Dict, Mapping
 
 import numpy as np
 
+from hdtc_physics.outputs import BOOLEAN_COLUMNS, INTEGER_COLUMNS
+
 from ..core.files import atomic_write, folder_transaction
 from .columns import column_info
 from .report import run_report
@@ -31,15 +36,22 @@ METRICS_JSON = "metrics.json"
 REPORT = "report.md"
 
 
+def _whole(name: str, values: np.ndarray) -> bool:
+    """Whether a series column holds whole numbers (a gear, a flag), not reals (all finite)."""
+    return (name in INTEGER_COLUMNS or name in BOOLEAN_COLUMNS) and bool(np.all(np.isfinite(values)))
+
+
 def series_csv(series: Mapping[str, np.ndarray]) -> bytes:
-    """CSV with one header row of names and rows of numbers (repr: round-trips exactly)."""
+    """CSV with one header row of names and rows of numbers (repr: round-trips exactly; the
+    whole-number columns as integers)."""
     names = list(series)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(names)
     columns = [np.asarray(series[name], dtype=float) for name in names]
+    formats = [(lambda v: str(int(v))) if _whole(name, c) else (lambda v: repr(float(v))) for name, c in zip(names, columns)]
     for row in zip(*columns):
-        writer.writerow([repr(float(v)) for v in row])
+        writer.writerow([form(v) for form, v in zip(formats, row)])
     return buffer.getvalue().encode()
 
 
@@ -58,14 +70,24 @@ def series_parquet(series: Mapping[str, np.ndarray], metadata: dict) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    fields = []
-    for name in series:
-        info = column_info(name)
-        fields.append(pa.field(name, pa.float64(), metadata={"unit": info["unit"], "description": info["description"]}))
-    schema = pa.schema(fields, metadata={"hdtc": json.dumps(metadata)})
-    # arrays from their buffers: pa.array() would import pandas only to check for a pandas type
-    columns = [np.ascontiguousarray(values, dtype=float) for values in series.values()]
-    arrays = [pa.Array.from_buffers(pa.float64(), len(c), [None, pa.py_buffer(c)]) for c in columns]
+    fields, arrays, infos = [], [], {name: column_info(name) for name in series}
+    for name, values in series.items():
+        # arrays from their buffers: pa.array() would import pandas only to check for a pandas type
+        values = np.asarray(values, dtype=float)
+        if not _whole(name, values):
+            kind, data = pa.float64(), np.ascontiguousarray(values)
+        elif name in BOOLEAN_COLUMNS:
+            kind, data = pa.bool_(), np.packbits(values != 0.0, bitorder="little")
+        elif name in INTEGER_COLUMNS:
+            kind, data = pa.int64(), np.ascontiguousarray(values, dtype=np.int64)
+        else:
+            kind, data = pa.float64(), np.ascontiguousarray(values)
+        info = infos[name]
+        fields.append(pa.field(name, kind, metadata={"unit": info["unit"], "description": info["description"]}))
+        arrays.append(pa.Array.from_buffers(kind, len(values), [None, pa.py_buffer(data)]))
+    attrs = {**metadata, "units": {name: info["unit"] for name, info in infos.items()},
+             "descriptions": {name: info["description"] for name, info in infos.items()}}
+    schema = pa.schema(fields, metadata={"hdtc": json.dumps(metadata), "PANDAS_ATTRS": json.dumps(attrs)})
     table = pa.Table.from_arrays(arrays, schema=schema)
     sink = io.BytesIO()
     pq.write_table(table, sink)

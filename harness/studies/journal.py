@@ -194,8 +194,12 @@ def read_journal(path: Path, fields: Sequence[str], check: Optional[Callable[[di
     return rows
 
 
+WHOLE_FIELDS = ("point", "worker")  # integers: the point's index, the worker's process id
+
+
 def typed(row: dict) -> dict:
-    """A journal row (strings) with numbers as floats again."""
+    """A journal row (strings) with numbers as numbers again: the point and the worker as
+    integers (None where empty), the rest as floats (NaN where empty)."""
     result = {}
     for key, value in row.items():
         if key in ("status", "error", "key"):
@@ -203,7 +207,7 @@ def typed(row: dict) -> dict:
         elif key == "steady_state_reached":
             result[key] = value in (True, "True")
         elif value in ("", None):
-            result[key] = math.nan
+            result[key] = None if key in WHOLE_FIELDS else math.nan
         else:
-            result[key] = float(value) if key != "point" else int(value)
+            result[key] = int(float(value)) if key in WHOLE_FIELDS else float(value)
     return result

@@ -78,8 +78,15 @@ def test_series_reads_in_pandas_and_fmpy_with_no_options(tip_in_run, tmp_path):
     written = write_run(tip_in_run, tmp_path / "run")
     frame = pandas.read_csv(written["series"])
     assert list(frame.columns)[0] == "time"
-    assert all(dtype == np.float64 for dtype in frame.dtypes), frame.dtypes[frame.dtypes != np.float64]
+    whole = ["gear", "shift_in_progress"]
+    reals = frame.drop(columns=whole)
+    assert all(dtype == np.float64 for dtype in reals.dtypes), reals.dtypes[reals.dtypes != np.float64]
+    assert all(frame[name].dtype == np.int64 for name in whole), frame[whole].dtypes
     assert np.array_equal(frame["vehicle_speed"].to_numpy(), tip_in_run.data["vehicle_speed"])
+    parquet = pandas.read_parquet(written["parquet"])
+    assert (parquet["gear"].dtype, parquet["shift_in_progress"].dtype) == (np.int64, np.bool_)
+    assert parquet.attrs["units"]["vehicle_speed"] == "m/s" and parquet.attrs["scenario"] == "tip_in"
+    assert "Gear engaged" in parquet.attrs["descriptions"]["gear"]
     fmpy_table = read_csv(str(written["series"]))
     assert np.array_equal(fmpy_table["time"], tip_in_run.data["time"])
     columns = pandas.read_csv(written["columns"])

@@ -227,3 +227,17 @@ def test_the_locked_time_share_is_a_sweep_column_and_plot_choice(tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, 'plots = ["locked_time_share"]\n[parameters.lockup_torque_capacity]\n'
                                             'values = [100.0, 200.0]\n'))
     assert sweep.plots == ("locked_time_share",) and "locked_time_share" in fieldnames(sweep)
+
+
+def test_journal_rows_keep_point_and_worker_whole():
+    """A journal row read back: the point and the worker's process id are integers (the worker was
+    a float column), the figures floats, an empty figure NaN and an empty worker None."""
+    import math
+
+    from hdtc.studies.journal import typed
+
+    row = typed({"point": "3", "key": "k", "status": "ok", "error": "", "worker": "1234", "max_speed": "51.5",
+                 "dynamic_factor_max": ""})
+    assert (row["point"], row["worker"]) == (3, 1234) and all(isinstance(row[k], int) for k in ("point", "worker"))
+    assert row["max_speed"] == 51.5 and math.isnan(row["dynamic_factor_max"])
+    assert typed({"point": "4", "worker": ""})["worker"] is None
