@@ -17,6 +17,7 @@ Steps for each FMU:
 5. validate with ``fmpy validate`` and ``fmutool -check``: every problem is listed and the build
    fails if there is any.
 """
+import ast
 import hashlib
 import importlib.util
 import logging
@@ -54,6 +55,43 @@ STAMP_NAME = ".build-inputs"  # digest of the inputs of the last successful buil
 def _source_files(folder: Path) -> List[Path]:
     return sorted(p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts
                   and p.suffix in (".py", ".toml"))
+
+
+def _module_file(name: str) -> Path:
+    """The source file of a module of the bundled packages (`hdtc_physics.units`, `hdtc_fmi`)."""
+    path = FMU_SOURCES.joinpath(*name.split("."))
+    return path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+
+
+def imported_sources(model: str) -> List[Path]:
+    """The bundled packages' files an FMU's script imports, directly or through each other, lazily
+    or not (read from the sources: every import statement), with the packages' __init__.py and the
+    packages' TOML files: what its archive needs, and no more (the Engine does not carry the
+    monolithic reference)."""
+    wanted, pending = set(), [FMU_SOURCES / f"{model}.py"]
+    while pending:
+        path = pending.pop()
+        package = path.parent.relative_to(FMU_SOURCES).parts
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = ".".join(package[:len(package) - node.level + 1] + ((node.module,) if node.module else ()))
+                base = base if node.level else node.module
+                names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+            else:
+                continue
+            for name in names:
+                if name.split(".")[0] not in PACKAGES:
+                    continue
+                parts = name.split(".")
+                for depth in range(1, len(parts) + 1):  # the packages on the way are imported too
+                    found = _module_file(".".join(parts[:depth]))
+                    if found.is_file() and found not in wanted:
+                        wanted.add(found)
+                        pending.append(found)
+    data = [p for package in PACKAGES for p in _source_files(FMU_SOURCES / package) if p.suffix == ".toml"]
+    return sorted(wanted | set(data))
 
 
 def source_digest() -> str:
@@ -100,7 +138,7 @@ def stage(model: str, digest: str, folder: Path) -> List[Path]:
     project_files = []
     for package in PACKAGES:
         target = folder / bundled_name(package, model, digest)
-        for path in _source_files(FMU_SOURCES / package):
+        for path in [p for p in imported_sources(model) if FMU_SOURCES / package in p.parents]:
             destination = target / path.relative_to(FMU_SOURCES / package)
             destination.parent.mkdir(parents=True, exist_ok=True)
             destination.write_text(_rewrite_imports(path.read_text(), model, digest))

@@ -135,3 +135,20 @@ def test_each_python_source_ships_its_hash_checked_bytecode(fmus):
                 assert header[:4] == importlib.util.MAGIC_NUMBER, f"{path.name}: {cached} is for another Python"
                 assert int.from_bytes(header[4:8], "little") == 0b11, f"{path.name}: {cached} is not hash-checked"
                 assert header[8:16] == importlib.util.source_hash(archive.read(name)), f"{path.name}: {cached} is stale"
+
+
+@pytest.mark.parametrize("model, absent", [
+    ("Engine", ("reference.py", "metrics.py", "fixed_step.py", "vehicle.py", "shift_control.py")),
+    ("Vehicle", ("reference.py", "metrics.py", "fixed_step.py", "engine.py", "lockup_stepping.py")),
+    ("ShiftControl", ("reference.py", "metrics.py", "stepping.py", "engine.py", "vehicle.py")),
+])
+def test_an_fmu_archive_carries_only_the_modules_its_script_imports(fmus, model, absent):
+    """The bundled packages are cut to what the FMU's script imports (docs/fmus.md): the Engine does
+    not carry the monolithic reference, the metrics or the other FMUs' slaves."""
+    import zipfile
+
+    with zipfile.ZipFile(fmus[("Engine", "Vehicle", "ShiftControl").index(model)]) as archive:
+        modules = {name.rsplit("/", 1)[-1] for name in archive.namelist()
+                   if name.startswith("resources/_hdtc_") and name.endswith(".py")}
+    assert {"__init__.py", "slave.py", "variables.py", "units.py"} <= modules, sorted(modules)
+    assert not modules & set(absent), sorted(modules & set(absent))
