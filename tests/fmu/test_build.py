@@ -138,17 +138,24 @@ def test_each_python_source_ships_its_hash_checked_bytecode(fmus):
 
 
 @pytest.mark.parametrize("model, absent", [
-    ("Engine", ("reference.py", "metrics.py", "fixed_step.py", "vehicle.py", "shift_control.py")),
-    ("Vehicle", ("reference.py", "metrics.py", "fixed_step.py", "engine.py", "lockup_stepping.py")),
-    ("ShiftControl", ("reference.py", "metrics.py", "stepping.py", "engine.py", "vehicle.py")),
+    ("Engine", ("physics/reference.py", "physics/metrics.py", "physics/fixed_step.py", "fmi/vehicle.py",
+                "fmi/shift_control.py")),
+    ("Vehicle", ("physics/reference.py", "physics/metrics.py", "physics/fixed_step.py", "fmi/engine.py",
+                 "physics/lockup_stepping.py")),
+    ("ShiftControl", ("physics/reference.py", "physics/metrics.py", "physics/stepping.py", "fmi/engine.py",
+                      "fmi/vehicle.py")),
 ])
 def test_an_fmu_archive_carries_only_the_modules_its_script_imports(fmus, model, absent):
     """The bundled packages are cut to what the FMU's script imports (docs/fmus.md): the Engine does
     not carry the monolithic reference, the metrics or the other FMUs' slaves."""
+    import re
     import zipfile
 
     with zipfile.ZipFile(fmus[("Engine", "Vehicle", "ShiftControl").index(model)]) as archive:
-        modules = {name.rsplit("/", 1)[-1] for name in archive.namelist()
-                   if name.startswith("resources/_hdtc_") and name.endswith(".py")}
-    assert {"__init__.py", "slave.py", "variables.py", "units.py"} <= modules, sorted(modules)
+        modules = set()
+        for name in archive.namelist():  # resources/_hdtc_<package>_<model>_<digest>/<module>.py
+            found = re.fullmatch(r"resources/_hdtc_(physics|fmi)_[a-z]+_[0-9a-f]+/([a-z_]+\.py)", name)
+            if found:
+                modules.add(f"{found.group(1)}/{found.group(2)}")
+    assert {"fmi/slave.py", "fmi/variables.py", "physics/units.py"} <= modules, sorted(modules)
     assert not modules & set(absent), sorted(modules & set(absent))
