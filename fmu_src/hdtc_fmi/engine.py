@@ -53,7 +53,7 @@ class EngineSlave(HdtcSlave):
         if engagement > 0.0:
             pump_speed = self.turbine_speed
         else:
-            pump_speed = initial_pump_speed(self.model, self.initial_mode, self.idle_speed, self.fuel_supply,
+            pump_speed = initial_pump_speed(self.model, self.initial_mode, self.idle_speed, self.start_fuel_supply(),
                                             self.turbine_speed)
         return initial_lockup_state(pump_speed, self.turbine_speed, engagement), 0.0
 

@@ -54,7 +54,7 @@ class ShiftControlSlave(HdtcSlave):
         return ShiftController(schedule, parameters["sample_period"], delay)
 
     def initial_state(self) -> tuple:
-        return (self.model.initial_state(self.initial_gear, self.fuel_supply, self.initial_lockup_command), -1.0)
+        return (self.model.initial_state(self.initial_gear, self.start_fuel_supply(), self.initial_lockup_command), -1.0)
 
     def substeps(self, step: float):
         controller = self.model

@@ -289,6 +289,10 @@ class HdtcSlave(Fmi2Slave):
     def terminate(self):
         self.terminated = True
 
+    def start_fuel_supply(self) -> float:
+        """The fuel supply before t = 0: `initial_fuel_supply`, or where it is -1 the input now."""
+        return self.fuel_supply if self.initial_fuel_supply < 0.0 else self.initial_fuel_supply
+
     def _ensure_ready(self):
         """Build the model from the parameters if needed; before the first step, (re)compute the
         initial state from the current inputs (a stall start depends on fuel and turbine speed)."""

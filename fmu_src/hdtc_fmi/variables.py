@@ -84,11 +84,20 @@ KMH = "km/h"
 TURBINE_SPEED_LIMIT = 1.0e4  # rad/s
 BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, inside its resources
 
+def _initial_fuel_supply(side: str, what: str) -> FmuVariable:
+    """The fuel supply before t = 0, where a run starts from a steady cruise and its fuel steps at
+    t = 0 (a host that sets no input before initialization can still give it)."""
+    return _fmu_only("initial_fuel_supply", side, "1", f"Fuel supply {what} (a run from a steady cruise: the "
+                     "cruise fuel, the fuel_supply input stepping at t = 0); -1: the fuel_supply input at "
+                     "initialization", -1.0, lower=-1.0, upper=1.0)
+
+
 # Alone, the Engine FMU starts at the data set's initial mode, "stall": with its default turbine speed
 # 0 it is a stall test (start it at "idle" to watch the pump run up to the stall speed).
 ENGINE_VARIABLES: Tuple[FmuVariable, ...] = _parameters("engine") + (
     _max_substep("engine", 0.01),
     _tolerance("engine"),
+    _initial_fuel_supply("engine", "the initial state is found at"),
     FmuVariable("fuel_supply", "input", "1", "Fuel supply phi, fraction of full load", start=1.0, min=0.0, max=1.0),
     FmuVariable("turbine_speed", "input", "rad/s", "Turbine speed omega_T at the start of the step",
                 start=0.0, min=-TURBINE_SPEED_LIMIT, max=TURBINE_SPEED_LIMIT, display_unit=RPM),
@@ -258,6 +267,7 @@ SHIFT_CONTROL_VARIABLES: Tuple[FmuVariable, ...] = (
                              lower=1, upper=MAX_GEARS, integer=True), 1),
     _fmu_only("initial_lockup_command", "shift", "1", "Lock-up command at t = 0 (1: closed, as the Engine's "
               "initial_lockup_engagement)", 0.0, lower=0.0, upper=1.0),
+    _initial_fuel_supply("shift", "seen before t = 0, for the kick-down's rise at the first sample"),
     FmuVariable("vehicle_speed", "input", "m/s", "Vehicle speed v at the step's start, sampled at t = m T (within "
                 "a step along its derivative inputs)", start=0.0, display_unit=KMH),
     *_input_derivatives("vehicle_speed", SHIFT_CONTROL_INPUT_DERIVATIVES["vehicle_speed"], ("m/s2", "m/s3", "m/s4")),

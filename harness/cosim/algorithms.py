@@ -35,6 +35,11 @@ class BondCoupling:
 
     uses_jacobian = False  # the vehicle integrates with the engine's interface Jacobian (and its inertia term)
     has_estimate = False   # `miss` estimates a step's coupling error
+    # every output of a communication point is read before any input changes (textbook Jacobi):
+    # a sampled FMU's commands are those on the inputs of the point before, and a command into the
+    # engine does not re-send its torque; else the commands follow the inputs at the instant and
+    # move the torque at once
+    outputs_before_inputs = False
 
     def __init__(self, engine: FmuInstance, vehicle: FmuInstance, coupling: Coupling, carry_inertia: bool = True):
         self.engine, self.vehicle = engine, vehicle
@@ -112,6 +117,8 @@ class GaussSeidel(BondCoupling):
 
 
 class Jacobi(BondCoupling):
+    outputs_before_inputs = True
+
     def step(self, t: float, h: float) -> int:
         """Both step from t_k; then all outputs are read before any input changes, so the
         engine's torque at t_k+1 still reflects the turbine speed of t_k (classic Jacobi, as

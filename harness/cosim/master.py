@@ -334,17 +334,24 @@ class Master:
         return control.count, steady, self.iterations
 
     def _sample_due(self, t: float):
-        """The sampled FMUs with a sample instant at `t`: their decisions there act there."""
+        """The sampled FMUs with a sample instant at `t`: their decisions there act there. With a
+        scheme that reads every output before it sets any input (textbook Jacobi, as libcosim's
+        fixed-step algorithm), a decision at t is on the inputs of the communication point before
+        (what such a host has passed it by then), and a command into the engine reaches the vehicle's
+        torque a step later."""
+        textbook = self.bond.outputs_before_inputs
         for sampled in self.sampled:
             if sampled.due(t):
-                sampled.present()
+                sampled.present(sampled.earlier if textbook else None)
                 changed = sampled.deliver(lambda connection, value: [log.commanded(connection, t, value)
                                                                      for log in self.logs])
                 if any(connection.starts_shift for connection in changed):
                     self.bond.restart()  # a new gear starts a shift: the turbine's rate jumps
-                if any(connection.target == self.system.bond.engine for connection in changed):
+                if not textbook and any(connection.target == self.system.bond.engine for connection in changed):
                     self.bond.exchange()  # a new command to the engine moves the torque's rate at once
                 sampled.sample(t)
+            if textbook:
+                sampled.earlier = sampled.sources.read()
 
     def _step(self, t: float, inputs: tuple, stop_value: Optional[float]) -> Optional[tuple]:
         """One communication step from t: (its end, the inputs, the acceleration and stop value

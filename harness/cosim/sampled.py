@@ -42,6 +42,7 @@ class Sampled:
         self.targets = [fmus[c.target].port([c.input], self.fmu.variables[c.output].type) for c in self.links]
         self.delivered: List[object] = [None] * len(self.links)
         self.held_changed = False  # an input that is not placed within a step changed over the last step
+        self.earlier: Optional[list] = None  # its sources at the last communication point (textbook Jacobi)
 
     def deliver(self, notify: Callable[[Connection, object], object]) -> List[Connection]:
         """Its outputs at this sample instant (`present` gave it the inputs there; they hold from
@@ -60,10 +61,10 @@ class Sampled:
         index = round(time / self.period)
         return index > self.last_sample and on_time(time, index * self.period)
 
-    def present(self):
+    def present(self, values: Optional[list] = None):
         """Its inputs at a sample instant: their sources as they are now (held over its step), on
-        which its outputs there depend."""
-        self.inputs.write(self.sources.read())
+        which its outputs there depend; or `values` (the sources at an earlier point, where given)."""
+        self.inputs.write(self.sources.read() if values is None else values)
         if self.extrapolating:
             self.derivatives.write([0.0] * self.derivatives.count)
             self.extrapolating = False

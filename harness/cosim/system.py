@@ -119,7 +119,7 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
     if role == SHIFT_CONTROL:
         setup = scenario.transmission
         return {"schedule_file": str(setup.schedule_file), "sample_period": setup.sample_period,
-                "decision_delay": setup.decision_delay,
+                "decision_delay": setup.decision_delay, "initial_fuel_supply": scenario.run.fuel_supply_at_start,
                 "initial_gear": parameters.initial_gear,
                 "initial_lockup_command": parameters.initial_lockup_engagement}
     values = {name: getattr(parameters, name) for name in side_parameters(parameters.__dict__, role)}
@@ -128,7 +128,8 @@ def fmu_parameters(scenario: Scenario, role: str) -> Dict[str, object]:
                       converter_file=parameters.converter_file, initial_mode=parameters.initial_mode,
                       idle_speed=parameters.idle_speed, max_substep=coupling.engine_max_substep,
                       tolerance=coupling.integration_tolerance,
-                      initial_lockup_engagement=parameters.initial_lockup_engagement)
+                      initial_lockup_engagement=parameters.initial_lockup_engagement,
+                      initial_fuel_supply=scenario.run.fuel_supply_at_start)
     else:
         values.update(initial_speed=scenario.initial_speed, initial_gear=parameters.initial_gear,
                       max_substep=coupling.vehicle_max_substep, tolerance=coupling.integration_tolerance)

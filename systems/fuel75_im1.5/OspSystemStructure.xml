@@ -57,6 +57,9 @@
         <InitialValue variable="initial_lockup_engagement">
           <Real value="0.0"/>
         </InitialValue>
+        <InitialValue variable="initial_fuel_supply">
+          <Real value="0.75"/>
+        </InitialValue>
         <InitialValue variable="fuel_supply">
           <Real value="0.75"/>
         </InitialValue>

@@ -232,25 +232,32 @@ def test_vehicle_alone_shifts_on_its_gear_command(fmus, tmp_path):
     assert rows[-1]["clutch_heat"] > 0.0
 
 
-@pytest.mark.parametrize("kind", ["osp", "ssp"])
-def test_the_three_fmu_system_in_libcosim(fmus, tmp_path, kind):
-    """Exported with the ShiftControl FMU (stepped at its sample period in OSP), libcosim's
-    fixed-step Jacobi run equals the harness's Jacobi run to rounding, shift included."""
-    scenario = load_scenario(ROOT / "scenarios" / "automatic" / "two_speed.toml")
+AUTOMATIC = sorted(p.stem for p in (ROOT / "scenarios" / "automatic").glob("*.toml"))
+
+
+@pytest.mark.parametrize("name, kind", [(name, "osp") for name in AUTOMATIC]
+                         + [("two_speed", "ssp"), ("four_speed_lockup", "ssp")])
+def test_the_three_fmu_system_in_libcosim(fmus, tmp_path, name, kind):
+    """Every automatic scenario exported with the ShiftControl FMU: libcosim's fixed-step Jacobi run
+    (every output read before any input changes) equals the harness's `jacobi` run to rounding,
+    over its shifts, lock-ups and kick-downs (the first 90 s of each)."""
+    scenario = load_scenario(ROOT / "scenarios" / "automatic" / f"{name}.toml")
+    stop = min(scenario.run.max_time, 90.0)
     scenario = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", step_control="fixed"),
-                       run=replace(scenario.run, max_time=70.0))
+                       run=replace(scenario.run, max_time=stop))
     record = cosimulate(scenario)
-    assert len(record.shifts) == 1
     files = export(scenario, kind, tmp_path / "system")
     system = files[0].parent if kind == "osp" else files[1]
     out = tmp_path / "trace.csv"
     completed = subprocess.run([sys.executable, "-m", "hdtc", "libcosim", str(system), "--kind", kind, "--step",
-                                "0.05", "--stop", "70", "--out", str(out)], capture_output=True, text=True,
+                                "0.05", "--stop", repr(stop), "--out", str(out)], capture_output=True, text=True,
                                timeout=600, cwd=ROOT)
     assert completed.returncode == 0, completed.stderr
     trace = read_series_csv(out)
-    speed = record.data["vehicle_speed"][1:len(trace["time"]) + 1]
-    error = np.max(np.abs(trace["vehicle_speed"] - speed) / np.maximum(speed, 1.0))
-    assert error < 1e-9, f"vehicle speed differs by {error:.2e}"
-    ratio = trace["turbine_speed"] / np.maximum(trace["vehicle_speed"], 1e-9)
-    assert ratio[0] > 1.4 * ratio[-1], "the turbine-to-wheel ratio fell: libcosim shifted too"
+    for column in ("vehicle_speed", "turbine_speed"):
+        harness = record.data[column][1:len(trace["time"]) + 1]
+        error = np.max(np.abs(trace[column] - harness) / np.maximum(np.abs(harness), 1.0))
+        assert error < 1e-9, f"{name} ({kind}): {column} differs by {error:.2e}"
+    if name == "two_speed":
+        ratio = trace["turbine_speed"] / np.maximum(trace["vehicle_speed"], 1e-9)
+        assert len(record.shifts) == 1 and ratio[0] > 1.4 * ratio[-1], "libcosim shifted too"
