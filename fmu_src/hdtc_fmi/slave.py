@@ -39,9 +39,8 @@ from hdtc_physics.data import DataError, load_powertrain
 from hdtc_physics.numerics import MAX_SUBSTEPS, substep_count
 from hdtc_physics.parameters import ParameterError
 
-from .variables import BUNDLED_DATA_FOLDER, FmuVariable, start_values
+from .variables import AUTHOR, BUNDLED_DATA_FOLDER, FmuVariable, start_values
 
-AUTHOR = "hdtc-fmu"
 FMI_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 DEFAULT_DATA = Path(BUNDLED_DATA_FOLDER) / "powertrain.toml"  # inside the FMU's resources folder
 AFTER_TERMINATE = "after fmi2Terminate only gets, FMU states, fmi2Reset and fmi2FreeInstance are allowed (FMI 2.0)"

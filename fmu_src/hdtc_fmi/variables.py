@@ -82,6 +82,7 @@ KMH = "km/h"
 # times the paper's pump speed at the engine's governed 6913 rpm), while the paper's car turns it at 2800 rad/s at
 # 60 m/s, and at 5800 rad/s at 77 m/s (its terminal speed down a 30 % grade, fuel cut) in a 2.4 first gear.
 TURBINE_SPEED_LIMIT = 1.0e4  # rad/s
+AUTHOR = "hdtc-fmu"  # every FMU's and container's author
 BUNDLED_DATA_FOLDER = "data"  # where an FMU carries the default data files, inside its resources
 
 def _initial_fuel_supply(side: str, what: str) -> FmuVariable:

@@ -15,3 +15,13 @@ def version() -> str:
         return metadata.version("hdtc-fmu")
     except metadata.PackageNotFoundError:  # run from a source tree without installing
         return "0+unknown"
+
+
+def licence() -> str:
+    """The project's licence, as pyproject.toml declares it."""
+    import tomllib
+
+    try:
+        return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["license"]
+    except (OSError, KeyError, tomllib.TOMLDecodeError):
+        return "see the project's repository"

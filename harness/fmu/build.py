@@ -30,15 +30,15 @@ import tempfile
 import uuid
 import zipfile
 from pathlib import Path
-from typing import Dict, Iterable, List
+from typing import Dict, Iterable, List, Optional, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree
 
-from hdtc_fmi.variables import (BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES, SHIFT_CONTROL_INPUT_DERIVATIVES,
-                                UNITS)
+from hdtc_fmi.variables import (AUTHOR, BUNDLED_DATA_FOLDER, DISPLAY_UNITS, FMU_VARIABLES,
+                                SHIFT_CONTROL_INPUT_DERIVATIVES, UNITS)
 
 from ..core.errors import BuildError
-from ..core.project import BUILD_DIR, ROOT, version
+from ..core.project import BUILD_DIR, ROOT, licence, version
 
 FMU_SOURCES = ROOT / "fmu_src"
 DEFAULT_DATA = ROOT / "data" / "paper"
@@ -48,6 +48,7 @@ DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_tabl
 FIXED_TIMESTAMP = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c2a52-3b55-4f0e-9a4c-8d3e2b7a91c0")
 PROJECT_VERSION = version()
+PROJECT_LICENSE = licence()
 MODELS = ("Engine", "Vehicle", "ShiftControl")
 STAMP_NAME = ".build-inputs"  # digest of the inputs of the last successful build
 
@@ -156,18 +157,10 @@ def _format_number(value: float) -> str:
     return repr(float(value))
 
 
-def complete_model_description(xml_bytes: bytes, model: str, guid: str) -> bytes:
-    """Units, bounds, descriptions and model structure from the variable table; fixed GUID."""
-    root = ElementTree.fromstring(xml_bytes)
-    variables = {v.name: v for v in FMU_VARIABLES[model]}
-    root.set("guid", "{" + guid + "}")
-    root.attrib.pop("generationDateAndTime", None)
-    root.set("generationTool", f"PythonFMU 0.7.0, completed by hdtc-fmu {PROJECT_VERSION} build_fmu.py")
-    root.set("version", PROJECT_VERSION)
-
-    used_units = sorted({v.unit for v in variables.values() if v.type == "Real"})
+def _insert_units(root: ElementTree.Element, used_units: Iterable[str]) -> None:
+    """The UnitDefinitions of `used_units` (base units, display units), after CoSimulation."""
     unit_definitions = ElementTree.Element("UnitDefinitions")
-    for name in used_units:
+    for name in sorted(set(used_units)):
         unit = ElementTree.SubElement(unit_definitions, "Unit", name=name)
         ElementTree.SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
         for display, factor in DISPLAY_UNITS.get(name, {}).items():
@@ -175,6 +168,27 @@ def complete_model_description(xml_bytes: bytes, model: str, guid: str) -> bytes
     children = list(root)
     position = next(k for k, child in enumerate(children) if child.tag == "CoSimulation") + 1
     root.insert(position, unit_definitions)
+
+
+def _identify(root: ElementTree.Element, description: Optional[str] = None) -> None:
+    """The project as author, its version and licence (pyproject.toml's) on a model description."""
+    root.set("author", AUTHOR)
+    root.set("version", PROJECT_VERSION)
+    root.set("license", PROJECT_LICENSE)
+    root.set("copyright", f"{AUTHOR} contributors, {PROJECT_LICENSE} licence")
+    if description is not None:
+        root.set("description", description)
+
+
+def complete_model_description(xml_bytes: bytes, model: str, guid: str) -> bytes:
+    """Units, bounds, descriptions and model structure from the variable table; fixed GUID."""
+    root = ElementTree.fromstring(xml_bytes)
+    variables = {v.name: v for v in FMU_VARIABLES[model]}
+    root.set("guid", "{" + guid + "}")
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("generationTool", f"PythonFMU 0.7.0, completed by hdtc-fmu {PROJECT_VERSION} build_fmu.py")
+    _identify(root)
+    _insert_units(root, (v.unit for v in variables.values() if v.type == "Real"))
 
     index_of: Dict[str, int] = {}
     for index, element in enumerate(root.find("ModelVariables"), start=1):
@@ -461,4 +475,51 @@ def build_container(destination: Path = BUILD_DIR, step: float = CONTAINER_STEP,
         container.make_fmu(f"{name}.fmu", step_size=step, sequential=True)
     finally:
         toolbox.removeFilter(expected)
+    _complete_container(destination / f"{name}.fmu", models)
     return destination / f"{name}.fmu"
+
+
+def _container_variable(name: str, causality: str, models: Sequence[str]):
+    """The variable table entry behind a container's variable: `engine.mass`-style names are an
+    embedded FMU's parameter or local, plain names an output (or a driven input) of the first
+    embedded FMU that has one of that name and causality; None for the container's `time`."""
+    prefix, _, rest = name.partition(".")
+    for model in models:
+        table = {v.name: v for v in FMU_VARIABLES[model]}
+        if rest and prefix == model.lower() and rest in table:
+            return table[rest]
+        if not rest and name in table and table[name].causality == causality:
+            return table[name]
+    return None
+
+
+def _complete_container(fmu: Path, models: Sequence[str]) -> None:
+    """The container's model description as the FMUs' own: the project as author with its licence
+    (the toolbox writes "Proprietary"), a description that says what it holds, and every Real
+    variable's unit with the unit definitions (the toolbox copies descriptions but no units)."""
+    with zipfile.ZipFile(fmu) as archive:
+        entries = {info.filename: archive.read(info) for info in archive.infolist() if not info.is_dir()}
+    root = ElementTree.fromstring(entries["modelDescription.xml"])
+    _identify(root, f"The {', '.join(models[:-1])} and {models[-1]} FMUs of hdtc-fmu in one container "
+                    "(FMU Manipulation Toolbox), stepped in that order at a fixed internal step")
+    used = []
+    for element in root.find("ModelVariables"):
+        real = element.find("Real")
+        if element.get("causality") == "independent":
+            if real is not None:
+                real.set("unit", "s")
+                used.append("s")
+            continue
+        spec = _container_variable(element.get("name"), element.get("causality"), models)
+        if real is not None and spec is not None:
+            real.set("unit", spec.unit)
+            if spec.display_unit:
+                real.set("displayUnit", spec.display_unit)
+            used.append(spec.unit)
+    _insert_units(root, used)
+    entries["modelDescription.xml"] = ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True)
+    temporary = fmu.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+    temporary.replace(fmu)

@@ -21,6 +21,27 @@ def test_both_validators_report_no_problem(fmus):
         assert problems == [], f"{path.name}: {problems}"
 
 
+@pytest.mark.parametrize("name", ["Powertrain", "AutomaticPowertrain"])
+def test_the_containers_are_validated_and_described_like_the_fmus(fmus, name):
+    """Each container passes both validators, names the project as author with its licence (the
+    toolbox wrote "Proprietary"), and gives every Real variable a defined unit and a description."""
+    from support import built_container
+
+    container = built_container(name)
+    assert validation_problems(container) == [], name
+    root = model_description(container)
+    assert (root.get("author"), root.get("license")) == ("hdtc-fmu", "MIT")
+    units = {unit.get("name") for unit in root.find("UnitDefinitions")}
+    for variable in root.find("ModelVariables"):
+        real = variable.find("Real")
+        if real is not None:
+            assert real.get("unit") in units, f"{name}: {variable.get('name')} has unit {real.get('unit')!r}"
+        if variable.get("causality") != "independent":
+            assert variable.get("description"), f"{name}: {variable.get('name')} has no description"
+    speed = next(v for v in root.find("ModelVariables") if v.get("name") == "vehicle_speed").find("Real")
+    assert (speed.get("unit"), speed.get("displayUnit")) == ("m/s", "km/h")
+
+
 @pytest.mark.parametrize("model", ["Engine", "Vehicle", "ShiftControl"])
 def test_model_description_is_complete(fmus, model):
     root = model_description(fmus[("Engine", "Vehicle", "ShiftControl").index(model)])
