@@ -204,12 +204,14 @@ def build(out: Optional[PathLike] = None, *, container: bool = False, validate: 
     return built
 
 
-def export(scenario: Union[Scenario, PathLike], form: str, out: PathLike, **overrides) -> List[Path]:
-    """Write a scenario as an SSP or OSP system structure."""
+def export(scenario: Union[Scenario, PathLike], form: str, out: PathLike, note: Optional[str] = None,
+           **overrides) -> List[Path]:
+    """Write a scenario as an SSP or OSP system structure, with `note` in its description (default:
+    the coupling error a fixed-step Jacobi host should expect at its step, `host_coupling_note`)."""
     from .interop.export import export as write_export
 
     form, out = arguments.choice("form", form, arguments.FORMATS), arguments.path("out", out)
-    return write_export(_scenario(scenario, overrides), form, out)
+    return write_export(_scenario(scenario, overrides), form, out, note)
 
 
 def match(data: PathLike = PAPER_DATA, fractions: Sequence[float] = (0.75, 0.8, 0.85), fuel: float = 1.0):

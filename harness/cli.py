@@ -292,9 +292,15 @@ def command_export(args) -> int:
     from . import api
     from .core.files import check_output_folder
 
+    from .interop.export import host_coupling_note
+    from .scenarios.scenario import load_scenario
+
     check_output_folder(args.out)
-    for path in api.export(args.scenario, args.format, args.out):
+    scenario = load_scenario(args.scenario)
+    note = host_coupling_note(scenario)
+    for path in api.export(scenario, args.format, args.out, note=note):
         print(f"wrote {path}")
+    print(note)
     return EXIT_OK
 
 

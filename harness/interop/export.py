@@ -17,7 +17,7 @@ import os
 import zipfile
 from dataclasses import replace
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Optional
 from xml.dom import minidom
 from xml.etree import ElementTree
 
@@ -33,6 +33,7 @@ OSP_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+HOST_TARGET = 1e-3  # the D_max error the export's note names a fixed-step host's step for
 
 
 def _portable(value, variable) -> object:
@@ -81,8 +82,9 @@ def _value_text(kind: str, value) -> str:
     return repr(float(value))
 
 
-def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
-    """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`)."""
+def osp_document(scenario: Scenario, sources: Dict[str, str], note: str = "") -> bytes:
+    """OspSystemStructure.xml (libcosimpy 0.0.6 wants `<Algorithm>fixedStep</Algorithm>`), `note`
+    as a comment at its top (the format has no description)."""
     ElementTree.register_namespace("", OSP_NAMESPACE)
     system = scenario_system(fixed_steps(scenario))
 
@@ -93,6 +95,8 @@ def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
         return node
 
     root = ElementTree.Element(f"{{{OSP_NAMESPACE}}}OspSystemStructure", version="0.1")
+    if note:
+        root.append(ElementTree.Comment(f" {note} "))
     step = repr(scenario.coupling.communication_step)
     element(root, "StartTime", "0.0")
     element(root, "BaseStepSize", step)
@@ -116,8 +120,9 @@ def osp_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
     return _pretty(root)
 
 
-def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
-    """SystemStructure.ssd (SSP 1.0): components, connectors, parameter bindings, connections."""
+def ssd_document(scenario: Scenario, sources: Dict[str, str], note: str = "") -> bytes:
+    """SystemStructure.ssd (SSP 1.0): components, connectors, parameter bindings, connections;
+    `note` after the scenario's description in the system's."""
     for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV)):
         ElementTree.register_namespace(prefix, uri)
     system = scenario_system(fixed_steps(scenario))
@@ -127,7 +132,8 @@ def ssd_document(scenario: Scenario, sources: Dict[str, str]) -> bytes:
 
     root = ElementTree.Element(f"{{{SSD}}}SystemStructureDescription", version="1.0", name=scenario.name,
                                generationTool=f"hdtc-fmu {PROJECT_VERSION} (hdtc export)")
-    ssd_system = element(root, SSD, "System", name="powertrain", description=scenario.description or scenario.name)
+    ssd_system = element(root, SSD, "System", name="powertrain",
+                         description=" ".join(filter(None, (scenario.description or scenario.name, note))))
     elements = element(ssd_system, SSD, "Elements")
     wired = links(system)
     exchanged = {(r, n) for link in wired for r, n in ((link.source, link.output), (link.target, link.input))}
@@ -174,28 +180,47 @@ def fixed_steps(scenario: Scenario) -> Scenario:
     return replace(scenario, coupling=replace(scenario.coupling, step_control="fixed"))
 
 
-def export(scenario: Scenario, form: str, folder: Path) -> List[Path]:
+def host_coupling_note(scenario: Scenario) -> str:
+    """What a fixed-step host running the exported system with libcosim's algorithm (Jacobi) should
+    expect at its step: D_max's relative error, measured by the harness's `jacobi` at that step (the
+    same scheme, equal to libcosim to rounding) against the monolithic reference, and the step that
+    keeps it within 1e-3 (the scheme is first order: the error falls as the step)."""
+    from ..results.runs import cosimulate, solve
+
+    step = scenario.coupling.communication_step
+    jacobi = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", step_control="fixed"))
+    found, exact = cosimulate(jacobi).metrics["dynamic_factor_max"], solve(scenario).metrics["dynamic_factor_max"]
+    error = (found - exact) / abs(exact)
+    within = step * min(1.0, HOST_TARGET / abs(error)) if error else step
+    return (f"A fixed-step Jacobi host (libcosim's algorithm) at {step:g} s: D_max {error:+.1e} relative to the "
+            f"monolithic reference; the scheme is first order, so steps of {within:.2g} s or less keep D_max "
+            f"within {HOST_TARGET:g} (or run it in hdtc, whose default coupling holds 1e-4).")
+
+
+def export(scenario: Scenario, form: str, folder: Path, note: Optional[str] = None) -> List[Path]:
     """Write the system structure of `scenario` in `folder` (fixed steps of its communication step:
-    `fixed_steps`); returns the files written."""
+    `fixed_steps`), with `note` (default `host_coupling_note`) in its description; returns the files
+    written."""
     from ..core.files import atomic_write
 
     fmus = _fmu_files(scenario)
     for path in fmus.values():  # a system of files that are not FMUs runs nowhere
         read_fmu_description(path)
+    note = host_coupling_note(scenario) if note is None else note
     folder.mkdir(parents=True, exist_ok=True)
     relative = relative_sources(scenario, folder)
     if form == "osp":
         target = folder / "OspSystemStructure.xml"
-        atomic_write(target, osp_document(scenario, relative))
+        atomic_write(target, osp_document(scenario, relative, note))
         return [target]
     ssd = folder / "SystemStructure.ssd"
-    atomic_write(ssd, ssd_document(scenario, relative))
+    atomic_write(ssd, ssd_document(scenario, relative, note))
     inside = {role: f"resources/{path.name}" for role, path in fmus.items()}
     archive = folder / f"{scenario.name}.ssp"
     temporary = archive.with_suffix(".ssp.tmp")
     with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as ssp:
         ssp.writestr(zipfile.ZipInfo("SystemStructure.ssd", FIXED_TIMESTAMP),
-                     ssd_document(scenario, inside))
+                     ssd_document(scenario, inside, note))
         for role, path in fmus.items():
             ssp.writestr(zipfile.ZipInfo(inside[role], FIXED_TIMESTAMP), path.read_bytes())
     temporary.replace(archive)

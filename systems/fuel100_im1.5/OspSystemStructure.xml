@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <OspSystemStructure xmlns="http://opensimulationplatform.com/MSMI/OSPSystemStructure" version="0.1">
+  <!-- A fixed-step Jacobi host (libcosim's algorithm) at 0.05 s: D_max +6.1e-02 relative to the monolithic reference; the scheme is first order, so steps of 0.00082 s or less keep D_max within 0.001 (or run it in hdtc, whose default coupling holds 1e-4). -->
   <StartTime>0.0</StartTime>
   <BaseStepSize>0.05</BaseStepSize>
   <Algorithm>fixedStep</Algorithm>

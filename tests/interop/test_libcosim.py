@@ -76,20 +76,46 @@ def test_libcosim_matches_the_harness_jacobi_run(harness_jacobi, tmp_path, kind)
 
 
 def test_shipped_systems_are_current_and_valid(fmus, tmp_path):
-    """systems/<case>/ holds what `hdtc export` writes now; the .ssd and .ssp validate against SSP 1.0."""
+    """systems/<case>/ holds what `hdtc export` writes now (with the note on a fixed-step host's
+    coupling error that it carries, checked on its own below); the .ssd and .ssp validate against SSP 1.0."""
     for case in PAPER_CASES:
         folder = ROOT / "systems" / case
         scenario = load_scenario(PAPER_FOLDER / f"{case}.toml")
         sources = relative_sources(scenario, folder)
-        assert (folder / "OspSystemStructure.xml").read_bytes() == osp_document(scenario, sources), (
+        shipped = (folder / "OspSystemStructure.xml").read_text()
+        note = shipped.split("<!-- ", 1)[1].split(" -->", 1)[0]
+        assert note.startswith("A fixed-step Jacobi host (libcosim's algorithm) at 0.05 s: D_max +"), note
+        assert shipped.encode() == osp_document(scenario, sources, note), (
             f"systems/{case}/OspSystemStructure.xml is out of date: `hdtc export ... --format osp`")
-        assert (folder / "SystemStructure.ssd").read_bytes() == ssd_document(scenario, sources), (
+        assert (folder / "SystemStructure.ssd").read_bytes() == ssd_document(scenario, sources, note), (
             f"systems/{case}/SystemStructure.ssd is out of date: `hdtc export ... --format ssp`")
         validate_tree(etree.parse(str(folder / "SystemStructure.ssd")).getroot(), "SystemStructureDescription.xsd")
-    archive = export(load_scenario(CASE), "ssp", tmp_path)[1]
+    archive = export(load_scenario(CASE), "ssp", tmp_path, note="")[1]
     read_ssd(str(archive), validate=True)
 
 
 def test_scenarios_with_events_cannot_be_exported(tmp_path):
     with pytest.raises(ScenarioError, match="has 1 timed event"):
         export(load_scenario(ROOT / "scenarios" / "tip_in.toml"), "osp", tmp_path)
+
+
+def test_the_export_states_the_coupling_error_a_fixed_step_host_should_expect(fmus):
+    """`host_coupling_note` on fuel100_im1.5 at 0.05 s: D_max's error of the harness's jacobi (what
+    libcosim runs, to rounding) against the reference, and the step that keeps it within 1e-3; the
+    scheme is first order, so at half the step the error is half (measured: 6.06e-2 and 3.03e-2, ratio 2.00)."""
+    from dataclasses import replace
+
+    from hdtc.interop.export import host_coupling_note
+    from hdtc.results.runs import cosimulate, solve
+
+    scenario = load_scenario(PAPER_FOLDER / "fuel100_im1.5.toml")
+    exact = solve(scenario).metrics["dynamic_factor_max"]
+    errors = {}
+    for step in (0.05, 0.025):
+        jacobi = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", step_control="fixed",
+                                                    communication_step=step))
+        errors[step] = (cosimulate(jacobi).metrics["dynamic_factor_max"] - exact) / exact
+    assert 1.7 < errors[0.05] / errors[0.025] < 2.3, errors
+    note = host_coupling_note(scenario)
+    assert f"at 0.05 s: D_max {errors[0.05]:+.1e} relative to the monolithic reference" in note, note
+    assert f"steps of {0.05 * 1e-3 / abs(errors[0.05]):.2g} s or less keep D_max within 0.001" in note, note
