@@ -54,7 +54,8 @@ def driven_system(scenario, fmu, pedal):
     (instead of the run's input), the engine starting at that fuel supply."""
     system = scenario_system(scenario)
     engine = system.instance("engine")
-    instances = tuple(replace(i, parameters={**i.parameters, "fuel_supply": pedal}) if i is engine else i
+    start = {"fuel_supply": pedal, "initial_fuel_supply": pedal}
+    instances = tuple(replace(i, parameters={**i.parameters, **start}) if i is engine else i
                       for i in system.instances)
     return replace(system, instances=instances + (Instance("driver", "Driver", fmu, {"pedal": pedal}, 0.1),),
                    connections=system.connections + (Connection("driver", "fuel_supply", "engine", "fuel_supply"),),
