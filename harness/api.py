@@ -122,7 +122,8 @@ def sweep(sweep_file: PathLike, out: PathLike = "out/sweeps", *, solver: str = "
     if plots:
         files["plots"] = [str(p) for p in result.plots]
     frame = pandas.DataFrame([typed(r) for r in result.rows])
-    frame.attrs.update(name=definition.name, files=files, failed=len(result.failed), points=len(result.rows))
+    frame.attrs.update(name=definition.name, files=files, failed=len(result.failed), points=len(result.rows),
+                       ran=result.ran)
     return frame
 
 

@@ -315,12 +315,14 @@ def command_sweep(args) -> int:
     attrs = frame.attrs
     failed = frame[frame["status"] != "ok"]
     if args.json:
-        _print_json({"name": attrs["name"], "points": attrs["points"], "failed": attrs["failed"],
+        _print_json({"name": attrs["name"], "points": attrs["points"], "ran": attrs["ran"], "failed": attrs["failed"],
                      "files": attrs["files"],
                      "failures": [{"point": int(r["point"]), "error": r["error"]} for _, r in failed.iterrows()]})
     else:
-        print(f"{attrs['points']} point(s), {attrs['failed']} failed; table in {attrs['files']['parquet']} and "
-              f"{attrs['files']['table']}")
+        done = attrs["points"] - attrs["ran"]
+        resumed = (f" ({attrs['ran']} run now, {done} done before and kept)" if done else "")
+        print(f"{attrs['points']} point(s){resumed}, {attrs['failed']} failed; table in {attrs['files']['parquet']} "
+              f"and {attrs['files']['table']}")
         for _, row in failed.head(10).iterrows():
             print(f"  point {int(row['point'])} failed: {row['error']}")
         for path in attrs["files"].get("plots", []):

@@ -179,16 +179,11 @@ class HdtcSlave(Fmi2Slave):
         if is_parameter and self.initialized:  # refused before it changes anything
             self.refuse(f"{name}: a fixed parameter cannot change after initialization (set {value!r} ignored)")
             return
-        if not is_parameter:
-            try:
-                self.check_input(name, value)
-            except StepRejected as reason:
-                self.refuse(f"set: {reason} (ignored: {name} stays {getattr(self, name)!r})")
-                return
-        setattr(self, name, value)
-        self._outputs = None
-        if not self.initialized:  # before the first step the initial state follows the inputs
-            self._state_outputs = None
+        if is_parameter:
+            setattr(self, name, value)
+        elif not self._set_input(name, value):
+            return
+        self._inputs_changed()
         if is_parameter:
             self.model = None
 
@@ -248,13 +243,21 @@ class HdtcSlave(Fmi2Slave):
             self._set_values(Real, vrs, values)
             return
         for vr, value in zip(vrs, values):
-            name = inputs[vr]
-            try:
-                self.check_input(name, value)
-            except StepRejected as reason:
-                self.refuse(f"set: {reason} (ignored: {name} stays {getattr(self, name)!r})")
-                continue
-            setattr(self, name, value)
+            self._set_input(inputs[vr], value)
+        self._inputs_changed()
+
+    def _set_input(self, name: str, value) -> bool:
+        """An input set once checked; where the check fails it is refused and stays (False)."""
+        try:
+            self.check_input(name, value)
+        except StepRejected as reason:
+            self.refuse(f"set: {reason} (ignored: {name} stays {getattr(self, name)!r})")
+            return False
+        setattr(self, name, value)
+        return True
+
+    def _inputs_changed(self):
+        """The outputs follow the inputs; before the first step the initial state does too."""
         self._outputs = None
         if not self.initialized:
             self._state_outputs = None

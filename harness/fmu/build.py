@@ -43,8 +43,13 @@ from ..core.project import BUILD_DIR, ROOT, licence, version
 FMU_SOURCES = ROOT / "fmu_src"
 DEFAULT_DATA = ROOT / "data" / "paper"
 PACKAGES = ("hdtc_physics", "hdtc_fmi")
+# the data every FMU carries in resources/data: the paper's data set, curves and every shipped schedule,
+# so that a system exported from a shipped scenario refers to them relatively and travels
 DATA_FILES = ("powertrain.toml", "engine_full_load.toml", "engine_full_load_table.toml",
-              "converter_lambda.toml", "converter_j643.toml", "shift_schedule.toml")
+              "converter_lambda.toml", "converter_j643.toml", "shift_schedule.toml",
+              "four_speed_shift_schedule.toml", "four_speed_comfort_schedule.toml",
+              "four_speed_comfort_lockup_schedule.toml", "four_speed_lockup_schedule.toml",
+              "two_speed_lockup_schedule.toml", "locked_first_gear_schedule.toml")
 FIXED_TIMESTAMP = (1980, 1, 1, 0, 0, 0)
 GUID_NAMESPACE = uuid.UUID("6f1c2a52-3b55-4f0e-9a4c-8d3e2b7a91c0")
 PROJECT_VERSION = version()

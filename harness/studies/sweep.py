@@ -274,6 +274,7 @@ class SweepResult:
     table: Path          # the complete journal (CSV)
     parquet: Path
     plots: List[Path]    # the plots drawn (none with plots=False)
+    ran: int = 0         # the points run now (the rest were done before: --resume)
 
     @property
     def failed(self) -> List[dict]:
@@ -348,7 +349,7 @@ def _run_points(sweep: Sweep, journal: Journal, client, rows, missing, solver, p
                                 "solver": solver, "sweep_file": str(sweep.path)}, staged, [p.name for p in drawn])
     finally:
         staged.discard()
-    return SweepResult(sweep, rows, table, parquet, drawn)
+    return SweepResult(sweep, rows, table, parquet, drawn, len(missing))
 
 
 def progress_bar(enabled: bool, total: int, initial: int, unit: str = "point", desc: str = "sweep"):

@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -261,3 +262,31 @@ def test_the_three_fmu_system_in_libcosim(fmus, tmp_path, name, kind):
     if name == "two_speed":
         ratio = trace["turbine_speed"] / np.maximum(trace["vehicle_speed"], 1e-9)
         assert len(record.shifts) == 1 and ratio[0] > 1.4 * ratio[-1], "libcosim shifted too"
+
+
+def test_an_exported_ssp_of_a_shipped_scenario_travels(fmus, tmp_path):
+    """The .ssp of four_speed_lockup refers to its lock-up schedule inside the ShiftControl FMU it
+    carries (every shipped schedule is bundled), so moved to another folder, with the export's
+    folder gone, it runs in libcosim as it did: the harness's jacobi to rounding."""
+    import shutil
+
+    scenario = load_scenario(ROOT / "scenarios" / "automatic" / "four_speed_lockup.toml")
+    scenario = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", step_control="fixed"),
+                       run=replace(scenario.run, max_time=90.0))
+    archive = export(scenario, "ssp", tmp_path / "exported", note="")[1]
+    with zipfile.ZipFile(archive) as ssp:
+        ssd = ssp.read("SystemStructure.ssd").decode()
+    assert "data/four_speed_lockup_schedule.toml" in ssd and str(ROOT) not in ssd, "no absolute path"
+    moved = tmp_path / "elsewhere" / "moved.ssp"
+    moved.parent.mkdir()
+    shutil.move(archive, moved)
+    shutil.rmtree(tmp_path / "exported")
+    out = tmp_path / "trace.csv"
+    completed = subprocess.run([sys.executable, "-m", "hdtc", "libcosim", str(moved), "--kind", "ssp", "--step",
+                                "0.05", "--stop", "90", "--out", str(out)], capture_output=True, text=True,
+                               timeout=600, cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    trace = read_series_csv(out)
+    harness = cosimulate(scenario).data["vehicle_speed"][1:len(trace["time"]) + 1]
+    error = np.max(np.abs(trace["vehicle_speed"] - harness) / np.maximum(harness, 1.0))
+    assert error < 1e-9, f"the moved system differs by {error:.2e}"

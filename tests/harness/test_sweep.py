@@ -212,6 +212,11 @@ def test_sweep_command_writes_table_and_plots(fmus, tmp_path):
     assert "2 point(s), 0 failed" in completed.stdout
     for name in ("probe.csv", "probe.parquet", "probe_map.png", "probe_reducer_ratio.png", "probe_fuel_supply.png"):
         assert (out / name).stat().st_size > 0, name
+    # resumed once complete: it says that it ran nothing and kept what was done
+    resumed = subprocess.run([sys.executable, "-m", "hdtc", "sweep", str(path), "--out", str(out), "--workers", "1",
+                              "--quiet", "--resume"], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "2 point(s) (0 run now, 2 done before and kept), 0 failed" in resumed.stdout, resumed.stdout
     # A rerun of the same name over fewer parameters, then without plots: no plot of the earlier
     # results is left beside the new table (the user's own files in the folder stay).
     (out / "notes.png").write_bytes(b"the user's")
