@@ -180,12 +180,13 @@ def regen(paths: Union[PathLike, Sequence[PathLike]], out=print) -> None:
         regenerate(scenario, out=out)
 
 
-def check(paths: Optional[Union[PathLike, Sequence[PathLike]]] = None, **overrides):
-    """Validate scenarios (default: ./scenarios), their data and FMUs, without running; with
-    `overrides` (the coupling of `hdtc check --step/--tolerance`) applied as `load_scenario` does."""
+def check(paths: Optional[Union[PathLike, Sequence[PathLike]]] = None, data_only: bool = False, **overrides):
+    """Validate scenarios (default: ./scenarios), their data and FMUs (with `data_only`, not the
+    FMUs), without running; with `overrides` (the coupling of `hdtc check --step/--tolerance`)
+    applied as `load_scenario` does."""
     from .studies.checks import check_files
 
-    return check_files(scenario_files(paths), **overrides)
+    return check_files(scenario_files(paths), arguments.flag("data_only", data_only), **overrides)
 
 
 def build(out: Optional[PathLike] = None, *, container: bool = False, validate: bool = True, log=print) -> List[Path]:

@@ -219,7 +219,7 @@ def command_check(args) -> int:
     from . import api
     from .studies.checks import check_json, check_text
 
-    results = api.check(args.scenario, **_coupling_overrides(args))
+    results = api.check(args.scenario, data_only=args.data_only, **_coupling_overrides(args))
     if args.json:
         _print_json(check_json(results))
     else:
@@ -524,6 +524,8 @@ def _paper_arguments(paper):
 def _check_arguments(check):
     check.add_argument("scenario", nargs="*", help="scenario files (default: every one under ./scenarios)")
     check.add_argument("--json", action="store_true", help="print the problems as JSON")
+    check.add_argument("--data-only", action="store_true",
+                       help="check the scenarios and their data files only, not the FMUs (fast: for an editor's loop)")
     _step_options(check)
 
 

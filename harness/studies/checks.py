@@ -1,7 +1,8 @@
 """`hdtc check`: validate scenarios, their data and their FMUs without running anything.
 
-For each scenario file: it loads (every check of the scenario and its data files); its FMU files
-pass fmpy's validator and fmutool -check, are what `hdtc build` writes for these sources (GUID,
+For each scenario file: it loads (every check of the scenario and its data files; with
+`--data-only` that is all, in a fraction of the time); its FMU files pass fmpy's validator and
+fmutool -check, are what `hdtc build` writes for these sources (GUID,
 value references, the variable table's names and causalities), and have the variables the
 master's connections need. Each problem is one line; the command exits with their number.
 """
@@ -33,18 +34,21 @@ def _fmu_problems(path: Path, model: str) -> List[str]:
         return [str(error)]
 
 
-def check_files(files: Sequence[Path], **overrides) -> List[FileCheck]:
+def check_files(files: Sequence[Path], data_only: bool = False, **overrides) -> List[FileCheck]:
     """One `FileCheck` per scenario file, loaded with `overrides` (a coupling given on the command
-    line is checked as the file's own would be: its events on the step's grid, ...)."""
+    line is checked as the file's own would be: its events on the step's grid, ...); with
+    `data_only` the scenario and its data files alone (no FMU file is opened: an editor's loop)."""
     results = []
     fmu_cache: Dict[tuple, List[str]] = {}
     for path in files:
         result = FileCheck(Path(path))
         results.append(result)
         try:
-            scenario = load_scenario(path, **overrides)
+            scenario = load_scenario(path, require_fmus=not data_only, **overrides)
         except ScenarioError as error:
             result.problems.append(str(error))
+            continue
+        if data_only:
             continue
         system = scenario_system(scenario)
         for instance in system.instances:

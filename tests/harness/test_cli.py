@@ -92,6 +92,24 @@ def test_check_validates_without_running(fmus):
     assert "2 scenario(s) checked, 0 problem(s)" in completed.stdout
 
 
+def test_check_data_only_reads_the_data_and_opens_no_fmu(tmp_path):
+    """`hdtc check --data-only`: a scenario whose FMU files do not exist passes (none is opened), a
+    data error in one is still found, naming file, field and range; without the flag the missing
+    FMU is a problem."""
+    text = (ROOT / "scenarios" / "tip_in.toml").read_text().replace('"../data/', f'"{(ROOT / "data").as_posix()}/')
+    text = text.replace("[scenario]\n", '[scenario]\nengine_fmu = "nowhere/Engine.fmu"\n', 1)
+    good, bad = tmp_path / "good.toml", tmp_path / "bad.toml"
+    good.write_text(text)
+    bad.write_text(text.replace("[parameters]\n", "[parameters]\nwheel_radius = -5.0\n", 1))
+    completed = hdtc("check", "--data-only", good)
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert "1 scenario(s) checked, 0 problem(s)" in completed.stdout
+    completed = hdtc("check", "--data-only", bad)
+    assert completed.returncode != 0 and "wheel_radius = -5" in completed.stdout, completed.stdout
+    completed = hdtc("check", good)
+    assert completed.returncode != 0 and "Engine.fmu" in completed.stdout, completed.stdout
+
+
 def broken_vehicle(fmus, folder: Path) -> Path:
     """A copy of Vehicle.fmu whose steps fail from t = 1 s (fmi2Discard with a message)."""
     target = folder / "BrokenVehicle.fmu"
