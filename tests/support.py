@@ -3,6 +3,7 @@ import contextlib
 import dataclasses
 import io
 import os
+import re
 import signal
 import subprocess
 import time
@@ -159,3 +160,15 @@ def signal_when(command, reached, signum, timeout: float = 300.0):
 def visible_files(folder: Path) -> dict:
     """{name: content} of the files in `folder` that are not hidden (a study's results)."""
     return {path.name: path.read_bytes() for path in folder.iterdir() if not path.name.startswith(".")}
+
+
+# the warnings about a car's data and shifts far from real cars' (docs/model.md, "Making your own
+# car"; tests/harness/test_run_warnings.py tests them): left out where a test looks at another warning
+DATA_WARNING = re.compile(r": (the turbine holds \d+% of the car's kinetic energy|the engine stalls at "
+                          r"|the \d-\d shift at [0-9.]+ s lasted )")
+
+
+def run_warnings(stderr: str, data: bool = False) -> list:
+    """The warning lines of a command's stderr; without `data`, the data warnings left out."""
+    lines = [line for line in stderr.splitlines() if ": warning: " in line]
+    return lines if data else [line for line in lines if not DATA_WARNING.search(line)]

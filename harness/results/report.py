@@ -114,7 +114,7 @@ def run_report(run, images: Dict[str, str], folder: Path) -> str:
     lines += ["Series: `series.csv` (SI; units and descriptions in `series_columns.csv`), `series.parquet`; "
               "everything above as data in `metrics.json`.", ""]
     if run.warnings:
-        lines += ["## FMU warnings", ""] + [f"- {w}" for w in run.warnings[:20]] + [""]
+        lines += ["## Warnings", ""] + [f"- {w}" for w in run.warnings[:20]] + [""]
     if images:
         lines += ["## Plots", ""] + [f"![{kind}]({name})" for kind, name in images.items()] + [""]
     return "\n".join(lines)

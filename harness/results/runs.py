@@ -6,17 +6,19 @@ from a second run of the same solver, from the steady state at 80 km/h with the 
 the scenario's (skipped, None, where the car cannot hold 80 km/h or reach 120 km/h).
 """
 from dataclasses import replace
-from typing import Callable, Optional
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 
 from hdtc_physics.equilibrium import NoEquilibriumError
+from hdtc_physics.plausibility import SHIFT_DURATION_LIMIT, longest_shift, stall_fraction, turbine_energy_share
 from hdtc_physics.road import largest_gradable_dynamic_factor
 from hdtc_physics.road_tests import SPEED_120_KMH, first_crossing, model_figures
 from hdtc_physics.shift_map import engine_speed_limit
 from hdtc_physics.units import rad_s_to_rpm
 
 from ..core.progress import RunProgress
+from ..core.project import PAPER_DATA
 from ..cosim.master import run_cosimulation
 from ..scenarios.scenario import Scenario
 from .run import Run
@@ -73,10 +75,48 @@ OVERSPEED_MARGIN = 1e-3  # the engine's speed limit passed by more than round-of
 
 
 def with_range_warnings(run: Run) -> Run:
-    """`run` with a warning where it left the engine's data (`_overspeed`) and where a figure is
-    null because the formula cannot give it (`_ungradable`)."""
-    warnings = tuple(w for w in (_overspeed(run), _ungradable(run)) if w)
+    """`run` with a warning where it left the engine's data (`_overspeed`), where a figure is null
+    because the formula cannot give it (`_ungradable`), and where the car's data or its shifts lie
+    far from what real cars have (`data_warnings`, `_long_shift`)."""
+    warnings = tuple(w for w in (_overspeed(run), _ungradable(run), *data_warnings(run.scenario),
+                                 _long_shift(run)) if w)
     return replace(run, warnings=tuple(run.warnings) + warnings) if warnings else run
+
+
+def data_warnings(scenario: Scenario) -> Tuple[str, ...]:
+    """One line for each figure of the car's data beyond what real cars have (`plausibility`):
+    what `hdtc check` and `hdtc run` say about the data, before and after running. None for the
+    paper's own car (its data set in one gear, as the paper runs it): those values are the paper's."""
+    model, parameters = scenario.model, scenario.model_parameters
+    one_gear = model.transmission is None or len(model.transmission.gears) == 1
+    if one_gear and scenario.data.path.resolve() == PAPER_DATA.resolve():
+        return ()
+    found = []
+    share = turbine_energy_share(model)
+    if share.value > share.limit:
+        found.append(f"the turbine holds {share.value:.0%} of the car's kinetic energy in the top gear "
+                     f"(turbine_inertia = {parameters.turbine_inertia:g} kg.m2 against mass = {parameters.mass:g} kg; "
+                     "real cars: well below 1 %, J_t 0.03-0.1 kg.m2): its shifts last seconds and heat their "
+                     "clutches by hundreds of kJ (docs/model.md, \"Making your own car\")")
+    try:
+        stall = stall_fraction(model)
+    except NoEquilibriumError:  # no stall point (an engine too weak to turn the converter): nothing to compare
+        stall = None
+    if stall is not None and stall.value < stall.limit:
+        found.append(f"the engine stalls at {stall.value:.2f} of the engine speed of its largest torque (real "
+                     "matchings: 0.5 to 1): the converter is stiff for this engine; `hdtc match` gives reducer "
+                     "ratios for a chosen stall speed (docs/model.md, \"Making your own car\")")
+    return tuple(found)
+
+
+def _long_shift(run: Run) -> Optional[str]:
+    """The run's longest inertia phase, where it is beyond what real automatic transmissions take."""
+    shift = longest_shift(run.shifts)
+    if shift is None or shift["duration"] <= SHIFT_DURATION_LIMIT:
+        return None
+    return (f"the {shift['from']}-{shift['to']} shift at {shift['time']:.1f} s lasted {shift['duration']:.2f} s with "
+            f"{shift['clutch_heat'] / 1e3:.0f} kJ of clutch heat (real automatic transmissions: 0.2-1 s): the "
+            "turbine's inertia or the clutch settings are far from a real car's")
 
 
 def _overspeed(run: Run) -> Optional[str]:

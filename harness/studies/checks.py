@@ -4,7 +4,8 @@ For each scenario file: it loads (every check of the scenario and its data files
 `--data-only` that is all, in a fraction of the time); its FMU files pass fmpy's validator and
 fmutool -check, are what `hdtc build` writes for these sources (GUID,
 value references, the variable table's names and causalities), and have the variables the
-master's connections need. Each problem is one line; the command exits with their number.
+master's connections need. Each problem is one line; the command exits with their number. Data
+far from what real cars have (`plausibility`) are warnings beside them, not problems.
 """
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,12 +16,14 @@ from ..cosim.fmus import FmuInstance
 from ..cosim.master import RECORD, connection_problems
 from ..cosim.system import scenario_system
 from ..fmu.build import conformance_problems, validation_problems
+from ..results.runs import data_warnings
 from ..scenarios.scenario import load_scenario
 
 @dataclass
 class FileCheck:
     path: Path
     problems: List[str] = field(default_factory=list)
+    warnings: List[str] = field(default_factory=list)  # the car's data far from real cars' (not problems)
 
     @property
     def ok(self) -> bool:
@@ -48,6 +51,7 @@ def check_files(files: Sequence[Path], data_only: bool = False, **overrides) -> 
         except ScenarioError as error:
             result.problems.append(str(error))
             continue
+        result.warnings += data_warnings(scenario)
         if data_only:
             continue
         system = scenario_system(scenario)
@@ -70,11 +74,13 @@ def check_text(results: Sequence[FileCheck]) -> str:
     lines = []
     for result in results:
         lines += [f"FAIL {result.path}: {p}" for p in result.problems] or [f"ok   {result.path}"]
+        lines += [f"warn {result.path}: {w}" for w in result.warnings]
     total = sum(len(r.problems) for r in results)
     lines.append(f"{len(results)} scenario(s) checked, {total} problem(s)")
     return "\n".join(lines)
 
 
 def check_json(results: Sequence[FileCheck]) -> dict:
-    return {"files": [{"path": str(r.path), "ok": r.ok, "problems": r.problems} for r in results],
+    return {"files": [{"path": str(r.path), "ok": r.ok, "problems": r.problems, "warnings": r.warnings}
+                      for r in results],
             "problems": sum(len(r.problems) for r in results)}

@@ -9,7 +9,7 @@ import hdtc
 from hdtc.scenarios.scenario import DEFAULT_TOLERANCE, load_scenario
 from hdtc_physics.outputs import METRIC_KEYS, SHIFT_METRIC_KEYS
 
-from support import ROOT, SHORT, hdtc_in_process, relative_error
+from support import ROOT, SHORT, hdtc_in_process, relative_error, run_warnings
 
 PAPER = ROOT / "scenarios" / "paper" / "fuel100_im1.5.toml"
 
@@ -98,7 +98,7 @@ def test_a_fixed_step_run_warns_where_its_coupling_error_exceeds_the_tolerance(f
     [run] = json.loads(stdout)
     assert run["coupling_error_estimate"] > 1e-4, run["coupling_error_estimate"]
     # and the second warning: a shift synchronises between its steps
-    [warning, extrapolated] = [line for line in stderr.splitlines() if ": warning: " in line]
+    [warning, extrapolated] = run_warnings(stderr)
     assert "the fixed 0.05 s communication steps miss the turbine torque by" in warning, warning
     assert "synchronises between the fixed 0.05 s steps" in extrapolated, extrapolated
 

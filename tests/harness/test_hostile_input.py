@@ -441,7 +441,7 @@ def test_a_half_written_last_line_is_dropped_on_resume(fmus, tmp_path):
     journal.write_text(text[: text.rindex("\n", 0, len(text) - 1) + 1] + text.splitlines()[-1][:15])
     code, stdout, stderr = hdtc_in_process(["sweep", path, "--out", out, "--resume", "--workers", "1", "--no-plots"],
                                            tmp_path)
-    assert code == 0 and "2 point(s), 0 failed" in stdout, stderr
+    assert code == 0 and "2 point(s) (1 run now, 1 done before and kept), 0 failed" in stdout, stdout + stderr
 
 
 def test_every_point_failed_exits_non_zero(fmus, tmp_path):

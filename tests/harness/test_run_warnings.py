@@ -6,7 +6,7 @@ import pytest
 
 from hdtc_physics.units import rad_s_to_rpm
 
-from support import DATA, ROOT, hdtc_in_process
+from support import DATA, ROOT, hdtc_in_process, run_warnings
 
 DOWNHILL = f"""[scenario]
 name = "downhill"
@@ -22,8 +22,7 @@ steady_state = false
 """
 
 
-def warnings_of(stderr: str) -> list:
-    return [line for line in stderr.splitlines() if ": warning: " in line]
+warnings_of = run_warnings
 
 
 def test_a_lockup_run_under_a_plain_coupling_warns_on_stderr(fmus, tmp_path):
@@ -82,3 +81,24 @@ def test_fixed_steps_warn_where_a_shift_synchronises_between_them(fmus, tmp_path
         code, _, stderr = hdtc_in_process(["run", scenario, "--out", tmp_path / "d"], tmp_path)
     assert code == 0, stderr
     assert warnings_of(stderr) == [], stderr
+
+
+def test_a_car_far_from_real_ones_is_warned_of_its_data_and_shifts(fmus, tmp_path):
+    """four_speed (the paper's data in four gears): the turbine's 41 % of the car's kinetic energy,
+    the stall at 0.33 of the torque peak's speed and a 5.73 s upshift with 289 kJ of clutch heat,
+    one line each with the numbers, by `hdtc run` and (the first two, before running) `hdtc check`;
+    the sedan example (realistic data) has none of them, and neither has the paper's own car."""
+    four_speed = ROOT / "scenarios" / "automatic" / "four_speed.toml"
+    code, _, stderr = hdtc_in_process(["run", four_speed, "--no-plots", "--out", tmp_path / "f"], tmp_path)
+    assert code == 0, stderr
+    turbine, stall, shift = run_warnings(stderr, data=True)
+    assert "the turbine holds 41% of the car's kinetic energy in the top gear (turbine_inertia = 0.9 kg.m2" in turbine
+    assert "the engine stalls at 0.33 of the engine speed of its largest torque" in stall
+    assert "the 2-3 shift at 51.6 s lasted 5.73 s with 289 kJ of clutch heat" in shift
+    report = (tmp_path / "f" / "four_speed" / "cosimulation" / "report.md").read_text()
+    assert "## Warnings" in report and "289 kJ" in report
+    code, stdout, _ = hdtc_in_process(["check", "--data-only", four_speed], tmp_path)
+    assert code == 0 and stdout.count("\nwarn ") == 2, stdout
+    for quiet in (ROOT / "examples" / "sedan_five_speed.toml", ROOT / "scenarios" / "paper" / "fuel100_im1.toml"):
+        code, stdout, _ = hdtc_in_process(["check", "--data-only", quiet], tmp_path)
+        assert code == 0 and "warn " not in stdout, stdout
