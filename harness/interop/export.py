@@ -189,7 +189,12 @@ def host_coupling_note(scenario: Scenario) -> str:
 
     step = scenario.coupling.communication_step
     jacobi = replace(scenario, coupling=replace(scenario.coupling, scheme="jacobi", step_control="fixed"))
-    found, exact = cosimulate(jacobi).metrics["dynamic_factor_max"], solve(scenario).metrics["dynamic_factor_max"]
+    runs = (cosimulate(jacobi), solve(scenario))
+    found, exact = (run.metrics.get("dynamic_factor_max") for run in runs)
+    if found is None or not exact:  # a run that failed or has no D_max: nothing to measure the error by
+        reasons = "; ".join(run.error for run in runs if run.error) or "no D_max"
+        return (f"A fixed-step Jacobi host (libcosim's algorithm) at {step:g} s: its coupling error could not be "
+                f"measured here ({reasons}).")
     error = (found - exact) / abs(exact)
     within = step * min(1.0, HOST_TARGET / abs(error)) if error else step
     return (f"A fixed-step Jacobi host (libcosim's algorithm) at {step:g} s: D_max {error:+.1e} relative to the "

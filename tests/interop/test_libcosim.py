@@ -119,3 +119,19 @@ def test_the_export_states_the_coupling_error_a_fixed_step_host_should_expect(fm
     note = host_coupling_note(scenario)
     assert f"at 0.05 s: D_max {errors[0.05]:+.1e} relative to the monolithic reference" in note, note
     assert f"steps of {0.05 * 1e-3 / abs(errors[0.05]):.2g} s or less keep D_max within 0.001" in note, note
+
+
+def test_an_export_whose_jacobi_run_fails_says_so_in_its_note(fmus, monkeypatch):
+    """Where the harness cannot measure the host's coupling error (its jacobi run failed), the note
+    says why instead of a number, and the export is still written."""
+    from dataclasses import replace
+
+    import hdtc.results.runs as runs
+    from hdtc.interop.export import host_coupling_note
+
+    cosimulate = runs.cosimulate
+    monkeypatch.setattr(runs, "cosimulate", lambda scenario, progress=False: replace(
+        cosimulate(scenario), metrics={}, complete=False, error="fmi2DoStep at t = 1 s returned Discard"))
+    note = host_coupling_note(load_scenario(CASE))
+    assert note == ("A fixed-step Jacobi host (libcosim's algorithm) at 0.05 s: its coupling error could not be "
+                    "measured here (fmi2DoStep at t = 1 s returned Discard)."), note
