@@ -288,13 +288,10 @@ class Master:
         of the bond's engine moves its torque at once (re-exchanged)."""
         if new != old:
             self.bond.restart()
+        self.write_inputs(new, [i.name for i in self.system.instances], old)
         engine = self.system.bond.engine
-        for k, ports in enumerate(self.driven):
-            if new[k] != old[k]:
-                for _, port in ports:
-                    port.write((new[k],))
-                if any(role == engine for role, _ in ports):
-                    self.bond.exchange()
+        if any(a != b and any(role == engine for role, _ in ports) for ports, a, b in zip(self.driven, new, old)):
+            self.bond.exchange()
         return new
 
     # -- stepping -------------------------------------------------------------------------------

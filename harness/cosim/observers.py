@@ -58,8 +58,10 @@ class ShiftLog(Log):
         self.pending: Optional[dict] = None
 
     def commanded(self, connection: Connection, time: float, value):
+        if connection != self.command or self.pending is not None:
+            return
         gear = self.gear.read()[0]
-        if connection == self.command and self.pending is None and value not in (0, gear):
+        if value not in (0, gear):
             speed, heat, _ = self.state.read()
             self.pending = {"time": time, "from": gear, "to": value, "vehicle_speed": speed, "heat": heat}
 
